@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.stamp-install
 DEMO_LOG := fixtures/hand_nexus.csv
 
-.PHONY: demo test lint bench soak fixtures golden figures clean
+.PHONY: demo test lint bench soak fuzz fixtures golden figures clean
 
 $(STAMP): setup.cfg pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -59,6 +59,15 @@ soak: $(STAMP)
 	MIRRORKIT_SOAK_UPSAMPLE_LOGS=$(SOAK_UPSAMPLE_LOGS) MIRRORKIT_SOAK_JOINT_LOGS=$(SOAK_JOINT_LOGS) \
 	    $(BIN)/python -m pytest -q -s tests/bench/test_soak_upsample.py tests/bench/test_soak_joints.py 2>&1 \
 	    | tee out/soak.txt
+
+# 10,000 mutated inputs through the command line (tests/test_fuzz.py); counts in out/fuzz.json,
+# recorded in docs/reliability.md. `make test` runs 40 of them.
+FUZZ_CASES ?= 10000
+fuzz: $(STAMP)
+	mkdir -p out
+	MIRRORKIT_FUZZ_CASES=$(FUZZ_CASES) MIRRORKIT_FUZZ_REPORT=out/fuzz.json \
+	    $(BIN)/python -m pytest -q -p no:cacheprovider tests/test_fuzz.py
+	cat out/fuzz.json
 
 fixtures: $(STAMP)
 	$(BIN)/python fixtures/generate.py

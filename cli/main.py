@@ -1,7 +1,8 @@
 """The ``mirrorkit`` command: parse options, call one pipeline function, print, map errors to exit
 codes. Heavy packages load inside the commands, so ``mirrorkit --help`` is instant.
 
-Exit codes (DESIGN §4): 0 ok · 1 a check failed · 2 usage error · 3 bad input · 4 internal error.
+Exit codes (DESIGN §4): 0 ok · 1 a check failed · 2 usage error · 3 bad input · 4 internal error ·
+128 + signum when stopped by SIGINT (130), SIGTERM (143) or SIGHUP (129), leaving no partial file.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import json
 import os
 import sys
 import traceback
+import warnings
 from collections.abc import Callable
 from functools import wraps
 from pathlib import Path
@@ -18,7 +20,8 @@ from typing import Any, TypeVar
 
 import click
 
-from mirrorkit.errors import MirrorkitError
+from mirrorkit.errors import Interrupted, MirrorkitError
+from mirrorkit.signals import stop_on_signals
 
 from . import many
 from .progress import progress_bar
@@ -34,18 +37,27 @@ def _fail(message: str, code: int) -> None:
 
 
 def handle_errors(func: F) -> F:
-    """Turn mirrorkit's errors into one line on stderr and their exit code; bugs into exit 4."""
+    """Turn mirrorkit's errors into one line on stderr and their exit code; stop signals into
+    128 + signum after clean-up; bugs into exit 4."""
 
     @wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         debug = click.get_current_context().find_root().params.get("debug", False)
         try:
-            return func(*args, **kwargs)
+            with stop_on_signals(), warnings.catch_warnings():
+                # Overflow in numpy on absurd values (1e308) is caught by the checks of the values
+                # themselves; its RuntimeWarning is not a message for the user.
+                warnings.simplefilter("ignore", RuntimeWarning)
+                return func(*args, **kwargs)
         except MirrorkitError as exc:
             if debug:
                 traceback.print_exc()
             _fail(exc.one_line(), exc.exit_code)
-        except (click.exceptions.Exit, click.ClickException, KeyboardInterrupt):
+        except Interrupted as exc:
+            _fail(f"interrupted by {exc.name}; no partial output is left", exc.exit_code)
+        except KeyboardInterrupt:
+            _fail("interrupted; no partial output is left", 130)
+        except (click.exceptions.Exit, click.ClickException):
             raise
         except Exception as exc:  # noqa: BLE001 - the last line of defence: report a bug, no traceback
             if debug:
@@ -184,6 +196,18 @@ def upsample_options(func: F) -> F:
             "--no-sync", "no_sync", is_flag=True, help="Position and orientation take their own time."
         ),
         click.option(
+            "--max-gap",
+            "max_gap_s",
+            type=float,
+            help="Longest stretch without data that is filled [s] (default 10); a longer one is an error.",
+        ),
+        click.option(
+            "--max-duration",
+            "max_duration_s",
+            type=float,
+            help="Up-sample only the first this many seconds of the log [s].",
+        ),
+        click.option(
             "--config", "config_path", type=click.Path(path_type=Path), help="TOML file of parameters."
         ),
         click.option("--force", is_flag=True, help="Overwrite existing outputs."),
@@ -240,7 +264,16 @@ def _upsample_params(kwargs: dict[str, Any], config: dict[str, Any], config_path
     profile = kwargs.pop("limits_profile")
     overrides = {
         k: kwargs.pop(k)
-        for k in ("rate_hz", "omega_max_rad_s", "v_max_m_s", "alpha_max_rad_s2", "a_max_m_s2", "method")
+        for k in (
+            "rate_hz",
+            "omega_max_rad_s",
+            "v_max_m_s",
+            "alpha_max_rad_s2",
+            "a_max_m_s2",
+            "method",
+            "max_gap_s",
+            "max_duration_s",
+        )
     }
     if kwargs.pop("no_sync"):
         overrides["sync"] = False
@@ -341,7 +374,7 @@ def upsample(
 
 def _verify_config(kwargs: dict[str, Any], config_path: Path | None) -> Any:
     from mirrorkit import pipeline
-    from mirrorkit.config import build, load_config
+    from mirrorkit.config import build, load_config, section
     from mirrorkit.dynamics import ImpedanceParams
     from mirrorkit.ik import IKParams
     from mirrorkit.retarget import Calibration
@@ -368,7 +401,7 @@ def _verify_config(kwargs: dict[str, Any], config_path: Path | None) -> Any:
     }
     if calibration["rotation_scale"] is not None and calibration["orientation"] is None:
         calibration["orientation"] = config.get("retarget", {}).get("orientation", "scaled")
-    limits = config.get("limits", {})
+    limits = section("limits", config, {}, path=config_path)
     return pipeline.VerifyConfig(
         upsample=params,
         calibration=build(Calibration, "retarget", config, calibration, path=config_path),
@@ -378,6 +411,11 @@ def _verify_config(kwargs: dict[str, Any], config_path: Path | None) -> Any:
         impedance=build(ImpedanceParams, "dynamics", config, {}, path=config_path),
         checks=build(pipeline.CheckParams, "checks", config, {}, path=config_path),
     )
+
+
+def _inputs(log: Path, config_path: Path | None, config: Any) -> tuple[str | Path | None, ...]:
+    """Every file a verify run reads: no output may be one of them."""
+    return (log, config_path, config.robot.name, config.robot.srdf)
 
 
 @cli.command("verify-limits")
@@ -440,7 +478,7 @@ def verify_limits(
     summary, and with --out-dir DIR/<log>.report.json and .report.md for each.
     """
     from mirrorkit import pipeline, plots
-    from mirrorkit.io.outputs import check_output, write_text
+    from mirrorkit.io.outputs import Outputs
     from mirrorkit.report import (
         build_report,
         report_html,
@@ -479,15 +517,17 @@ def verify_limits(
         "joints": joints_path,
         "figures": plots_dir,
     }
-    for role, out in outputs.items():
-        if out is not None and role != "figures":
-            check_output(out, force=force, inputs=(log,))
+    options = {"report": "--report", "markdown": "--markdown", "html": "--html", "joints": "--joints-out"}
     if plots_dir is not None:
         plots.require("--plots")
         plots.check_folder(plots_dir, force=force)
     if html_path is not None:
         plots.require("--html")
-    with progress_bar(quiet) as bar:
+    # One transaction: every output of the run appears at its end, or none does.
+    with Outputs(inputs=_inputs(log, config_path, config), force=force) as outs, progress_bar(quiet) as bar:
+        for role, out in outputs.items():
+            if out is not None and role != "figures":
+                outs.add(out, options[role])
         if plots_dir is not None or html_path is not None:
             # The figures draw the whole run's arrays.
             run: Any = pipeline.verify(log, selection, config, progress=bar)
@@ -499,7 +539,7 @@ def verify_limits(
                     from mirrorkit.io.joints_out import open_joints
 
                     names = pipeline.load_arm(config).joint_names
-                    joints = stack.enter_context(open_joints(joints_path, names, force=force, inputs=(log,)))
+                    joints = stack.enter_context(open_joints(joints_path, names, outputs=outs))
                 run = pipeline.verify_streamed(log, selection, config, joints_out=joints, progress=bar)
         advice = None
         if not run.passed and not no_advice:
@@ -507,26 +547,26 @@ def verify_limits(
 
             argv = _command_line(click.get_current_context(), drop=VERIFY_OUTPUT_OPTIONS)
             advice = advise(run, config, argv, progress=bar)
-    report = build_report(run, advice)
-    figures = plots.verify_figures(run, report) if plots_dir or html_path else []
-    if report_path is not None:
-        write_text(report_path, report_json(report), force=force)
-    links: list[tuple[str, str]] = []
-    if plots_dir is not None:
-        plots_dir.mkdir(exist_ok=True)
-        for name, caption, svg in figures:
-            write_text(plots_dir / name, svg, force=force)
-            where = markdown_path.parent if markdown_path is not None else Path()
-            links.append((caption, Path(os.path.relpath(plots_dir / name, where)).as_posix()))
-    if markdown_path is not None:
-        write_text(markdown_path, report_markdown(report, links), force=force)
-    if html_path is not None:
-        write_text(html_path, report_html(report, figures), force=force)
-    if joints_path is not None and (plots_dir is not None or html_path is not None):
-        from mirrorkit.io.joints_out import open_joints
+        report = build_report(run, advice)
+        figures = plots.verify_figures(run, report) if plots_dir or html_path else []
+        if report_path is not None:
+            outs.write_text(report_path, report_json(report))
+        links: list[tuple[str, str]] = []
+        if plots_dir is not None:
+            plots_dir.mkdir(exist_ok=True)
+            for name, caption, svg in figures:
+                outs.write_text(outs.add(plots_dir / name, "--plots"), svg)
+                where = markdown_path.parent if markdown_path is not None else Path()
+                links.append((caption, Path(os.path.relpath(plots_dir / name, where)).as_posix()))
+        if markdown_path is not None:
+            outs.write_text(markdown_path, report_markdown(report, links))
+        if html_path is not None:
+            outs.write_text(html_path, report_html(report, figures))
+        if joints_path is not None and (plots_dir is not None or html_path is not None):
+            from mirrorkit.io.joints_out import open_joints
 
-        with open_joints(joints_path, run.robot.joint_names, force=force, inputs=(log,)) as sink:
-            sink.write(run.joints.t_ns, run.joints.q, run.joints.dq, run.tau)
+            with open_joints(joints_path, run.robot.joint_names, outputs=outs) as sink:
+                sink.write(run.joints.t_ns, run.joints.q, run.joints.dq, run.tau)
     if not quiet:
         click.echo(summary_text(report, outputs), err=True)
     if not run.passed:
@@ -566,8 +606,9 @@ def render(
     DIR/<log>.rrd.
     """
     from mirrorkit import pipeline
-    from mirrorkit.io.outputs import check_output
-    from mirrorkit.render import render_recording
+    from mirrorkit.config import load_config, section
+    from mirrorkit.io.outputs import Outputs
+    from mirrorkit.render import check_rate_3d, write_recording
 
     config = _verify_config(kwargs, config_path)
     selection = make_selection(kwargs)
@@ -584,10 +625,14 @@ def render(
     if output is None:
         raise click.UsageError("Missing option '-o' / '--output'.")
     log = logs[0]
-    check_output(output, force=force, inputs=(log,))
-    with progress_bar(quiet) as bar:
-        run = pipeline.verify(log, selection, config, keep_stage1=True, progress=bar)
-    stats = render_recording(run, output, force=force, rate_3d_hz=rate_3d_hz)
+    render_config = section("render", load_config(config_path), {"rate_3d_hz": rate_3d_hz}, path=config_path)
+    rate_3d = check_rate_3d(render_config.get("rate_3d_hz"))
+    with Outputs(inputs=_inputs(log, config_path, config), force=force) as outs:
+        outs.add(output, "-o", suffixes=(".rrd",))
+        with progress_bar(quiet) as bar:
+            run = pipeline.verify(log, selection, config, keep_stage1=True, progress=bar)
+        with outs.writing(output) as tmp:
+            stats = write_recording(run, tmp, rate_3d_hz=rate_3d)
     if not quiet:
         verdict = "passed" if run.passed else "failed"
         click.echo(

@@ -28,7 +28,7 @@ import numpy as np
 
 from mirrorkit import quat
 from mirrorkit.errors import InputError
-from mirrorkit.stream import Finding, PoseStream, StreamInfo
+from mirrorkit.stream import Finding, PoseStream, StreamInfo, describe_stamp, first_out_of_range
 
 #: A quaternion whose norm is off 1 by more than this is not trusted.
 UNIT_TOLERANCE = 0.1
@@ -55,6 +55,14 @@ def clean(
         raise InputError(
             f"stream {src.name} has no samples", path=src.path, hint="choose a stream that has data"
         )
+    late = first_out_of_range(stream.t_ns)
+    if late is not None:
+        raise InputError(
+            f"time {describe_stamp(int(stream.t_ns[late]))} is outside ±2^62 ns, the range mirrorkit reads",
+            path=src.path,
+            where=f"sample {late}",
+            hint="the stamp is corrupt",
+        )
     findings: list[Finding] = []
     t, p, q, valid = stream.t_ns.copy(), stream.p.copy(), stream.q.copy(), stream.valid.copy()
 
@@ -80,7 +88,8 @@ def clean(
     p[~finite] = 0.0
     q[~finite] = 0.0
 
-    norm = np.linalg.norm(q, axis=1)
+    with np.errstate(over="ignore"):  # a component of 1e200 overflows the square: inf, not a warning
+        norm = np.linalg.norm(q, axis=1)
     zero = valid & (norm < 1e-6)
     no_orientation = bool(zero.any()) and not (valid & ~zero).any()  # positions only, as some odometry
     if zero.any():
@@ -163,12 +172,16 @@ def clean(
             )
         )
 
-    reach = float(np.max(np.abs(p[valid])))
-    if reach > MAX_PLAUSIBLE_M:
+    far_m = np.max(np.abs(p), axis=1) * valid
+    if float(far_m.max()) > MAX_PLAUSIBLE_M:
+        at = int(np.argmax(far_m))
         raise InputError(
-            f"positions reach {reach:.4g} m from the origin, implausible for a hand",
+            f"positions reach {float(far_m[at]):.4g} m from the origin, implausible for a hand",
             path=src.path,
-            hint="the file's positions are probably millimetres read as metres; check its units",
+            where=f"t = {(int(t[at]) - int(t[valid][0])) * 1e-9:.6g} s",
+            hint="the file's positions are probably millimetres read as metres; check its units"
+            if far_m[at] < 1e3 * MAX_PLAUSIBLE_M
+            else "the value is corrupt; check the file there",
         )
 
     cleaned = PoseStream(t_ns=t, p=p, q=q, valid=valid, source=src)

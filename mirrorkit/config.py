@@ -8,16 +8,21 @@ The file has one table per stage, whose keys are the fields of that stage's para
 
     [robot]               # robot name/URDF, ee_frame, home, limits overrides (verify-limits)
 
-Unknown tables or keys are errors (a typo must not silently fall back to a default).
+Unknown tables or keys are errors (a typo must not silently fall back to a default). Every key has a
+type and a range (:data:`KEYS`, listed in docs/cli.md); a value outside it is an error naming the
+key, whichever command reads the file and whether the value comes from the file or an option.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
+from mirrorkit import retarget
 from mirrorkit.errors import ConfigError
 
 T = TypeVar("T")
@@ -25,21 +30,181 @@ T = TypeVar("T")
 SECTIONS = ("upsample", "retarget", "robot", "limits", "ik", "dynamics", "checks", "render")
 
 
+@dataclass(frozen=True)
+class Key:
+    """The type and range of one config key.
+
+    Attributes:
+        kind: ``"number"`` (finite, int or float), ``"integer"``, ``"bool"``, ``"text"``,
+            ``"numbers"`` (a list of numbers), ``"number|numbers"`` (one for every joint or one per
+            joint), ``"text|numbers"``, or ``"choice"``.
+        low, high: The range of each number (inclusive).
+        unit: For messages and docs.
+        optional: The key may be left out (its default is "none").
+        length: The length a list must have, or 0 for any (1 to :data:`MAX_LIST`).
+        choices: The values of a ``"choice"``.
+        inf: ``inf`` is allowed too (it switches the limit off).
+    """
+
+    kind: str
+    low: float = -math.inf
+    high: float = math.inf
+    unit: str = ""
+    optional: bool = False
+    length: int = 0
+    choices: tuple[str, ...] = ()
+    inf: bool = False
+
+    def describe(self) -> str:
+        """The type and range in words, e.g. ``a number from 1e-06 to 1000 [m/s]``."""
+        if self.kind == "choice":
+            text = "one of " + ", ".join(self.choices)
+        else:
+            text = " or ".join(_WORDS[k].format(n=self.length or "") for k in self.kind.split("|"))
+            text = text.replace("  ", " ")
+            if any(k in {"number", "integer", "numbers"} for k in self.kind.split("|")):
+                text += f" from {self.low:g} to {self.high:g}" + (" or inf" if self.inf else "")
+                text += f" [{self.unit}]" if self.unit else ""
+        return text + (" (or left out)" if self.optional else "")
+
+
+_WORDS = {
+    "number": "a number",
+    "integer": "a whole number",
+    "bool": "true or false",
+    "text": "a name",
+    "numbers": "a list of {n} numbers",
+}
+
+
+#: Longest list a key may hold (joints of an arm).
+MAX_LIST = 64
+
+_POS = 1e-6  # the smallest limit or gain that makes sense, in any of the units below
+
+
+def _n(low: float, high: float, unit: str = "", **kw: Any) -> Key:
+    return Key("number", low, high, unit, **kw)
+
+
+#: Every key of every table: its type and range. Ranges are wide (they catch nonsense: NaN, a
+#: negative limit, a unit slip by 10⁶, work without end), not tuning advice.
+KEYS: dict[str, dict[str, Key]] = {
+    "upsample": {
+        "rate_hz": Key("integer", 1, 1e9, "Hz"),
+        "omega_max_rad_s": _n(_POS, 1e3, "rad/s"),
+        "v_max_m_s": _n(_POS, 1e3, "m/s"),
+        "alpha_max_rad_s2": _n(_POS, 1e6, "rad/s^2", optional=True),
+        "a_max_m_s2": _n(_POS, 1e6, "m/s^2", optional=True),
+        "method": Key("choice", choices=("filtered-slerp", "slerp", "filter")),
+        "sync": Key("bool"),
+        "K": _n(_POS, 1e6, "1/s"),
+        "tau": _n(_POS, 1e3, "s"),
+        "D": _n(_POS, 1e6),
+        "outlier_speed_m_s": _n(_POS, 1e6, "m/s", inf=True),
+        "outlier_rate_rad_s": _n(_POS, 1e6, "rad/s", inf=True),
+        "initial_period_s": _n(_POS, 10.0, "s"),
+        "max_gap_s": _n(1e-3, 1e6, "s"),
+        "max_duration_s": _n(1e-3, 1e9, "s", optional=True),
+        "max_samples": Key("integer", 1, 1e9),
+    },
+    "retarget": {
+        "mode": Key("choice", choices=retarget.MODES),
+        "q_base_tracker": Key("numbers", -1.0, 1.0, length=4),
+        "p_base_tracker": Key("numbers", -1e3, 1e3, "m", length=3),
+        "scale": _n(*retarget.SCALE_RANGE),
+        "mirror": Key("bool"),
+        "facing_axis": Key("numbers", -1e3, 1e3, length=3),
+        "q_hand_tool": Key("numbers", -1.0, 1.0, length=4),
+        "p_hand_tool": Key("numbers", -1e3, 1e3, "m", length=3),
+        "up": Key("choice", choices=retarget.UP_AXES),
+        "anchor": Key("choice", choices=retarget.ANCHORS),
+        "anchor_offset": Key(
+            "numbers", -retarget.ANCHOR_OFFSET_MAX_M, retarget.ANCHOR_OFFSET_MAX_M, "m", length=3
+        ),
+        "place": Key("choice", choices=retarget.PLACEMENTS),
+        "orientation": Key("choice", choices=retarget.ORIENTATIONS),
+        "rotation_scale": _n(*retarget.ROTATION_SCALE_RANGE),
+        "time_scale": _n(*retarget.TIME_SCALE_RANGE),
+    },
+    "robot": {
+        "name": Key("text"),
+        "ee_frame": Key("text", optional=True),
+        "srdf": Key("text", optional=True),
+        "home": Key("text|numbers", -1e3, 1e3, "rad", optional=True),
+        "limits_profile": Key("choice", choices=("urdf", "franka"), optional=True),
+    },
+    "limits": {
+        "q_min": Key("number|numbers", -1e3, 1e3, "rad or m"),
+        "q_max": Key("number|numbers", -1e3, 1e3, "rad or m"),
+        "dq_max": Key("number|numbers", _POS, 1e4, "rad/s"),
+        "ddq_max": Key("number|numbers", _POS, 1e6, "rad/s^2"),
+        "dddq_max": Key("number|numbers", _POS, 1e9, "rad/s^3"),
+        "tau_max": Key("number|numbers", _POS, 1e6, "N*m"),
+        "dtau_max": Key("number|numbers", _POS, 1e9, "N*m/s"),
+    },
+    "ik": {
+        "iterations": Key("integer", 1, 50),
+        "rotation_weight_m_per_rad": _n(_POS, 1e3, "m/rad"),
+        "damping_max_m": _n(1e-9, 10.0, "m"),
+        "singular_region_m": _n(1e-9, 10.0, "m"),
+        "null_gain_per_s": _n(0.0, 1e4, "1/s"),
+        "limit_gain_per_s": _n(0.0, 1e4, "1/s"),
+        "limit_margin_rad": _n(0.0, 1.0, "rad"),
+        "static_iterations": Key("integer", 1, 10_000),
+        "static_step_rad": _n(_POS, 10.0, "rad"),
+        "tolerance_m": _n(0.0, 1e-3, "m"),
+        "tracking_frequency_rad_s": _n(_POS, 1e4, "rad/s"),
+        "null_acceleration_rad_s2": _n(_POS, 1e6, "rad/s^2"),
+        "tracking_acceleration_max": _n(_POS, 1e6, "m/s^2"),
+        "residual_tol_mm": _n(_POS, 1e6, "mm"),
+        "residual_tol_deg": _n(_POS, 180.0, "deg"),
+    },
+    "dynamics": {
+        "stiffness": Key("numbers", _POS, 1e9, "N*m/rad", optional=True),
+        "damping": Key("numbers", 0.0, 1e9, "N*m*s/rad", optional=True),
+        "natural_frequency_rad_s": _n(1e-3, 1e4, "rad/s"),
+        "damping_ratio": _n(1e-3, 100.0),
+        "feedforward": Key("bool"),
+        "substeps": Key("integer", 1, 100, optional=True),
+        "max_lag_s": _n(1e-3, 60.0, "s"),
+    },
+    "checks": {
+        "joint_margin_rad": _n(0.0, 1.0, "rad"),
+        "ik_residual_mm": _n(_POS, 1e6, "mm"),
+        "ik_residual_deg": _n(_POS, 180.0, "deg"),
+        "tracking_error_mm": _n(_POS, 1e6, "mm"),
+        "tracking_error_deg": _n(_POS, 180.0, "deg"),
+        "singularity_warn": _n(1.0, 1e12),
+        "singularity_fail": _n(1.0, 1e12),
+    },
+    "render": {
+        "rate_3d_hz": _n(0.01, 1e6, "Hz"),
+    },
+}
+
+
 def load_config(path: str | Path | None) -> dict[str, dict[str, Any]]:
-    """Read a TOML config file into ``{section: {key: value}}`` (empty without a file).
+    """Read a TOML config file into ``{section: {key: value}}`` (empty without a file); every key
+    of every table is checked against :data:`KEYS`, whichever command reads it.
 
     Raises:
-        ConfigError: unreadable file, TOML syntax error, or an unknown section.
+        ConfigError: unreadable file, TOML syntax error, an unknown section or key, or a value of
+            the wrong type or out of range (the message names the key).
     """
     if path is None:
         return {}
     p = Path(path)
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
+        if p.exists() and not p.is_file():
+            raise ConfigError("config is not a regular file", path=p, hint="pass a .toml file")
+        data = tomllib.loads(p.read_text(encoding="utf-8-sig"))
     except OSError as exc:
-        raise ConfigError(f"cannot read config: {exc.strerror}", path=p) from None
+        raise ConfigError(f"cannot read config: {exc.strerror}", path=p, hint="check the path") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"not valid TOML: {exc}", path=p, hint="check the syntax") from None
+    except RecursionError:
+        raise ConfigError("not valid TOML: nested too deeply", path=p, hint="check the syntax") from None
     for key, value in data.items():
         if key not in SECTIONS or not isinstance(value, dict):
             raise ConfigError(
@@ -47,36 +212,103 @@ def load_config(path: str | Path | None) -> dict[str, dict[str, Any]]:
                 path=p,
                 hint="sections are " + ", ".join(f"[{s}]" for s in SECTIONS),
             )
+        for name, item in value.items():
+            check_value(key, name, item, path=p)
     return data
+
+
+def check_value(section: str, key: str, value: Any, *, path: str | Path | None = None) -> Any:
+    """Check one value against :data:`KEYS` (None means "left out"); lists come back as tuples.
+
+    Raises:
+        ConfigError: unknown key, wrong type, non-finite or out of range.
+    """
+    keys = KEYS[section]
+    where = f"[{section}] {key}" if path is not None else key
+    if key not in keys:
+        raise ConfigError(
+            f"unknown key {key!r} in [{section}]", path=path, hint="known keys: " + ", ".join(sorted(keys))
+        )
+    spec = keys[key]
+    if value is None:
+        if spec.optional:
+            return None
+        raise ConfigError(f"{where} must be given", path=path, hint=f"it is {spec.describe()}")
+    kinds = spec.kind.split("|")
+    for kind in kinds:
+        ok, out = _as(kind, value, spec)
+        if ok:
+            return out
+    raise ConfigError(f"{where} must be {spec.describe()}, got {value!r}", path=path)
+
+
+def _number_ok(x: Any, spec: Key, integer: bool) -> bool:
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or (integer and not isinstance(x, int)):
+        return False
+    if spec.inf and x == math.inf:
+        return True
+    return math.isfinite(x) and spec.low <= x <= spec.high
+
+
+def _as(kind: str, value: Any, spec: Key) -> tuple[bool, Any]:
+    if kind in {"number", "integer"}:
+        return _number_ok(value, spec, kind == "integer"), value
+    if kind == "bool":
+        return isinstance(value, bool), value
+    if kind == "text":
+        return isinstance(value, str) and 0 < len(value) <= 4096, value
+    if kind == "choice":
+        return value in spec.choices, value
+    if kind == "numbers":
+        if not isinstance(value, (list, tuple)) or not 1 <= len(value) <= MAX_LIST:
+            return False, value
+        if spec.length and len(value) != spec.length:
+            return False, value
+        return all(_number_ok(x, spec, False) for x in value), tuple(value)
+    raise AssertionError(f"unknown kind {kind}")
+
+
+def section(
+    name: str, config: dict[str, dict[str, Any]], overrides: dict[str, Any], *, path: str | Path | None = None
+) -> dict[str, Any]:
+    """The values of one table, the non-None ``overrides`` on top, each checked against :data:`KEYS`.
+
+    Raises:
+        ConfigError: as :func:`check_value`.
+    """
+    values = {**config.get(name, {}), **{k: v for k, v in overrides.items() if v is not None}}
+    return {
+        k: check_value(name, k, v, path=path if k in config.get(name, {}) else None)
+        for k, v in values.items()
+    }
 
 
 def build(
     cls: type[T],
-    section: str,
+    section_name: str,
     config: dict[str, dict[str, Any]],
     overrides: dict[str, Any],
     *,
     path: str | Path | None = None,
     base: dict[str, Any] | None = None,
 ) -> T:
-    """Make ``cls`` (a dataclass) from ``base`` (a profile), the config's ``section``, then the
+    """Make ``cls`` (a dataclass) from ``base`` (a profile), the config's ``section_name``, then the
     non-None ``overrides``, each overriding the one before.
 
     Raises:
-        ConfigError: a key that ``cls`` does not have, or values ``cls`` rejects.
+        ConfigError: a key that ``cls`` does not have, a value out of :data:`KEYS`, or values ``cls``
+            rejects.
     """
     known = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    section_values = config.get(section, {})
-    for key in section_values:
+    for key in config.get(section_name, {}):
         if key not in known:
             raise ConfigError(
-                f"unknown key {key!r} in [{section}]",
+                f"unknown key {key!r} in [{section_name}]",
                 path=path,
                 hint="known keys: " + ", ".join(sorted(known)),
             )
-    values = {**(base or {}), **section_values, **{k: v for k, v in overrides.items() if v is not None}}
-    values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
-    prefix = f"[{section}] " if path is not None else ""
+    values = {**(base or {}), **section(section_name, config, overrides, path=path)}
+    prefix = f"[{section_name}] " if path is not None else ""
     try:
         return cls(**values)
     except ConfigError as exc:

@@ -94,7 +94,30 @@ class OutputError(MirrorkitError):
 
 
 class UsageError(MirrorkitError):
-    """The command asks for something this installation cannot do, e.g. figures without
-    matplotlib (exit 2); the hint says what to install."""
+    """The options contradict each other (two outputs share a path), or the command asks for
+    something this installation cannot do, e.g. figures without matplotlib (exit 2); the hint says
+    what to do."""
 
     exit_code = 2
+
+
+class Interrupted(BaseException):
+    """A signal (SIGINT, SIGTERM, SIGHUP) stopped the run; exit ``128 + signum``.
+
+    A ``BaseException``, like ``KeyboardInterrupt``, so that no ``except`` meant for errors swallows it
+    and every ``finally`` on the way out (temporary outputs) runs.
+
+    Attributes:
+        signum: The signal's number.
+    """
+
+    def __init__(self, signum: int) -> None:
+        import signal
+
+        self.signum = signum
+        self.name = signal.Signals(signum).name
+        super().__init__(f"interrupted by {self.name}")
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum

@@ -109,7 +109,7 @@ def render_recording(
     force: bool = False,
     rate_3d_hz: float | None = None,
 ) -> dict[str, Any]:
-    """Write ``run`` as one ``.rrd`` file, atomically.
+    """Write ``run`` as one ``.rrd`` file, atomically (:func:`mirrorkit.io.outputs.atomic_output`).
 
     Args:
         run: What :func:`mirrorkit.pipeline.verify` computed (with ``keep_stage1=True`` for the SLERP
@@ -120,14 +120,34 @@ def render_recording(
             :data:`DEFAULT_RATE_3D_HZ`, at most the command's rate. The plots keep every sample.
 
     Returns:
+        As :func:`write_recording`, with ``file`` = ``out_path``.
+
+    Raises:
+        OutputError: ``out_path`` exists and ``force`` is False, is the input, or cannot be written.
+        ConfigError, ModelError, InputError: as :func:`write_recording`.
+    """
+    rate = check_rate_3d(rate_3d_hz)
+    with atomic_output(out_path, force=force, inputs=(run.inspection.stream.source.path,)) as tmp:
+        stats = write_recording(run, tmp, rate_3d_hz=rate)
+    return {**stats, "file": str(out_path)}
+
+
+def write_recording(run: VerifyRun, path: Path, *, rate_3d_hz: float | None = None) -> dict[str, Any]:
+    """Write ``run`` as a ``.rrd`` file at ``path`` as it is (the caller makes it atomic).
+
+    Args:
+        run: As :func:`render_recording`.
+        path: The file written.
+        rate_3d_hz: As :func:`render_recording`.
+
+    Returns:
         ``{"file", "recording_id", "entities", "rows", "rows_3d", "rate_3d_hz", "size_bytes"}``:
         the file, its recording id, the entities in it, the rows of temporal data logged (and of
         them those of the 3D view), the 3D rate in force and the file's size [bytes].
 
     Raises:
-        OutputError: ``out_path`` exists and ``force`` is False, or is the input (see
-            :func:`mirrorkit.io.outputs.atomic_output`).
-        ConfigError: ``rate_3d_hz`` is not a finite number > 0.
+        OSError: the file cannot be written (:class:`mirrorkit.io.outputs.Outputs` names the cause).
+        ConfigError: ``rate_3d_hz`` is out of :data:`RATE_3D_RANGE_HZ`.
         ModelError: A mesh of the URDF cannot be found, or a joint of the arm is not in the URDF.
         InputError: The command is empty.
     """
@@ -135,17 +155,14 @@ def render_recording(
     import rerun.blueprint as rrb
     from rerun.urdf import UrdfTree
 
-    rate = _rate(rate_3d_hz)
+    rate = check_rate_3d(rate_3d_hz)
     traj = run.trajectory
     if len(traj.t_ns) == 0:
         raise InputError("nothing to render: the command is empty", path=run.inspection.stream.source.path)
     source = Path(run.inspection.stream.source.path)
     keep_3d = thin(traj.t_ns, rate)
     rec_id = recording_id(run, rate)
-    with (
-        atomic_output(out_path, force=force, inputs=(source,)) as tmp,
-        tempfile.TemporaryDirectory(prefix="mirrorkit-render-") as tmp_dir,
-    ):
+    with tempfile.TemporaryDirectory(prefix="mirrorkit-render-") as tmp_dir:
         urdf = Path(tmp_dir) / run.robot.urdf_path.name
         urdf.write_text(resolved_urdf(run.robot), encoding="utf-8")
         tree = UrdfTree.from_file_path(
@@ -163,44 +180,55 @@ def render_recording(
         base_frame = tree.root_link().name
 
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=rec_id, send_properties=False)
+        # rerun's own file sink prints a write error and then waits forever in flush (a full disk):
+        # take its bytes from a binary stream and write them here, where an OSError is an OSError.
+        # One read at the end: each read is a stream of its own (header, manifest).
+        stream = rr.binary_stream(rec)
         try:
-            # Nothing of the wall clock: no log_time/log_tick timelines, no start time property.
-            rec.set_log_time_enabled(False)
-            rec.set_log_tick_enabled(False)
-            rec.save(tmp, default_blueprint=_blueprint(rrb, f"{ARM}/{tree.name}", base_frame, run))
-            rec.send_recording_name(source.name)
-            out = _Recorder(rr, rec, int(traj.t_ns[0]))
-            urdf_chunks = tree.stream().to_chunks()  # the links, their meshes read from the files
-            rec.send_chunks(urdf_chunks)
-            out.entities.update(chunk.entity_path for chunk in urdf_chunks)
-            t_3d = traj.t_ns[keep_3d]
-            for j, (name, joint) in enumerate(zip(run.robot.joint_names, joints, strict=True)):
-                columns = joint.compute_transform_columns(run.joints.q[keep_3d, j], clamp=False)
-                out.send(f"{ARM}/joints/{name}", t_3d, columns)
-            _scene(rr, out, run, keep_3d, base_frame)
-            rows_3d = out.rows
-            _plots(rr, out, run)
-            _log(rr, out, run)
-            rec.flush()
+            with path.open("wb") as f:
+                # Nothing of the wall clock: no log_time/log_tick timelines, no start time property.
+                rec.set_log_time_enabled(False)
+                rec.set_log_tick_enabled(False)
+                blueprint = _blueprint(rrb, f"{ARM}/{tree.name}", base_frame, run)
+                rec.send_blueprint(blueprint, make_active=False, make_default=True)
+                rec.send_recording_name(source.name)
+                out = _Recorder(rr, rec, int(traj.t_ns[0]))
+                urdf_chunks = tree.stream().to_chunks()  # the links, their meshes read from the files
+                rec.send_chunks(urdf_chunks)
+                out.entities.update(chunk.entity_path for chunk in urdf_chunks)
+                t_3d = traj.t_ns[keep_3d]
+                for j, (name, joint) in enumerate(zip(run.robot.joint_names, joints, strict=True)):
+                    columns = joint.compute_transform_columns(run.joints.q[keep_3d, j], clamp=False)
+                    out.send(f"{ARM}/joints/{name}", t_3d, columns)
+                _scene(rr, out, run, keep_3d, base_frame)
+                rows_3d = out.rows
+                _plots(rr, out, run)
+                _log(rr, out, run)
+                rec.flush()
+                f.write(stream.read() or b"")
         finally:
             rec.disconnect()
-        size = tmp.stat().st_size
     return {
-        "file": str(out_path),
+        "file": str(path),
         "recording_id": rec_id,
         "entities": len(out.entities),
         "rows": out.rows,
         "rows_3d": rows_3d,
         "rate_3d_hz": float(rate),
-        "size_bytes": size,
+        "size_bytes": path.stat().st_size,
     }
 
 
-def _rate(rate_3d_hz: float | None) -> float:
-    """The 3D rate in force [Hz].
+#: The 3D rate accepted [Hz]: a transform every 100 s at least, and above the command's rate every
+#: sample is kept anyway.
+RATE_3D_RANGE_HZ = (0.01, 1e6)
+
+
+def check_rate_3d(rate_3d_hz: float | None) -> float:
+    """The 3D rate in force [Hz] (:data:`DEFAULT_RATE_3D_HZ` for None).
 
     Raises:
-        ConfigError: not a finite number > 0.
+        ConfigError: not a number within :data:`RATE_3D_RANGE_HZ`.
     """
     if rate_3d_hz is None:
         return DEFAULT_RATE_3D_HZ
@@ -208,9 +236,12 @@ def _rate(rate_3d_hz: float | None) -> float:
         rate = float(rate_3d_hz)
     except (TypeError, ValueError):
         rate = math.nan
-    if isinstance(rate_3d_hz, bool) or not math.isfinite(rate) or rate <= 0.0:
+    low, high = RATE_3D_RANGE_HZ
+    if isinstance(rate_3d_hz, bool) or not low <= rate <= high:
         raise ConfigError(
-            f"the 3D rate must be a finite number > 0 [Hz], got {rate_3d_hz!r}", where="rate_3d_hz"
+            f"the 3D rate must be a number from {low:g} to {high:g} [Hz], got {rate_3d_hz!r}",
+            where="rate_3d_hz",
+            hint="e.g. --3d-rate 100",
         )
     return rate
 

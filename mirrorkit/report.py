@@ -93,8 +93,20 @@ def _rounded(value: Any) -> Any:
 
 
 def report_json(report: dict[str, Any]) -> str:
-    """The report file's text (sorted keys, two-space indent, final newline)."""
-    return json.dumps(report, indent=2, sort_keys=True, allow_nan=False) + "\n"
+    """The report file's text (sorted keys, two-space indent, final newline). A non-finite number
+    (the condition number at an exact singularity) is written as the string ``"inf"``/``"nan"``, as
+    the config echo writes them, so the file is always plain JSON."""
+    return json.dumps(_finite(report), indent=2, sort_keys=True, allow_nan=False) + "\n"
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_finite(v) for v in value]
+    if isinstance(value, float) and not np.isfinite(value):
+        return str(value)
+    return value
 
 
 def _fmt(x: float | None, unit: str = "") -> str:

@@ -10,6 +10,7 @@ from the base to the tool. The base frame is the URDF's root link.
 from __future__ import annotations
 
 import importlib.metadata
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
@@ -21,6 +22,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from mirrorkit import _ik_kernel
+from mirrorkit._stderr import native_stderr
 from mirrorkit.errors import ConfigError, ModelError
 
 FloatArray = npt.NDArray[np.float64]
@@ -44,6 +46,10 @@ FRANKA_LIMITS: dict[str, tuple[float, ...]] = {
 # [limits] table with the arm's own figures.
 URDF_DEFAULT_DDQ_MAX = 10.0
 URDF_DEFAULT_DDDQ_MAX = 1000.0
+
+#: The fewest joints an arm may have: the IK follows a 6-D pose, and its Jacobian J·Jᵀ (6 × 6) is
+#: singular everywhere with fewer.
+MIN_JOINTS = 6
 
 LIMIT_KEYS = ("q_min", "q_max", "dq_max", "ddq_max", "dddq_max", "tau_max", "dtau_max")
 PROFILES = ("urdf", "franka")
@@ -396,17 +402,26 @@ def load_robot(
         )
 
     try:
-        full = pin.buildModelFromUrdf(str(urdf_path))
+        with native_stderr() as noise:  # urdfdom prints its complaints before it raises
+            full = pin.buildModelFromUrdf(str(urdf_path))
     except (RuntimeError, ValueError) as exc:
-        raise ModelError(f"cannot parse the URDF: {exc}", path=urdf_path) from exc
+        detail = " ".join(line.strip() for line in noise if line.strip())
+        raise ModelError(
+            f"cannot parse the URDF: {exc}" + (f" ({detail})" if detail else ""),
+            path=urdf_path,
+            hint="check the URDF's XML",
+        ) from None
     name = name or full.name
     if srdf_path is not None:
         if not srdf_path.is_file():
-            raise ModelError("no such SRDF file", path=srdf_path)
+            raise ModelError("no such SRDF file", path=srdf_path, hint="check the --srdf path")
         try:
-            pin.loadReferenceConfigurations(full, str(srdf_path), False)
+            with native_stderr():
+                pin.loadReferenceConfigurations(full, str(srdf_path), False)
         except (RuntimeError, ValueError) as exc:
-            raise ModelError(f"cannot read the SRDF: {exc}", path=srdf_path) from exc
+            raise ModelError(
+                f"cannot read the SRDF: {exc}", path=srdf_path, hint="check the SRDF's XML"
+            ) from None
     states = {entry.key(): np.array(entry.data()) for entry in full.referenceConfigurations}
 
     frames = [f.name for f in full.frames if f.name != "universe"]
@@ -417,21 +432,16 @@ def load_robot(
             path=urdf_path,
             hint=f"pass ee_frame (--ee-frame), one of: {', '.join(frames)}",
         )
-    if not full.existFrame(ee_frame):
-        raise ModelError(
-            f"no frame {ee_frame!r} in robot {name!r}",
-            candidates=frames,
-            path=urdf_path,
-            hint=f"choose one of: {', '.join(frames)}",
-        )
-    ee_joint = full.frames[full.getFrameId(ee_frame)].parentJoint
+    ee_id = _frame_id(full, ee_frame, urdf_path, name)
+    _unclash(full)
+    ee_joint = full.frames[ee_id].parentJoint
     if ee_joint == 0:
         raise ModelError(f"frame {ee_frame!r} is fixed to the base: no joint moves it", path=urdf_path)
 
     # Joints that do not move the tool are locked at the home configuration.
     arm = set(full.supports[ee_joint]) - {0}
     locked = [j for j in range(1, full.njoints) if j not in arm]
-    home_full, home_name = _home_configuration(full, states, home, sorted(arm), urdf_path)
+    home_full, home_name = _home_configuration(full, states, home, sorted(arm), urdf_path, srdf_path)
     model = pin.buildReducedModel(full, locked, home_full) if locked else full
     for j in range(1, model.njoints):
         if model.joints[j].nq != 1 or model.joints[j].nv != 1:
@@ -441,14 +451,23 @@ def load_robot(
                 hint="the arm's joints must be revolute or prismatic (not continuous, spherical or floating)",
             )
     q_home = np.array(home_full[[full.joints[j].idx_q for j in sorted(arm)]], dtype=np.float64)
+    if model.nq < MIN_JOINTS:
+        raise ModelError(
+            f"{model.nq} joint{' moves' if model.nq == 1 else 's move'} the frame {ee_frame!r} "
+            f"({', '.join(model.names[1:])}); following a pose (position and orientation) needs at least "
+            f"{MIN_JOINTS}",
+            path=urdf_path,
+            hint="choose a tool frame at the end of a chain of 6 or more joints, or another robot",
+        )
 
-    joint_limits = JointLimits.from_model(model)
     if limits_profile == "franka":
         if model.nq != 7:
             raise ConfigError(f"the franka limits profile is for 7 joints, this arm has {model.nq}")
         joint_limits = JointLimits(
             **{k: np.array(v, dtype=np.float64) for k, v in FRANKA_LIMITS.items()}, profile="franka"
         )
+    else:
+        joint_limits = _urdf_limits(model, urdf_path, limits or {})
     joint_limits = joint_limits.with_overrides(limits or {})
     outside = (q_home < joint_limits.q_min) | (q_home > joint_limits.q_max)
     if np.any(outside):
@@ -459,7 +478,8 @@ def load_robot(
             hint="give a home within q_min..q_max",
         )
 
-    ee_frame_id = model.getFrameId(ee_frame)
+    ee_frame_id = _frame_id(model, full.frames[ee_id].name, urdf_path, name)
+    _check_inertia(model, q_home, urdf_path)
     return Robot(
         name=name,
         model=model,
@@ -477,6 +497,107 @@ def load_robot(
     )
 
 
+def _frame_id(model: Any, frame: str, urdf_path: Path, name: str) -> int:
+    """The id of the frame named ``frame``; a link's frame wins over a joint's of the same name.
+
+    Raises:
+        ModelError: no such frame, or several that are not told apart by that rule.
+    """
+    found = [i for i, f in enumerate(model.frames) if f.name == frame]
+    if len(found) > 1:
+        found = [i for i in found if model.frames[i].type == pin.FrameType.BODY] or found
+    if len(found) == 1:
+        return found[0]
+    frames = [f.name for f in model.frames if f.name != "universe"]
+    if not found:
+        raise ModelError(
+            f"no frame {frame!r} in robot {name!r}",
+            candidates=frames,
+            path=urdf_path,
+            hint=f"choose one of: {', '.join(frames)}",
+        )
+    kinds = ", ".join(str(model.frames[i].type).rsplit(".", 1)[-1] for i in found)
+    raise ModelError(
+        f"{len(found)} frames are named {frame!r} ({kinds})",
+        path=urdf_path,
+        hint="rename one of them in the URDF",
+    )
+
+
+def _unclash(model: Any) -> None:
+    """Rename links that share their name with another frame (a joint) to ``NAME [link]``:
+    ``buildReducedModel`` finds frames by name and fails on such a pair. Frame ids do not change."""
+    counts = Counter(f.name for f in model.frames)
+    for i, frame in enumerate(model.frames):
+        if counts[frame.name] > 1 and frame.type == pin.FrameType.BODY:
+            frame.name = f"{frame.name} [link]"
+            model.frames[i] = frame
+
+
+def _check_inertia(model: Any, q_home: FloatArray, urdf_path: Path) -> None:
+    """Refuse an arm whose mass matrix at home is not positive definite (links without inertia).
+
+    Raises:
+        ModelError: naming the URDF and the fix.
+    """
+    mass = pin.crba(model, model.createData(), q_home)
+    mass = 0.5 * (mass + mass.T) + np.diag(np.array(model.armature, dtype=np.float64))
+    try:
+        np.linalg.cholesky(mass)
+    except np.linalg.LinAlgError:
+        raise ModelError(
+            "the arm's mass matrix is singular at home: a moving link carries no mass or inertia",
+            path=urdf_path,
+            hint="give every link that a joint moves an <inertial> with mass > 0 in the URDF",
+        ) from None
+
+
+def _urdf_limits(model: Any, urdf_path: Path, overrides: Mapping[str, Any]) -> JointLimits:
+    """The URDF's limits, where ``overrides`` does not replace them; a missing or zero limit is an
+    error naming the joint, the URDF and the fix.
+
+    Raises:
+        ModelError: a limit the URDF leaves out (±inf, 0) and no override gives.
+    """
+    values = {
+        "q_min": np.array(model.lowerPositionLimit, dtype=np.float64),
+        "q_max": np.array(model.upperPositionLimit, dtype=np.float64),
+        "dq_max": np.array(model.velocityLimit, dtype=np.float64),
+        "tau_max": np.array(model.upperEffortLimit, dtype=np.float64),
+    }
+    attribute = {"q_min": "lower", "q_max": "upper", "dq_max": "velocity", "tau_max": "effort"}
+    placeholders = False
+    for key, value in values.items():
+        positive = key in ("dq_max", "tau_max")
+        bad = np.flatnonzero(~np.isfinite(value) | ((value <= 0.0) if positive else False))
+        if bad.size and key not in overrides:
+            joint = model.names[int(bad[0]) + 1]
+            raise ModelError(
+                f"joint {joint!r} has no usable {attribute[key]} limit ({value[bad[0]]:g})",
+                path=urdf_path,
+                where=f"joint {joint}",
+                hint=f'give it <limit {attribute[key]}="..."/>'
+                + (" > 0" if positive else "")
+                + f" in the URDF, or set [limits] {key} in the config",
+            )
+        if bad.size:  # a placeholder the override replaces
+            values[key][bad] = {"q_min": -1.0, "q_max": 1.0}.get(key, 1.0)
+            placeholders = True
+    if not placeholders:
+        return JointLimits.from_model(model)
+    q_min, q_max = values["q_min"], values["q_max"]
+    q_min = np.where(q_min < q_max, q_min, q_max - 1.0)
+    n = q_min.shape[0]
+    return JointLimits(
+        q_min=q_min,
+        q_max=q_max,
+        dq_max=values["dq_max"],
+        tau_max=values["tau_max"],
+        ddq_max=np.full(n, URDF_DEFAULT_DDQ_MAX),
+        dddq_max=np.full(n, URDF_DEFAULT_DDDQ_MAX),
+    )
+
+
 def _optional_erd_file(relative: str | None) -> Path | None:
     return None if relative is None else example_robot_data_file(relative)
 
@@ -487,15 +608,18 @@ def _home_configuration(
     home: str | Sequence[float] | None,
     arm: list[int],
     urdf_path: Path,
+    srdf_path: Path | None,
 ) -> tuple[FloatArray, str | None]:
     """Full-model configuration for the home, and the SRDF state name it came from (if one)."""
     if isinstance(home, str):
         if home not in states:
             raise ModelError(
-                f"no state {home!r} in the SRDF",
+                f"no state {home!r} in the SRDF" if srdf_path else f"no SRDF, so no state {home!r}",
                 candidates=sorted(states),
-                path=urdf_path,
-                hint=f"use one of: {', '.join(sorted(states)) or '(none: pass joint values)'}",
+                path=srdf_path or urdf_path,
+                hint=f"use one of: {', '.join(sorted(states))}"
+                if states
+                else "pass --srdf FILE, or the home as joint values (--home q1,q2,...)",
             )
         return states[home], home
     if home is None:
@@ -536,7 +660,8 @@ def _chain(model: Any, ee_frame_id: int, urdf_path: Path) -> KinematicChain:
         joint_R[j - 1] = placement.rotation
         joint_p[j - 1] = placement.translation
         # The motion subspace S of a 1-DoF joint in its own frame: (0, a) revolute, (a, 0) prismatic.
-        S = pin.getJointJacobian(model, data, j, pin.LOCAL)[:, model.joints[j].idx_v]
+        J = np.reshape(pin.getJointJacobian(model, data, j, pin.LOCAL), (6, -1))  # (6,) when n = 1
+        S = J[:, model.joints[j].idx_v]
         if np.linalg.norm(S[3:]) > 1e-9:
             if np.linalg.norm(S[:3]) > 1e-9:
                 raise ModelError(f"joint {model.names[j]!r} is helical: not supported", path=urdf_path)

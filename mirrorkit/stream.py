@@ -17,6 +17,22 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
 
+#: Sample times lie within ±T_NS_LIMIT [ns] (±146 years around the epoch, or around the start of
+#: a recording): far enough from 2^63 that no time plus a duration (a grid tick, a tail, a lag) can
+#: wrap. Readers refuse a stamp outside it, naming the message or line.
+T_NS_LIMIT = 2**62
+
+
+def first_out_of_range(t_ns: npt.NDArray[Any]) -> int | None:
+    """The index of the first time outside ±:data:`T_NS_LIMIT` [ns], or None."""
+    bad = np.flatnonzero(np.abs(t_ns.astype(np.float64)) >= float(T_NS_LIMIT))
+    return int(bad[0]) if bad.size else None
+
+
+def describe_stamp(t_ns: int) -> str:
+    """A time for a message: ``4.611686e+18 ns (year 2116)``."""
+    return f"{t_ns:.7g} ns (year {1970 + t_ns / 1e9 / 31_556_952:.0f})"
+
 
 @dataclass(frozen=True)
 class Finding:

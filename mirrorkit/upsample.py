@@ -50,6 +50,17 @@ PROFILES: dict[str, dict[str, Any]] = {
 }
 
 
+#: Default :attr:`UpsampleParams.max_gap_s` [s]: longer than any occlusion a tracker bridges, far
+#: shorter than a recording paused for the night.
+MAX_GAP_S = 10.0
+#: Default :attr:`UpsampleParams.max_samples`: 1,000,000 output samples (16.7 min at 1 kHz). The
+#: memory of a command grows with it (docs/cli.md, "Bounds").
+MAX_SAMPLES = 1_000_000
+#: The tail after the last input lasts at most this long [s], whatever the limits (with limits so low
+#: that the output cannot reach the last target by then, it ends unsettled, and a finding says so).
+MAX_TAIL_S = 60.0
+
+
 def _positive(name: str, value: Any, *, allow_inf: bool = False) -> None:
     ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
     if ok:
@@ -80,6 +91,11 @@ class UpsampleParams:
             is rejected [m/s] (inf: never).
         outlier_rate_rad_s: The same for the rotation angle [rad/s] (inf: never).
         initial_period_s: T_s before the frequency observer has seen an interval [s].
+        max_gap_s: The longest stretch without a valid sample that is filled [s]; a longer one is an
+            error (:class:`Upsampler` never fills hours at the output rate).
+        max_duration_s: Up-sample only the first this many seconds of the log [s] (None: all).
+        max_samples: The most output samples one run may produce; a log that would need more is
+            refused before anything is allocated (see :func:`plan_samples`).
     """
 
     rate_hz: int = 1000
@@ -95,6 +111,9 @@ class UpsampleParams:
     outlier_speed_m_s: float = 10.0
     outlier_rate_rad_s: float = 50.0
     initial_period_s: float = 0.01
+    max_gap_s: float = MAX_GAP_S
+    max_duration_s: float | None = None
+    max_samples: int = MAX_SAMPLES
 
     def __post_init__(self) -> None:
         rate = self.rate_hz
@@ -111,6 +130,14 @@ class UpsampleParams:
                 _positive(name, getattr(self, name))
         for name in ("outlier_speed_m_s", "outlier_rate_rad_s"):
             _positive(name, getattr(self, name), allow_inf=True)
+        _positive("max_gap_s", self.max_gap_s)
+        if self.max_duration_s is not None:
+            _positive("max_duration_s", self.max_duration_s)
+        if isinstance(self.max_samples, bool) or not isinstance(self.max_samples, (int, np.integer)):
+            raise ConfigError(
+                f"max_samples must be a whole number, got {self.max_samples!r}", where="max_samples"
+            )
+        _positive("max_samples", self.max_samples)
         if self.method not in METHODS:
             raise ConfigError(
                 f"unknown method {self.method!r}", where="method", hint="use one of " + ", ".join(METHODS)
@@ -339,6 +366,7 @@ class Upsampler:
         self._finished = False
         self._seen = 0  # inputs fed so far (global index of the next one)
         self._t_last: int | None = None
+        self._t_valid: int | None = None  # time of the last valid input
         self._pending = _Inputs.empty()
         self._accepted: tuple[int, FloatArray, FloatArray] | None = None  # last accepted target
         self._target_times: list[IntArray] = []  # times of the accepted targets, per call
@@ -416,6 +444,7 @@ class Upsampler:
                 where=f"sample {self._seen + int(np.argmax(np.diff(t, prepend=before) <= 0))}",
                 hint="clean the stream first (mirrorkit.clean.clean)",
             )
+        self._check_gaps(chunk)
         changed, period = self._observer.update(t, chunk.p, chunk.q, chunk.valid)
         index = self._seen + np.arange(n, dtype=np.int64)
         self._seen += n
@@ -461,6 +490,14 @@ class Upsampler:
             if done >= n_ticks:
                 return
 
+    def _check_gaps(self, chunk: PoseStream) -> None:
+        """Refuse a gap longer than ``max_gap_s`` before the ticks over it are allocated."""
+        t0 = int(self._is[self._k.I_T0]) if self._started else None
+        refuse_long_gaps(chunk, self.params, after_t_ns=self._t_valid, t0_ns=t0, first_index=self._seen)
+        at = np.flatnonzero(chunk.valid)
+        if at.size:
+            self._t_valid = int(chunk.t_ns[at[-1]])
+
     def finish(self) -> Trajectory:
         """Run on after the last input until the output rests on the last target (the tail).
 
@@ -482,7 +519,8 @@ class Upsampler:
         )
         self._note(now, status)
         fs, is_ = self._fs, self._is
-        cap = math.ceil(self._tail_cap_s() / self._dt)
+        cap_s = self._tail_cap_s()
+        cap = math.ceil((cap_s if cap_s <= MAX_TAIL_S else MAX_TAIL_S) / self._dt)
         parts, done, rested = [], 0, False
         empty = _Inputs.empty()
         while done < cap and not rested:
@@ -672,6 +710,9 @@ def upsample(
     par = params if params is not None else UpsampleParams()
     if not np.any(stream.valid):
         raise _no_valid_sample(stream)
+    stream, cut = _first_part(stream, par)
+    refuse_long_gaps(stream, par)
+    _check_size(stream, par)
     ups = Upsampler(par, keep_stage1=keep_stage1)
     if progress is None:
         pieces = [ups.feed(stream)]
@@ -687,7 +728,7 @@ def upsample(
     accepted = np.isin(stream.t_ns, targets)
     stats = _stats(stream, out, targets, accepted, ups, par, _delay(stream.take(accepted), traj))
     return UpsampleResult(
-        trajectory=traj, findings=_findings(ups, stats, par), stats=stats, rejected_t_ns=_rejected(ups)
+        trajectory=traj, findings=_findings(ups, stats, par, cut), stats=stats, rejected_t_ns=_rejected(ups)
     )
 
 
@@ -696,14 +737,112 @@ def _rejected(ups: Upsampler) -> IntArray:
     return np.concatenate([np.zeros(0, dtype=np.int64), *ups._rejected_times])
 
 
+def refuse_long_gaps(
+    stream: PoseStream,
+    params: UpsampleParams,
+    *,
+    after_t_ns: int | None = None,
+    t0_ns: int | None = None,
+    first_index: int = 0,
+) -> None:
+    """Refuse a stretch without a valid sample longer than ``params.max_gap_s``: from one valid
+    sample to the next, or to the last sample (valid or not), which the output reaches too.
+
+    Args:
+        stream: Samples (a chunk of a stream), sorted by time.
+        after_t_ns: Time of the last valid sample before ``stream`` (earlier chunks), or None.
+        t0_ns: Time of the first valid sample of the whole stream, for messages; None: this one's.
+        first_index: Index of ``stream``'s first sample in the whole stream, for messages.
+
+    Raises:
+        InputError: naming the sample after the gap, its times and how to get past it.
+    """
+    t = stream.t_ns
+    at = np.flatnonzero(stream.valid)
+    if after_t_ns is None and at.size == 0:
+        return  # nothing has started: nothing is filled
+    before = [] if after_t_ns is None else [after_t_ns]
+    times = np.concatenate([np.array(before, dtype=np.int64), t[at], t[-1:]])
+    index = np.concatenate([np.full(len(before), -1), at, [len(stream) - 1]])
+    long = np.flatnonzero(np.diff(times) > round(params.max_gap_s * 1e9))
+    if not long.size:
+        return
+    k = int(long[0])
+    t0 = int(times[0]) if t0_ns is None else t0_ns
+    start_s, end_s = (int(times[k]) - t0) * 1e-9, (int(times[k + 1]) - t0) * 1e-9
+    raise InputError(
+        f"no valid sample for {end_s - start_s:.6g} s (t = {start_s:.6g} s to {end_s:.6g} s), longer "
+        f"than max_gap_s = {params.max_gap_s:g} s: a gap is not filled at {params.rate_hz} Hz",
+        path=stream.source.path,
+        where=f"sample {first_index + int(index[k + 1])}",
+        hint=f"up-sample the part before it with --max-duration {start_s:.6g}, or allow the gap with "
+        f"--max-gap {math.ceil(end_s - start_s)}",
+    )
+
+
+def plan_samples(stream: PoseStream, params: UpsampleParams) -> int:
+    """The most output samples :func:`upsample` can produce for ``stream``: the grid from the first
+    valid sample to the last sample, plus the longest tail (:data:`MAX_TAIL_S`). Computed before
+    anything is allocated."""
+    valid = np.flatnonzero(stream.valid)
+    if not valid.size:
+        return 0
+    span = int(stream.t_ns[-1]) - int(stream.t_ns[valid[0]])
+    return span // params.period_ns + 1 + math.ceil(MAX_TAIL_S * params.rate_hz)
+
+
+def _check_size(stream: PoseStream, par: UpsampleParams) -> None:
+    """Refuse a log whose output would exceed ``max_samples``.
+
+    Raises:
+        InputError: saying the size and how to cap it.
+    """
+    n = plan_samples(stream, par)
+    if n <= par.max_samples:
+        return
+    valid = np.flatnonzero(stream.valid)
+    span_s = (int(stream.t_ns[-1]) - int(stream.t_ns[valid[0]])) * 1e-9
+    fits_s = (par.max_samples - 1 - math.ceil(MAX_TAIL_S * par.rate_hz)) / par.rate_hz
+    cap = f"--max-duration {fits_s:.6g}, " if fits_s >= 1e-3 else ""
+    raise InputError(
+        f"the output would hold up to {n:,} samples ({span_s:.6g} s at {par.rate_hz} Hz plus up to "
+        f"{MAX_TAIL_S:g} s of tail), more than max_samples = {par.max_samples:,}",
+        path=stream.source.path,
+        hint=f"cap it with {cap}a lower --rate, or raise [upsample] max_samples (memory grows with it, "
+        "docs/cli.md)",
+    )
+
+
+def _first_part(stream: PoseStream, par: UpsampleParams) -> tuple[PoseStream, Finding | None]:
+    """The samples within ``max_duration_s`` of the first valid one, and a finding if any were cut."""
+    if par.max_duration_s is None:
+        return stream, None
+    t0 = int(stream.t_ns[np.argmax(stream.valid)])
+    end = t0 + round(par.max_duration_s * 1e9)
+    keep = stream.t_ns <= end
+    if keep.all():
+        return stream, None
+    left = int(np.count_nonzero(~keep))
+    return stream.take(keep), Finding(
+        "truncated",
+        f"only the first {par.max_duration_s:g} s of the log were up-sampled (max_duration_s); "
+        f"{left} later samples, {(int(stream.t_ns[-1]) - end) * 1e-9:.6g} s, were left out",
+        t_ns=end,
+        count=left,
+    )
+
+
 def _finding_time(f: Finding) -> int:
     return -1 if f.t_ns is None else int(f.t_ns)
 
 
-def _findings(ups: Upsampler, stats: dict[str, Any], par: UpsampleParams) -> tuple[Finding, ...]:
-    """The up-sampler's findings, the input's speeds against the limits, and a bug report if a
-    velocity limit was exceeded; in time order, repeats collapsed."""
-    findings = list(ups.findings) + _speed_findings(stats, par)
+def _findings(
+    ups: Upsampler, stats: dict[str, Any], par: UpsampleParams, cut: Finding | None = None
+) -> tuple[Finding, ...]:
+    """The up-sampler's findings, the input's speeds against the limits, the part of the log left
+    out (``cut``), and a bug report if a velocity limit was exceeded; in time order, repeats
+    collapsed."""
+    findings = list(ups.findings) + _speed_findings(stats, par) + ([cut] if cut is not None else [])
     if par.method != "filter" and (
         stats["max_omega_rad_s"] > par.omega_max_rad_s * (1 + 1e-6)
         or stats["max_v_m_s"] > par.v_max_m_s * (1 + 1e-6)
@@ -1114,7 +1253,8 @@ class StreamedUpsample:
         max_ticks: The longest output piece (:data:`STREAM_MAX_TICKS`).
 
     Raises:
-        InputError: the stream has no valid sample.
+        InputError: the stream has no valid sample, a gap longer than ``max_gap_s``, or more output
+            than ``max_samples`` (before anything runs).
     """
 
     def __init__(
@@ -1128,6 +1268,9 @@ class StreamedUpsample:
         self.params = params if params is not None else UpsampleParams()
         if not np.any(stream.valid):
             raise _no_valid_sample(stream)
+        stream, self._cut = _first_part(stream, self.params)
+        refuse_long_gaps(stream, self.params)
+        _check_size(stream, self.params)
         self.stream = stream
         self.max_ticks = max_ticks
         t = stream.t_ns
@@ -1193,7 +1336,9 @@ class StreamedUpsample:
         accepted = np.isin(stream.t_ns, targets)
         stats = _stats(stream, out, targets, accepted, ups, self.params, delay)
         return UpsampleSummary(
-            findings=_findings(ups, stats, self.params), stats=stats, rejected_t_ns=_rejected(ups)
+            findings=_findings(ups, stats, self.params, self._cut),
+            stats=stats,
+            rejected_t_ns=_rejected(ups),
         )
 
 

@@ -475,8 +475,8 @@ LADDER = [
         "time overflow",
         SEGMENTS_HEAD.replace("\n100\n", "\n0.001\n") + "9e15" + ROWS[1:],
         None,
-        "overflow",
-        "line 2",
+        "more than 2^62 ns",
+        "line 6",
     ),
 ]
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import errno
+import os
+import stat
 from pathlib import Path
 
 from mirrorkit.errors import InputError
@@ -13,6 +16,7 @@ _HEAD_BYTES = 4096
 
 def detect_format(path: str | Path) -> str:
     """Name the format of ``path`` from its bytes (or, for a ROS 2 bag directory, its metadata).
+    Only regular files and folders are read: a FIFO or a device would block or never end.
 
     Returns:
         One of ``"ros2-bag"``, ``"ros1-bag"``, ``"mcap"``, ``"vicon-csv"``, ``"optitrack-csv"``,
@@ -23,14 +27,25 @@ def detect_format(path: str | Path) -> str:
             ``metadata.yaml``, a compressed storage file) rather than the bag folder.
     """
     p = Path(path)
-    if p.is_dir():
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        raise InputError("no such file", path=p, hint="check the path") from None
+    except OSError as exc:
+        code = errno.errorcode.get(exc.errno or 0, "")
+        what = "a loop of symbolic links" if exc.errno == errno.ELOOP else exc.strerror
+        raise InputError(f"cannot read: {what} ({code})", path=p, hint="check the path") from None
+    if stat.S_ISDIR(st.st_mode):
         if (p / "metadata.yaml").is_file():
             return "ros2-bag"
         raise InputError(
             "is a directory without metadata.yaml", path=p, hint="pass a ROS 2 bag directory or a log file"
         )
-    if not p.exists():
-        raise InputError("no such file", path=p, hint="check the path")
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a FIFO" if stat.S_ISFIFO(st.st_mode) else "a device or socket"
+        raise InputError(
+            f"is {kind}, not a regular file", path=p, hint="mirrorkit reads log files and bag folders only"
+        )
     try:
         with p.open("rb") as f:
             head = f.read(_HEAD_BYTES)

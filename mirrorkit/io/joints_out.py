@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mirrorkit.errors import OutputError
-from mirrorkit.io.outputs import atomic_output
+from mirrorkit.io.outputs import Outputs, atomic_output
 
 SUFFIXES = (".csv", ".mcap")
 HEADER_PARTS = ("q", "dq", "tau")
@@ -67,13 +67,22 @@ class JointsCsvWriter:
 
 @contextlib.contextmanager
 def open_joints(
-    path: str | Path, names: Sequence[str], *, force: bool = False, inputs: tuple[str | Path, ...] = ()
+    path: str | Path,
+    names: Sequence[str],
+    *,
+    force: bool = False,
+    inputs: tuple[str | Path, ...] = (),
+    outputs: Outputs | None = None,
 ) -> Iterator[JointsWriter]:
     """Write the joint motion to ``path`` (``.csv`` or ``.mcap``): ``write`` the pieces in order
     inside the block.
 
+    Args:
+        outputs: The run's :class:`~mirrorkit.io.outputs.Outputs` that ``path`` was added to (the
+            file then appears with the run's other outputs); None: on its own, atomically.
+
     Raises:
-        OutputError: an unknown suffix, or as :func:`mirrorkit.io.outputs.atomic_output`.
+        OutputError: an unknown suffix, or as :class:`mirrorkit.io.outputs.Outputs`.
     """
     from mirrorkit.io.joint_states import JointStatesWriter
 
@@ -82,7 +91,10 @@ def open_joints(
         raise OutputError(
             f"unknown output type {suffix or '(none)'}", path=path, hint="use a .csv or .mcap file"
         )
-    with atomic_output(path, force=force, inputs=inputs) as tmp, tmp.open("wb") as f:
+    temporary = (
+        outputs.writing(path) if outputs is not None else atomic_output(path, force=force, inputs=inputs)
+    )
+    with temporary as tmp, tmp.open("wb") as f:
         writer: JointsWriter = (
             JointStatesWriter(f, names) if suffix == ".mcap" else JointsCsvWriter(f, len(names))
         )

@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import re
 import struct
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -36,7 +37,7 @@ from mcap_ros2._vendor.rosidl_adapter.parser import InvalidSpecification
 
 from mirrorkit.errors import InputError
 from mirrorkit.io import rosmsg
-from mirrorkit.stream import IntArray, LogContents, Selection
+from mirrorkit.stream import T_NS_LIMIT, IntArray, LogContents, Selection
 
 FOXGLOVE_KINDS = {
     "foxglove.PoseInFrame": "pose",
@@ -439,12 +440,59 @@ def _le(u8: np.ndarray, at: IntArray, nbytes: int) -> IntArray:
     return out.astype(np.int64)
 
 
+#: A Foxglove JSON message nested deeper than this is refused before it is parsed (the schemas
+#: need 4 levels; Python's parser would recurse until RecursionError on 100,000).
+MAX_JSON_DEPTH = 32
+_JSON_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"')
+
+
+def _loads(payload: bytes) -> Any:
+    """``json.loads`` with a nesting limit of :data:`MAX_JSON_DEPTH`.
+
+    Raises:
+        ValueError: not JSON, or nested too deeply.
+    """
+    bare = np.frombuffer(_JSON_STRING.sub(b'""', payload), dtype=np.uint8)
+    step = np.isin(bare, _OPEN).astype(np.int64) - np.isin(bare, _CLOSE)
+    if bare.size and int(np.cumsum(step).max()) > MAX_JSON_DEPTH:
+        raise ValueError(f"JSON nested deeper than {MAX_JSON_DEPTH} levels")
+    return json.loads(payload)
+
+
+_OPEN = np.frombuffer(b"[{", dtype=np.uint8)
+_CLOSE = np.frombuffer(b"]}", dtype=np.uint8)
+
+
+def _whole(value: Any, name: str, low: int, high: int) -> int:
+    """A JSON integer within [low, high) (not a float, a string or a bool)."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(f"{name} must be a JSON integer, got {value!r}"[:120])
+    if not low <= value < high:
+        raise ValueError(f"{name} = {value} is outside {low}..{high - 1}")
+    return value
+
+
 def _stamp(value: Any) -> int:
-    return int(value.get("sec", 0)) * 1_000_000_000 + int(value.get("nsec", 0))
+    """A Foxglove ``Time`` {sec, nsec} [ns], within ±:data:`mirrorkit.stream.T_NS_LIMIT`."""
+    if not isinstance(value, dict):
+        raise ValueError(f"timestamp must be an object {{sec, nsec}}, got {value!r}"[:120])
+    limit_s = T_NS_LIMIT // 1_000_000_000
+    sec = _whole(value.get("sec", 0), "timestamp.sec", -limit_s, limit_s)
+    return sec * 1_000_000_000 + _whole(value.get("nsec", 0), "timestamp.nsec", 0, 1_000_000_000)
+
+
+def _frame(value: Any, name: str) -> str:
+    if not isinstance(value, str):
+        raise ValueError(f"{name} must be a JSON string, got {value!r}"[:120])
+    return value
 
 
 def _number(value: Any) -> float:
-    return float("nan") if value is None else float(value)
+    if value is None:
+        return float("nan")
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"a coordinate must be a JSON number, got {value!r}"[:120])
+    return float(value)
 
 
 def _xyz_qwxyz(position: Any, rotation: Any) -> tuple[float, ...]:
@@ -462,7 +510,7 @@ def _foxglove_rows(schema: str, i: int, msg: Any) -> list[tuple[int, int, str, s
             (
                 i,
                 _stamp(msg.get("timestamp", {})),
-                msg.get("frame_id", ""),
+                _frame(msg.get("frame_id", ""), "frame_id"),
                 None,
                 _xyz_qwxyz(pose["position"], pose["orientation"]),
             )
@@ -472,8 +520,8 @@ def _foxglove_rows(schema: str, i: int, msg: Any) -> list[tuple[int, int, str, s
         (
             i,
             _stamp(tr.get("timestamp", {})),
-            tr.get("parent_frame_id", ""),
-            tr.get("child_frame_id", ""),
+            _frame(tr.get("parent_frame_id", ""), "parent_frame_id"),
+            _frame(tr.get("child_frame_id", ""), "child_frame_id"),
             _xyz_qwxyz(tr.get("translation", {}), tr.get("rotation", {})),
         )
         for tr in transforms
@@ -484,7 +532,7 @@ def _foxglove_poses(path: Path, topic: rosmsg.Topic, raw: rosmsg.Raw) -> rosmsg.
     rows: list[tuple[int, int, str, str | None, Sequence[float]]] = []
     for i in range(len(raw)):
         try:
-            rows.extend(_foxglove_rows(topic.type, i, json.loads(raw.payload(i))))
+            rows.extend(_foxglove_rows(topic.type, i, _loads(raw.payload(i))))
         except (ValueError, KeyError, TypeError, AttributeError) as exc:
             raise InputError(
                 f"not a {topic.type} message: {_text(exc)}",

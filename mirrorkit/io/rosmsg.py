@@ -40,6 +40,8 @@ from mirrorkit.stream import (
     Selection,
     Source,
     StreamInfo,
+    describe_stamp,
+    first_out_of_range,
 )
 
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
@@ -741,6 +743,16 @@ def _log_contents(
                     count=k,
                 )
             )
+    bad_time = first_out_of_range(t_ns)
+    if bad_time is not None:
+        stamped = selection.time != "log" and poses.stamp_ns[bad_time] != 0
+        raise InputError(
+            f"{'header stamp' if stamped else 'log time'} {describe_stamp(int(t_ns[bad_time]))} is "
+            f"outside the range mirrorkit reads, ±2^62 ns around the epoch",
+            path=path,
+            where=f"{chosen.topic.name} message {int(poses.msg_index[bad_time])}",
+            hint="the stamp is corrupt; " + ("try --time log" if stamped else "the file is damaged"),
+        )
     valid: BoolArray = np.asarray(np.isfinite(poses.p).all(axis=1) & np.isfinite(poses.q_wxyz).all(axis=1))
     if not valid.all():
         bad = np.flatnonzero(~valid)

@@ -8,6 +8,7 @@ repeats one pose and is *held*, not a gap (:mod:`mirrorkit.rate`).
 from __future__ import annotations
 
 import json
+import re
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -20,12 +21,13 @@ import numpy.typing as npt
 from mirrorkit.errors import InputError
 from mirrorkit.io.csvtext import comma_separated
 from mirrorkit.io.outputs import CSV_HEADER
-from mirrorkit.stream import LogContents, PoseStream, Selection, Source, StreamInfo
+from mirrorkit.stream import T_NS_LIMIT, LogContents, PoseStream, Selection, Source, StreamInfo
 
 FORMAT = "mirrorkit-csv"
 FORMAT_NPZ = "mirrorkit-npz"
 #: The arrays of an NPZ written by ``mirrorkit upsample``, and their widths.
 NPZ_ARRAYS = {"t_ns": 1, "p": 3, "q": 4, "v": 3, "w": 3}
+_INTEGER = re.compile(r"[+-]?[0-9]{1,19}", re.ASCII)
 
 
 @dataclass(frozen=True)
@@ -59,8 +61,8 @@ def read_table(path: Path) -> TrajectoryTable:
     lines = lines[1:]
     if not lines:
         raise InputError("no data rows after the header", path=path, where="line 2")
+    t_ns = _stamps(path, lines)
     try:
-        t_ns = np.array([int(line.split(",", 1)[0]) for line in lines], dtype=np.int64)
         values = np.loadtxt(lines, delimiter=",", usecols=range(1, 14), ndmin=2, dtype=np.float64)
     except ValueError as exc:
         row = _first_bad_row(lines)
@@ -144,6 +146,26 @@ def read_npz_table(path: Path) -> tuple[TrajectoryTable, dict[str, Any]]:
         w=np.ascontiguousarray(values[:, 10:13]),
     )
     return table, meta if isinstance(meta, dict) else {}
+
+
+def _stamps(path: Path, lines: list[str]) -> npt.NDArray[np.int64]:
+    """The t_ns column: ASCII integers within ±:data:`mirrorkit.stream.T_NS_LIMIT`.
+
+    Raises:
+        InputError: naming the first line whose stamp is not such an integer.
+    """
+    out = np.empty(len(lines), dtype=np.int64)
+    for i, line in enumerate(lines):
+        cell = line.split(",", 1)[0].strip()
+        if not _INTEGER.fullmatch(cell) or abs(value := int(cell)) >= T_NS_LIMIT:
+            raise InputError(
+                f"t_ns must be a whole number of nanoseconds within ±2^62, got {cell[:40]!r}",
+                path=path,
+                where=f"line {i + 2}",
+                hint="re-run mirrorkit upsample",
+            )
+        out[i] = value
+    return out
 
 
 def _first_bad_row(lines: list[str]) -> int:

@@ -56,8 +56,9 @@ from __future__ import annotations
 
 import math
 import re
+from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from fractions import Fraction
 from pathlib import Path
 
@@ -68,6 +69,7 @@ from mirrorkit.io.csvtext import comma_separated
 from mirrorkit.io.selection import choose, part_matcher, split_name
 from mirrorkit.rigid import RigidFitError, fit_findings, fit_rigid_body
 from mirrorkit.stream import (
+    T_NS_LIMIT,
     BoolArray,
     Finding,
     FloatArray,
@@ -77,6 +79,7 @@ from mirrorkit.stream import (
     Selection,
     Source,
     StreamInfo,
+    first_out_of_range,
 )
 
 FORMAT_NEXUS = "vicon-nexus-csv"
@@ -94,6 +97,9 @@ _POSITION = ("X", "Y", "Z")
 _OBJECT_GROUP = re.compile(r"^(Global|Local) (Angle|Translation)(?: \(([^)]*)\))? (.+)$")
 _NON_FINITE = frozenset({"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"})
 _LISTED_MARKERS = 12
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", re.ASCII)
+#: A table may hold this many cells more than twice its bytes (rows cut short are padded) [cells].
+MAX_PADDED_CELLS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -123,6 +129,7 @@ class _Stream:
     block: _Block
     columns: dict[str, int]
     angle: str = ""
+    repeated: str = ""  # the name the file gives it, when several streams share it (then name ends #k)
 
     @property
     def info(self) -> StreamInfo:
@@ -171,7 +178,7 @@ def read(path: Path, selection: Selection) -> LogContents:
     if tabs is not None:
         f.findings.append(tabs)
     blocks = _scan_blocks(f)
-    streams = [s for b in blocks for s in _streams_of(f, b)]
+    streams = _distinct(f, [s for b in blocks for s in _streams_of(f, b)])
     if not streams and blocks and all(b.name in {"Devices", "Model Outputs"} for b in blocks):
         raise _analog_only(f, blocks)
     fmt = FORMAT_TRACKER if any(b.name == "Objects" for b in blocks) else FORMAT_NEXUS
@@ -208,7 +215,8 @@ def _blank(line: str) -> bool:
 
 
 def _cells(line: str) -> list[str]:
-    return [c.strip() for c in line.split(",")]
+    """The cells of a header row, without the padding of empty cells at its end."""
+    return [c.strip() for c in line.rstrip(" \t,").split(",")]
 
 
 def _count(n: int, noun: str) -> str:
@@ -371,6 +379,34 @@ def _analog_only(f: _File, blocks: Sequence[_Block]) -> SelectionError:
 # --- selection -------------------------------------------------------------------------------------
 
 
+def _distinct(f: _File, streams: list[_Stream]) -> list[_Stream]:
+    """Streams that share a name (two blocks, a repeated group) are listed as ``NAME#1``, ``NAME#2``
+    in file order, so that each can be selected."""
+    counts = Counter(s.name for s in streams)
+    seen: Counter[str] = Counter()
+    out = []
+    for s in streams:
+        if counts[s.name] > 1:
+            seen[s.name] += 1
+            s = replace(s, name=f"{s.name}#{seen[s.name]}", repeated=s.name)
+        out.append(s)
+    for name in (n for n, c in counts.items() if c > 1):
+        listed = [s for s in out if s.repeated == name]
+        f.findings.append(
+            Finding(
+                "repeated_name",
+                f"{len(listed)} streams are named {name} ({', '.join(_origin(s) for s in listed)}); "
+                f"they are listed as {', '.join(s.name for s in listed)}",
+                count=len(listed),
+            )
+        )
+    return out
+
+
+def _origin(stream: _Stream) -> str:
+    return f"{stream.block.name} block at line {stream.block.line}"
+
+
 def _choose_pose(f: _File, streams: Sequence[_Stream], selection: Selection) -> _Stream:
     poses = [s for s in streams if s.kind in {"segment", "joint", "object"}]
     markers = [s for s in streams if s.kind == "marker"]
@@ -383,6 +419,15 @@ def _choose_pose(f: _File, streams: Sequence[_Stream], selection: Selection) -> 
             hint=f"fit a rigid body with --markers A,B,C (three or more of: {_listing(markers)})",
         )
     if wanted is not None and poses:
+        twins = [s for s in poses if s.repeated and wanted in (s.repeated, *split_name(s.repeated))]
+        if len({s.repeated for s in twins}) == 1 and not any(s.name == wanted for s in poses):
+            raise SelectionError(
+                f"--subject {wanted} names {len(twins)} streams called {twins[0].repeated} (the file repeats "
+                f"it: {', '.join(_origin(s) for s in twins)})",
+                path=f.path,
+                candidates=[s.name for s in poses],
+                hint="choose one with " + " or ".join(f"--subject '{s.name}'" for s in twins),
+            )
         matcher = _subject_matcher(wanted, poses)
         if not any(matcher(s) for s in poses):
             other = [
@@ -492,10 +537,31 @@ def _parse_table(f: _File, block: _Block) -> FloatArray:
             where=f"line {block.start + 1}",
             hint="export a trial with at least one frame",
         )
+    # Padding of empty cells at the end of a row means nothing (and a row padded with millions of
+    # commas must not widen the table): strip it, then a row still longer than the labels has a value
+    # in a column without a label.
+    short = sum(1 for r in rows if r.count(",") + 1 < n_cols)
+    rows = [r.rstrip(" \t,") for r in rows]
     counts = [r.count(",") for r in rows]
-    width = max(max(counts) + 1, n_cols)
-    short = sum(1 for c in counts if c + 1 < n_cols)
-    if min(counts) + 1 != width:
+    long = next((k for k, c in enumerate(counts) if c + 1 > n_cols), None)
+    if long is not None:
+        raise InputError(
+            "a value stands in a column without a label",
+            path=f.path,
+            where=f"line {block.start + long + 1}, column {counts[long] + 1}",
+            hint=f"the label row (line {block.line + 3}) names {n_cols} columns",
+        )
+    width = n_cols
+    cells, size = len(rows) * width, sum(map(len, rows))
+    if cells > 2 * size + MAX_PADDED_CELLS:
+        raise InputError(
+            f"the {block.name} block's {len(rows)} rows hold {size:,} bytes, far too few for the {width:,} "
+            "columns its label row names",
+            path=f.path,
+            where=f"line {block.line + 3}",
+            hint="the label row is damaged, or the rows are cut short",
+        )
+    if min(counts) + 1 < width:
         rows = [r + "," * (width - 1 - c) if c + 1 < width else r for r, c in zip(rows, counts, strict=True)]
     if short:
         f.findings.append(
@@ -518,17 +584,6 @@ def _parse_table(f: _File, block: _Block) -> FloatArray:
     if values.size != len(rows) * width:
         values = _table_slowly(f, block, rows, width)
     table = values.reshape(len(rows), width)
-    if width > n_cols:
-        extra = np.argwhere(np.isfinite(table[:, n_cols:]))
-        if len(extra):
-            k, c = extra[0]
-            raise InputError(
-                "a value stands in a column without a label",
-                path=f.path,
-                where=f"line {block.start + k + 1}, column {n_cols + c + 1}",
-                hint=f"the label row (line {block.line + 3}) names {n_cols} columns",
-            )
-        table = table[:, :n_cols]
     if literal:
         _report_non_finite(f, block, rows, n_cols)
     return table
@@ -543,6 +598,8 @@ def _table_slowly(f: _File, block: _Block, rows: list[str], width: int) -> Float
             if not text:
                 continue
             try:
+                if not (_NUMBER.fullmatch(text) or text.lower() in _NON_FINITE):
+                    raise ValueError(text)  # Python's float() takes 1_000 and non-ASCII digits too
                 out[k, c] = float(text)
             except ValueError:
                 raise InputError(
@@ -591,17 +648,22 @@ def _frames(f: _File, block: _Block, table: FloatArray) -> IntArray:
     bound = int(np.abs(ticks).max()) * n_sub + int(np.abs(sub).max())
     if 2 * bound * scale + num < 2**63:
         k = ticks * n_sub + sub
-        return (2 * k * scale + num) // (2 * num)
-    ticks_py = [int(t) * n_sub + int(u) for t, u in zip(ticks, sub, strict=True)]
-    t_ns = [(2 * k * scale + num) // (2 * num) for k in ticks_py]
-    if max(abs(t) for t in t_ns) >= 2**63:
+        t_ns = (2 * k * scale + num) // (2 * num)
+        bad = first_out_of_range(t_ns)
+    else:
+        ticks_py = [int(t) * n_sub + int(u) for t, u in zip(ticks, sub, strict=True)]
+        exact = [(2 * k * scale + num) // (2 * num) for k in ticks_py]
+        bad = next((i for i, t in enumerate(exact) if abs(t) >= T_NS_LIMIT), None)
+        t_ns = np.array(exact if bad is None else [], dtype=np.int64)
+    if bad is not None:
         raise InputError(
-            f"frame times at {float(block.rate):g} Hz overflow 64-bit nanoseconds",
+            f"frame {int(ticks[bad]) + 1} at {float(block.rate):g} Hz is more than 2^62 ns (146 years) from "
+            "frame 1, the range mirrorkit reads",
             path=f.path,
-            where=f"line {block.line + 1}",
+            where=f"line {block.start + bad + 1}",
             hint="check the rate row and the frame numbers",
         )
-    return np.array(t_ns, dtype=np.int64)
+    return t_ns
 
 
 def _integer_column(f: _File, block: _Block, table: FloatArray, label: str) -> IntArray:
@@ -693,8 +755,9 @@ def helical_to_quat(r: FloatArray) -> FloatArray:
     Returns:
         Shape (N, 4), unit.
     """
-    theta = np.linalg.norm(r, axis=1)
-    k = 0.5 * np.sinc(theta / (2.0 * np.pi))
+    with np.errstate(over="ignore", invalid="ignore"):  # 1e200 rad: inf, then NaN, an invalid sample
+        theta = np.linalg.norm(r, axis=1)
+        k = 0.5 * np.sinc(theta / (2.0 * np.pi))
     return np.column_stack([np.cos(0.5 * theta), r * k[:, None]])
 
 
