@@ -375,10 +375,14 @@ def verify(
 
 
 def load_arm(config: VerifyConfig) -> Robot:
-    """The arm of the ``[robot]`` and ``[limits]`` tables."""
-    from mirrorkit.robot import load_robot
+    """The arm of the ``[robot]`` and ``[limits]`` tables: one that can follow a 6-D pose.
 
-    return load_robot(
+    Raises:
+        ModelError: as :func:`mirrorkit.robot.load_robot` and :func:`mirrorkit.robot.require_pose_arm`.
+    """
+    from mirrorkit.robot import load_robot, require_pose_arm
+
+    robot = load_robot(
         config.robot.name,
         ee_frame=config.robot.ee_frame,
         srdf=config.robot.srdf,
@@ -386,6 +390,8 @@ def load_arm(config: VerifyConfig) -> Robot:
         limits_profile=config.robot.limits_profile,
         limits=config.limit_overrides or None,
     )
+    require_pose_arm(robot)
+    return robot
 
 
 def verify_inspection(

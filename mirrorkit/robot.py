@@ -451,14 +451,6 @@ def load_robot(
                 hint="the arm's joints must be revolute or prismatic (not continuous, spherical or floating)",
             )
     q_home = np.array(home_full[[full.joints[j].idx_q for j in sorted(arm)]], dtype=np.float64)
-    if model.nq < MIN_JOINTS:
-        raise ModelError(
-            f"{model.nq} joint{' moves' if model.nq == 1 else 's move'} the frame {ee_frame!r} "
-            f"({', '.join(model.names[1:])}); following a pose (position and orientation) needs at least "
-            f"{MIN_JOINTS}",
-            path=urdf_path,
-            hint="choose a tool frame at the end of a chain of 6 or more joints, or another robot",
-        )
 
     if limits_profile == "franka":
         if model.nq != 7:
@@ -495,6 +487,23 @@ def load_robot(
         package_dirs=package_dirs,
         chain=_chain(model, ee_frame_id, urdf_path),
     )
+
+
+def require_pose_arm(robot: Robot) -> None:
+    """Refuse an arm that cannot follow a 6-D pose: fewer than :data:`MIN_JOINTS` joints move its
+    tool (the IK's J·Jᵀ is singular everywhere then, and every condition number infinite).
+
+    Raises:
+        ModelError: naming the URDF, the joints and the fix.
+    """
+    if robot.nq < MIN_JOINTS:
+        raise ModelError(
+            f"{robot.nq} joint{' moves' if robot.nq == 1 else 's move'} the frame {robot.ee_frame!r} "
+            f"({', '.join(robot.joint_names)}); following a pose (position and orientation) needs at "
+            f"least {MIN_JOINTS}",
+            path=robot.urdf_path,
+            hint="choose a tool frame at the end of a chain of 6 or more joints, or another robot",
+        )
 
 
 def _frame_id(model: Any, frame: str, urdf_path: Path, name: str) -> int:

@@ -87,7 +87,7 @@ def test_reader_gaps_are_reported() -> None:
 
 def test_kilometre_workspace_is_an_error_with_a_units_hint() -> None:
     s = _stream()
-    with pytest.raises(InputError, match=r"hand.csv: positions reach .* m .*millimetres read as metres"):
+    with pytest.raises(InputError, match=r"hand.csv:t = .* s: positions reach .* m .*millimetres"):
         clean(PoseStream.from_arrays(s.t_ns, s.p * 1e6, s.q, SRC))
 
 

@@ -159,9 +159,9 @@ def test_debug_shows_traceback(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("args", "fragment"),
     [
-        (("--omega-max", "0"), "omega_max_rad_s must be a finite number > 0"),
-        (("--omega-max", "nan"), "omega_max_rad_s must be a finite number > 0"),
-        (("--v-max", "-1"), "v_max_m_s must be a finite number > 0"),
+        (("--omega-max", "0"), "omega_max_rad_s must be a number from 1e-06 to 1000"),
+        (("--omega-max", "nan"), "omega_max_rad_s must be a number from 1e-06 to 1000"),
+        (("--v-max", "-1"), "v_max_m_s must be a number from 1e-06 to 1000"),
         (("--rate", "7"), "rate_hz must be a positive integer that divides 1e9"),
     ],
 )

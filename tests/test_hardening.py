@@ -342,13 +342,13 @@ def test_a_device_node_is_never_replaced(tmp_path: Path) -> None:
 
 def test_two_outputs_may_not_share_a_path(tmp_path: Path) -> None:
     log = tracker_csv(tmp_path / "t.csv")
-    p = tmp_path / "P"
+    p = tmp_path / "P.csv"
     for force in ((), ("--force",)):
         out = mirrorkit("verify-limits", log, "--report", p, "--markdown", p, *force)
         out.error(2, "--markdown and --report name the same file", "give each output its own path")
         assert not p.exists() and leftovers(tmp_path) == []
     (tmp_path / "sub").mkdir()
-    out = mirrorkit("verify-limits", log, "--report", p, "--joints-out", tmp_path / "sub" / ".." / "P")
+    out = mirrorkit("verify-limits", log, "--report", p, "--joints-out", tmp_path / "sub" / ".." / "P.csv")
     out.error(2, "name the same file")
 
 
