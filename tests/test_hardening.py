@@ -228,6 +228,22 @@ def test_a_foxglove_stamp_of_1e400_is_refused(tmp_path: Path) -> None:
     mirrorkit("info", log).error(3, "/hand message 3", "must be a JSON integer, got inf")
 
 
+@pytest.mark.parametrize(("sec", "at"), [(-1, "-1 s"), (3_000_000_000, "3000000000 s")])
+@pytest.mark.parametrize("output", ["x.mcap", "j.mcap"])
+def test_times_a_ros_2_mcap_cannot_hold_are_refused_not_wrapped(
+    tmp_path: Path, sec: int, at: str, output: str
+) -> None:
+    log = foxglove_mcap(
+        tmp_path / "f.mcap", [pose_json(i, sec=sec + i // 100, nsec=i % 100 * 10**7) for i in range(200)]
+    )
+    if output == "x.mcap":
+        out = mirrorkit("upsample", log, "-o", tmp_path / output)
+    else:
+        out = mirrorkit("verify-limits", log, "--joints-out", tmp_path / output, "-q")
+    out.error(3, output, "holds times from 0 to 2^31 s, and sample 0 is at " + at, "write .csv or .npz")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.mcap"]
+
+
 @pytest.mark.parametrize(
     ("stamp", "where"),
     [("9223372036854775808", "line 3"), ("1_000", "line 3"), ("\u0661\u0662\u0663", "line 3")],

@@ -131,6 +131,9 @@ class JointStatesWriter:
     ) -> None:
         """The next samples (as :func:`joint_state_cdr`)."""
         if t_ns.shape[0]:
+            from mirrorkit.io.mcap_write import check_ros_time
+
+            check_ros_time(t_ns)
             self._mcap.add(t_ns, joint_state_cdr(t_ns, self.names, q, dq, tau))
 
     def finish(self) -> None:

@@ -19,6 +19,28 @@ from typing import BinaryIO
 import numpy as np
 import numpy.typing as npt
 
+#: ROS 2 ``builtin_interfaces/Time.sec`` is int32 and MCAP log times are unsigned: a ROS 2 message
+#: holds a time in [0, 2^31 s) [ns].
+ROS_TIME_LIMIT_NS = 2**31 * 1_000_000_000
+
+
+def check_ros_time(t_ns: npt.NDArray[np.int64]) -> None:
+    """Refuse times an MCAP file of ROS 2 messages cannot hold (instead of wrapping them).
+
+    Raises:
+        OutputError: naming the first sample outside (without a path: the caller's output).
+    """
+    bad = np.flatnonzero((t_ns < 0) | (t_ns >= ROS_TIME_LIMIT_NS))
+    if bad.size:
+        from mirrorkit.errors import OutputError
+
+        raise OutputError(
+            f"an MCAP file of ROS 2 messages holds times from 0 to 2^31 s, and sample {int(bad[0])} is at "
+            f"{int(t_ns[bad[0]]) * 1e-9:.10g} s",
+            hint="write .csv or .npz instead",
+        )
+
+
 #: Messages per MCAP chunk (about 1 MB uncompressed for a PoseStamped, as the mcap writer's default).
 MESSAGES_PER_CHUNK = 8192
 _MAGIC = b"\x89MCAP0\r\n"

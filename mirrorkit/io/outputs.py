@@ -348,12 +348,17 @@ class Outputs:
     @contextlib.contextmanager
     def writing(self, path: str | Path) -> Iterator[Path]:
         """The temporary file to write an added output to (replace its content wholesale); an
-        ``OSError`` inside the block becomes an :class:`OutputError` naming the output."""
+        ``OSError`` inside the block becomes an :class:`OutputError` naming the output, and so does
+        an :class:`OutputError` of a writer that names no file."""
         out = self._output(path)
         try:
             yield out.tmp
         except OSError as exc:
             raise _os_error(exc, out.target) from None
+        except OutputError as exc:
+            if exc.path is not None:
+                raise
+            raise OutputError(exc.what, path=out.target, where=exc.where, hint=exc.hint) from None
         out.written = True
 
     def write(self, path: str | Path, writer: Callable[[Path], object]) -> None:

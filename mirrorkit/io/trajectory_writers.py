@@ -316,6 +316,9 @@ class McapWriter(_Counted):
 
     def write(self, piece: TrajectoryLike) -> None:
         if self._take(piece):
+            from mirrorkit.io.mcap_write import check_ros_time
+
+            check_ros_time(piece.t_ns)
             self._mcap.add(piece.t_ns, pose_stamped_cdr(piece.t_ns, piece.p, piece.q))
 
     def finish(self, meta: dict[str, Any]) -> None:
