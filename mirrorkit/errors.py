@@ -7,8 +7,16 @@ Anything else that escapes is a bug (exit 4).
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from pathlib import Path
+
+# Characters that would break the one line (str.splitlines splits on them) or drive a terminal.
+_CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u2028\u2029]")
+
+
+def _escape(match: re.Match[str]) -> str:
+    return ascii(match.group())[1:-1]
 
 
 class MirrorkitError(Exception):
@@ -61,7 +69,7 @@ class MirrorkitError(Exception):
         elif self.where:
             head = f"{self.where}: "
         tail = f"; {self.hint}" if self.hint else ""
-        return f"{head}{self.what}{tail}".replace("\n", " ")
+        return _CONTROL.sub(_escape, f"{head}{self.what}{tail}".replace("\n", " "))
 
 
 class InputError(MirrorkitError):

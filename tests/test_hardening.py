@@ -791,3 +791,10 @@ def test_every_key_has_a_range_and_docs_cli_lists_it() -> None:
     for table, keys in KEYS.items():
         for key, spec in keys.items():
             assert f"| `[{table}]` | `{key}` | {spec.describe()} |" in docs, (table, key)
+
+
+def test_control_characters_in_names_cannot_break_the_one_line(tmp_path: Path) -> None:
+    head = TRACKER_HEAD.replace(",,Global Translation", ",,G\x0blobal Translation")
+    log = write(tmp_path / "vt.csv", head + "\n".join(tracker_rows(range(1, 201))) + "\n")
+    line = mirrorkit("info", log).error(3, "2 subjects found: G\\x0blobal Translation Hand:Hand, Hand:Hand")
+    assert "\x0b" not in line
