@@ -140,9 +140,16 @@ def kabsch(
     return rot, t, s
 
 
+#: A coordinate beyond this is no marker seen [m]: it would overflow the sums of the fit (LAPACK's
+#: SVD loops without end on what results).
+MAX_COORDINATE_M = 1e6
+
+
 def visible_markers(points: FloatArray) -> BoolArray:
-    """Which markers are seen: all three coordinates finite. Shape (N, M, 3) -> (N, M)."""
-    return np.logical_and.reduce(np.isfinite(points), axis=2)
+    """Which markers are seen: all three coordinates finite and within :data:`MAX_COORDINATE_M`.
+    Shape (N, M, 3) -> (N, M)."""
+    with np.errstate(invalid="ignore"):
+        return np.logical_and.reduce(np.abs(points) <= MAX_COORDINATE_M, axis=2)
 
 
 def _is_collinear(points: FloatArray) -> bool:

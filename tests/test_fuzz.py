@@ -134,9 +134,12 @@ def mutated_text(draw: st.DrawFn, text: str) -> str:
 
 
 def _set(tree: Any, path: list[str], value: Any) -> None:
+    """Set ``tree[path...] = value`` where the path still leads through objects (an earlier edit
+    may have replaced one on the way)."""
     for key in path[:-1]:
-        tree = tree[key]
-    tree[path[-1]] = value
+        tree = tree.get(key) if isinstance(tree, dict) else None
+    if isinstance(tree, dict):
+        tree[path[-1]] = value
 
 
 FOXGLOVE_FIELDS = [
@@ -285,8 +288,12 @@ def test_hostile_inputs_keep_every_promise(tmp_path: Path) -> None:
             if LOG:
                 with open(LOG, "a") as f:
                     f.write(json.dumps([case["format"], *map(str, argv)])[:2000] + "\n")
-            # A hang is a failure: dump every thread's stack and stop the run.
-            faulthandler.dump_traceback_later(CASE_TIMEOUT_S, exit=True)
+            # A hang is a failure: dump every thread's stack (past pytest's capture) and stop the run.
+            hang.seek(0)
+            hang.truncate()
+            hang.write(json.dumps([str(a) for a in argv]) + "\n")
+            hang.flush()
+            faulthandler.dump_traceback_later(CASE_TIMEOUT_S, exit=True, file=hang)
             try:
                 result = mirrorkit(*argv)
             finally:
@@ -310,7 +317,8 @@ def test_hostile_inputs_keep_every_promise(tmp_path: Path) -> None:
         finally:
             shutil.rmtree(folder, ignore_errors=True)
 
-    one()
+    with (Path(REPORT).with_suffix(".hang.txt") if REPORT else tmp_path / "hang.txt").open("w") as hang:
+        one()
     stats["cases"] = sum(v for k, v in stats.items() if k.startswith("exit "))
     stats["peak_rss_growth_mib"] = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - baseline_kb) >> 10
     if REPORT:

@@ -798,3 +798,23 @@ def test_control_characters_in_names_cannot_break_the_one_line(tmp_path: Path) -
     log = write(tmp_path / "vt.csv", head + "\n".join(tracker_rows(range(1, 201))) + "\n")
     line = mirrorkit("info", log).error(3, "2 subjects found: G\\x0blobal Translation Hand:Hand, Hand:Hand")
     assert "\x0b" not in line
+
+
+def test_a_marker_at_1e151_m_is_refused_instead_of_hanging_the_fit(tmp_path: Path) -> None:
+    lines = (FIXTURES / "hand_markers_nexus.csv").read_text(encoding="utf-8-sig").split("\n")
+    k = next(i for i, line in enumerate(lines) if line.startswith("267,0,"))
+    cells = lines[k].split(",")
+    cells[10] = "1e154"  # mm
+    lines[k] = ",".join(cells)
+    log = write(tmp_path / "far.csv", "\n".join(lines))
+    done = subprocess.run(
+        [*MIRRORKIT, "info", str(log), "--markers", "Hand:WRA,Hand:WRB,Hand:KNU"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 3, done.stderr
+    assert done.stderr.strip().endswith(
+        f"far.csv:line {k + 1}: marker Hand:KNU is 1e+151 m from the origin, implausible; "
+        "the value is corrupt; check the file there"
+    )

@@ -64,6 +64,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mirrorkit.clean import MAX_PLAUSIBLE_M
 from mirrorkit.errors import InputError, SelectionError
 from mirrorkit.io.csvtext import comma_separated
 from mirrorkit.io.selection import choose, part_matcher, split_name
@@ -813,6 +814,15 @@ def _read_markers(f: _File, streams: Sequence[_Stream], selection: Selection, fm
     block = chosen[0].block
     names = [m.name for m in chosen]
     points = np.stack([_columns(f, m, _POSITION, LENGTH_UNITS) for m in chosen], axis=1)
+    far = np.abs(np.where(np.isfinite(points), points, 0.0)) > MAX_PLAUSIBLE_M
+    if far.any():
+        k, j, _ = (int(i) for i in np.argwhere(far)[0])
+        raise InputError(
+            f"marker {names[j]} is {float(np.abs(points[k, j]).max()):.4g} m from the origin, implausible",
+            path=f.path,
+            where=f"line {block.start + k + 1}",
+            hint="the value is corrupt; check the file there",
+        )
     try:
         fit = fit_rigid_body(points, names=names)
     except RigidFitError as exc:
