@@ -199,7 +199,7 @@ def upsample_options(func: F) -> F:
             "--max-gap",
             "max_gap_s",
             type=float,
-            help="Longest stretch without data that is filled [s] (default 10); a longer one is an error.",
+            help="Longest stretch without data that is filled [s] (default 300); a longer one is an error.",
         ),
         click.option(
             "--max-duration",

@@ -91,7 +91,7 @@ def _n(low: float, high: float, unit: str = "", **kw: Any) -> Key:
 #: negative limit, a unit slip by 10⁶, work without end), not tuning advice.
 KEYS: dict[str, dict[str, Key]] = {
     "upsample": {
-        "rate_hz": Key("integer", 1, 1e9, "Hz"),
+        "rate_hz": Key("integer", 1, 100_000, "Hz"),
         "omega_max_rad_s": _n(_POS, 1e3, "rad/s"),
         "v_max_m_s": _n(_POS, 1e3, "m/s"),
         "alpha_max_rad_s2": _n(_POS, 1e6, "rad/s^2", optional=True),

@@ -50,12 +50,14 @@ PROFILES: dict[str, dict[str, Any]] = {
 }
 
 
-#: Default :attr:`UpsampleParams.max_gap_s` [s]: longer than any occlusion a tracker bridges, far
-#: shorter than a recording paused for the night.
-MAX_GAP_S = 10.0
-#: Default :attr:`UpsampleParams.max_samples`: 1,000,000 output samples (16.7 min at 1 kHz). The
-#: memory of a command grows with it (docs/cli.md, "Bounds").
-MAX_SAMPLES = 1_000_000
+#: Default :attr:`UpsampleParams.max_gap_s` [s]: longer than any occlusion or pause of a real log
+#: seen (93 s in a 1.6 Hz localisation topic), far shorter than a recording paused for the night;
+#: 300 s at 1 kHz are 300,000 samples.
+MAX_GAP_S = 300.0
+#: Default :attr:`UpsampleParams.max_samples`: 50,000,000 output samples (13.9 h at 1 kHz, a CSV of
+#: about 10 GB). The up-sampler and the checks stream, so memory does not grow with it; the bound
+#: stops a grid that would take the disk or the day (docs/cli.md, "Bounds").
+MAX_SAMPLES = 50_000_000
 #: The tail after the last input lasts at most this long [s], whatever the limits (with limits so low
 #: that the output cannot reach the last target by then, it ends unsettled, and a finding says so).
 MAX_TAIL_S = 60.0
@@ -770,13 +772,13 @@ def refuse_long_gaps(
     k = int(long[0])
     t0 = int(times[0]) if t0_ns is None else t0_ns
     start_s, end_s = (int(times[k]) - t0) * 1e-9, (int(times[k + 1]) - t0) * 1e-9
+    before = f"up-sample the part before it with --max-duration {start_s:.6g}, or " if start_s >= 1e-3 else ""
     raise InputError(
         f"no valid sample for {end_s - start_s:.6g} s (t = {start_s:.6g} s to {end_s:.6g} s), longer "
         f"than max_gap_s = {params.max_gap_s:g} s: a gap is not filled at {params.rate_hz} Hz",
         path=stream.source.path,
         where=f"sample {first_index + int(index[k + 1])}",
-        hint=f"up-sample the part before it with --max-duration {start_s:.6g}, or allow the gap with "
-        f"--max-gap {math.ceil(end_s - start_s)}",
+        hint=before + f"allow the gap with --max-gap {math.ceil(end_s - start_s)}",
     )
 
 

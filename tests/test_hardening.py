@@ -109,9 +109,20 @@ def test_the_lowest_limits_end_the_tail_within_its_bound(tmp_path: Path) -> None
 
 
 @pytest.mark.parametrize("rate", ["1000000000", "2000000"])
-def test_huge_grids_are_refused_with_their_size_and_how_to_cap_them(tmp_path: Path, rate: str) -> None:
+def test_huge_rates_are_refused_naming_the_key(tmp_path: Path, rate: str) -> None:
     out = mirrorkit("upsample", NEXUS, "-o", tmp_path / "x.csv", "--rate", rate)
-    out.error(3, "the output would hold up to", "more than max_samples = 1,000,000", "a lower --rate")
+    out.error(3, f"rate_hz must be a whole number from 1 to 100000 [Hz], got {rate}")
+
+
+def test_huge_grids_are_refused_with_their_size_and_how_to_cap_them(tmp_path: Path) -> None:
+    cfg = write(tmp_path / "c.toml", "[upsample]\nrate_hz = 100000\nmax_samples = 1000000\n")
+    out = mirrorkit("upsample", NEXUS, "-o", tmp_path / "x.csv", "--config", cfg)
+    out.error(
+        3,
+        "the output would hold up to 6,899,001 samples",
+        "more than max_samples = 1,000,000",
+        "a lower --rate",
+    )
 
 
 def test_a_log_beyond_max_samples_is_refused_with_the_duration_that_fits(tmp_path: Path) -> None:
@@ -128,7 +139,7 @@ def test_frames_a_year_apart_end_the_command_at_the_first_gap(tmp_path: Path) ->
     year = 100 * 365 * 24 * 3600
     log = tracker_csv(tmp_path / "years.csv", frames=[1 + k * year for k in range(50)])
     out = mirrorkit("upsample", log, "-o", tmp_path / "x.csv")
-    out.error(3, "sample 1", "no valid sample for 3.1536e+07 s", "longer than max_gap_s = 10 s")
+    out.error(3, "sample 1", "no valid sample for 3.1536e+07 s", "longer than max_gap_s = 300 s")
 
 
 def test_a_two_hour_gap_is_not_filled_and_the_part_before_it_can_be_taken(tmp_path: Path) -> None:
@@ -228,7 +239,7 @@ def test_a_foxglove_stamp_of_1e400_is_refused(tmp_path: Path) -> None:
     mirrorkit("info", log).error(3, "/hand message 3", "must be a JSON integer, got inf")
 
 
-@pytest.mark.parametrize(("sec", "at"), [(-1, "-1 s"), (3_000_000_000, "3000000000 s")])
+@pytest.mark.parametrize(("sec", "at"), [(-1, "-1"), (3_000_000_000, "300000000")])
 @pytest.mark.parametrize("output", ["x.mcap", "j.mcap"])
 def test_times_a_ros_2_mcap_cannot_hold_are_refused_not_wrapped(
     tmp_path: Path, sec: int, at: str, output: str
@@ -444,7 +455,7 @@ def test_a_signal_during_writing_leaves_nothing_and_exits_128_plus_signum(
     tmp_path: Path, signame: str, code: int
 ) -> None:
     log = tracker_csv(tmp_path / "t.csv")
-    script = signal_script("mirrorkit.io.outputs:Outputs.write_trajectory", signame)
+    script = signal_script("mirrorkit.io.trajectory_writers:CsvWriter.write", signame)
     done = subprocess.run(
         [sys.executable, "-c", script, "upsample", str(log), "-o", str(tmp_path / "x.csv")],
         capture_output=True,
@@ -458,7 +469,7 @@ def test_a_signal_during_writing_leaves_nothing_and_exits_128_plus_signum(
 
 def test_verify_limits_interrupted_at_its_last_output_writes_none(tmp_path: Path) -> None:
     log = tracker_csv(tmp_path / "t.csv")
-    script = signal_script("mirrorkit.report:joints_csv", "SIGTERM")
+    script = signal_script("mirrorkit.report:report_markdown", "SIGTERM")
     outs = ["--report", "r.json", "--markdown", "r.md", "--joints-out", "j.csv"]
     done = subprocess.run(
         [sys.executable, "-c", script, "verify-limits", str(log), *outs, "-q"],
@@ -473,7 +484,7 @@ def test_verify_limits_interrupted_at_its_last_output_writes_none(tmp_path: Path
 
 def test_a_real_sigterm_from_outside_cleans_up(tmp_path: Path) -> None:
     log = tracker_csv(tmp_path / "t.csv")
-    script = signal_script("mirrorkit.pipeline:upsample_log", None)
+    script = signal_script("mirrorkit.io.trajectory_writers:CsvWriter.finish", None)
     run = subprocess.Popen(
         [sys.executable, "-c", script, "upsample", str(log), "-o", str(tmp_path / "x.csv")],
         stderr=subprocess.PIPE,
