@@ -772,13 +772,13 @@ def refuse_long_gaps(
     k = int(long[0])
     t0 = int(times[0]) if t0_ns is None else t0_ns
     start_s, end_s = (int(times[k]) - t0) * 1e-9, (int(times[k + 1]) - t0) * 1e-9
-    before = f"up-sample the part before it with --max-duration {start_s:.6g}, or " if start_s >= 1e-3 else ""
+    cut = f"up-sample the part before it with --max-duration {start_s:.6g}, or " if start_s >= 1e-3 else ""
     raise InputError(
         f"no valid sample for {end_s - start_s:.6g} s (t = {start_s:.6g} s to {end_s:.6g} s), longer "
         f"than max_gap_s = {params.max_gap_s:g} s: a gap is not filled at {params.rate_hz} Hz",
         path=stream.source.path,
         where=f"sample {first_index + int(index[k + 1])}",
-        hint=before + f"allow the gap with --max-gap {math.ceil(end_s - start_s)}",
+        hint=cut + f"allow the gap with --max-gap {math.ceil(end_s - start_s)}",
     )
 
 
