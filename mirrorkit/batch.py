@@ -18,6 +18,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -360,6 +361,8 @@ def _margin_text(check: dict[str, Any]) -> str:
     unit = f" {check['unit']}" if check["unit"] else ""
     if check["kind"] == "min":
         return f"{check['id']} {check['value']:.3g}{unit} from its limit (needs {check['limit']:.3g}){joint}"
+    if not math.isfinite(float(check["value"])):
+        return f"{check['id']} at an exact singularity (rank lost){joint}"
     compared = _percent(check["value"], check["limit"])
     return f"{check['id']} {compared} the limit {check['limit']:.4g}{unit}{joint}"
 

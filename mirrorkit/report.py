@@ -112,6 +112,8 @@ def _finite(value: Any) -> Any:
 def _fmt(x: float | None, unit: str = "") -> str:
     if x is None:
         return "—"
+    if not np.isfinite(x):
+        return "∞ (singular)" if x > 0 else "not a number"
     text = f"{x:.4g}"
     return f"{text} {unit}".strip()
 
@@ -125,6 +127,9 @@ def _margin(c: dict[str, Any]) -> str:
         return f"{value - limit:+.4g} {c['unit'].split()[0]}"
     if limit == 0:
         return "—"
+    if not np.isfinite(value):
+        # The condition number at an exact singularity: the Jacobian has lost rank.
+        return "beyond any limit (rank lost)" if value > 0 else "—"
     ratio = value / limit
     return f"{100 * (1 - ratio):.1f} %" if ratio <= 1.0 else f"{ratio:.3g}× the limit"
 

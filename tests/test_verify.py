@@ -282,3 +282,25 @@ def test_stamps_a_few_milliseconds_apart_fail_input_coverage(tmp_path: Path) -> 
     assert code == 1, err
     c = _check(_report(tmp_path / "r.json"), "input_coverage")
     assert not c["passed"] and "Hz" in c["details"]["problem"] and "--time" in c["details"]["problem"]
+
+
+def test_an_exact_singularity_reads_as_words_not_inf() -> None:
+    """The condition number at an exact singularity is infinite: the report and the batch summary
+    say so in words instead of printing ``inf`` or ``inf× the limit``."""
+    from mirrorkit import batch, report
+
+    check = {
+        "id": "singularity",
+        "kind": "max",
+        "value": float("inf"),
+        "limit": 100.0,
+        "unit": "",
+        "joint": None,
+    }
+    assert report._fmt(check["value"]) == "∞ (singular)"
+    assert report._margin(check) == "beyond any limit (rank lost)"
+    assert "inf" not in batch._margin_text(check)
+    assert "exact singularity" in batch._margin_text(check)
+    finite = dict(check, value=250.0)
+    assert report._margin(finite) == "2.5× the limit"
+    assert "2.5 times" not in batch._margin_text(finite) and "250% of" in batch._margin_text(finite)
