@@ -449,7 +449,7 @@ def _bug_row(job: Job, exc: BaseException) -> Row:
 def _init_worker() -> None:
     """Load, once per worker process, what every job needs: the robot model's libraries and the
     compiled kernels (from numba's cache)."""
-    import mirrorkit._kernel
+    import mirrorkit._upsample_kernel
     import mirrorkit.io.csv_format
     import mirrorkit.robot  # noqa: F401
 

@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from mirrorkit import _ik_kernel
+from mirrorkit import _kinematics_kernel
 from mirrorkit._stderr import native_stderr
 from mirrorkit.errors import ConfigError, ModelError
 
@@ -206,7 +206,7 @@ class JointLimits:
 
 @dataclass(frozen=True, eq=False)
 class KinematicChain:
-    """The serial chain as arrays for the compiled kernels (see :mod:`mirrorkit._ik_kernel`).
+    """The serial chain as arrays for the compiled kernels (see :mod:`mirrorkit._kinematics_kernel`).
 
     Attributes:
         joint_R: (n, 3, 3) rotation of each joint's placement in its parent's frame.
@@ -341,7 +341,7 @@ def forward_kinematics(robot: Robot, q: npt.ArrayLike) -> tuple[FloatArray, Floa
     Q = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, robot.nq)
     P = np.empty((Q.shape[0], 3))
     W = np.empty((Q.shape[0], 4))
-    _ik_kernel.fk_batch(*robot.chain.arrays(), Q, P, W)
+    _kinematics_kernel.fk_batch(*robot.chain.arrays(), Q, P, W)
     return P, W
 
 

@@ -15,7 +15,7 @@ The method of Weitschat, Dietrich and Vogel (PAPER.md), run at the output rate (
 
 :class:`Upsampler` is causal and chunkable: feeding a log in chunks of any size gives the same
 output, bit for bit, as feeding it in one piece. The hot loop is the numba kernel
-:mod:`mirrorkit._kernel`, imported on first use.
+:mod:`mirrorkit._upsample_kernel`, imported on first use.
 """
 
 from __future__ import annotations
@@ -302,7 +302,7 @@ class UpsampleResult(UpsampleSummary):
 @cache
 def _kernel() -> ModuleType:
     """The numba kernel module, compiled (or loaded from numba's cache) on first use."""
-    from mirrorkit import _kernel as kernel
+    from mirrorkit import _upsample_kernel as kernel
 
     return kernel
 

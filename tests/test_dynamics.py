@@ -7,12 +7,11 @@ import pinocchio as pin
 import pytest
 from test_ik import PERIOD_NS, smooth_joint_trajectory
 
+from mirrorkit import _dynamics_kernel
 from mirrorkit.dynamics import (
     ImpedanceParams,
     VelocityLag,
     _lag_s,
-    forward_dynamics_kernel,
-    gravity_kernel,
     inverse_dynamics,
     rollout,
 )
@@ -54,9 +53,9 @@ def test_compiled_aba_and_gravity_match_pinocchio(name: str) -> None:
         q = rng.uniform(robot.limits.q_min, robot.limits.q_max)
         dq = rng.normal(0.0, 1.5, n)
         tau = rng.normal(0.0, 10.0, n)
-        forward_dynamics_kernel(*chain.dynamic_arrays(), q, dq, tau, ddq)
+        _dynamics_kernel.forward_dynamics(*chain.dynamic_arrays(), q, dq, tau, ddq)
         np.testing.assert_allclose(ddq, pin.aba(robot.model, data, q, dq, tau), rtol=1e-9, atol=1e-9)
-        gravity_kernel(
+        _dynamics_kernel.generalized_gravity(
             chain.joint_R, chain.joint_p, chain.axis, chain.prismatic, chain.inertia6, chain.gravity, q, g
         )
         np.testing.assert_allclose(g, pin.computeGeneralizedGravity(robot.model, data, q), atol=1e-12)

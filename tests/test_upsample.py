@@ -480,15 +480,15 @@ def test_import_does_not_load_numba_until_first_use() -> None:
 
 
 def test_numba_cache_falls_back_to_a_user_directory(monkeypatch: pytest.MonkeyPatch) -> None:
-    from mirrorkit import _kernel
+    from mirrorkit import _upsample_kernel
 
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", "/tmp/xdg")
     monkeypatch.setattr(os, "access", lambda *_: False)
-    _kernel._use_writable_cache_dir()
+    _upsample_kernel._use_writable_cache_dir()
     assert os.environ["NUMBA_CACHE_DIR"] == "/tmp/xdg/mirrorkit/numba"
     monkeypatch.setenv("NUMBA_CACHE_DIR", "/mine")
-    _kernel._use_writable_cache_dir()
+    _upsample_kernel._use_writable_cache_dir()
     assert os.environ["NUMBA_CACHE_DIR"] == "/mine"
 
 
