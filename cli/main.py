@@ -636,7 +636,7 @@ def render(
     if not quiet:
         verdict = "passed" if run.passed else "failed"
         click.echo(
-            f"wrote {output} ({stats['size_bytes'] / 1e6:.1f} MB, {stats['entities']} entities); "
+            f"wrote {output} ({stats.size_bytes / 1e6:.1f} MB, {stats.entities} entities); "
             f"checks {verdict}; open it with: rerun {output}",
             err=True,
         )

@@ -39,6 +39,7 @@ import re
 import tempfile
 import uuid
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -102,13 +103,28 @@ _ID_NAMESPACE = uuid.UUID("5f0c4b8e-2d4a-4c1e-9a57-3f1f0f6b7a21")
 _MESH_FILENAME = re.compile(r"""(<mesh\b[^>]*?\bfilename\s*=\s*)(["'])(.*?)\2""", re.DOTALL)
 
 
+@dataclass(frozen=True)
+class RecordingInfo:
+    """What :func:`write_recording` wrote: the file, its recording id, the entities in it, the rows
+    of temporal data logged (and of them those of the 3D view), the 3D rate in force [Hz] and the
+    file's size [bytes]."""
+
+    file: str
+    recording_id: str
+    entities: int
+    rows: int
+    rows_3d: int
+    rate_3d_hz: float
+    size_bytes: int
+
+
 def render_recording(
     run: VerifyRun,
     out_path: str | Path,
     *,
     force: bool = False,
     rate_3d_hz: float | None = None,
-) -> dict[str, Any]:
+) -> RecordingInfo:
     """Write ``run`` as one ``.rrd`` file, atomically (:func:`mirrorkit.io.outputs.atomic_output`).
 
     Args:
@@ -129,10 +145,10 @@ def render_recording(
     rate = check_rate_3d(rate_3d_hz)
     with atomic_output(out_path, force=force, inputs=(run.inspection.stream.source.path,)) as tmp:
         stats = write_recording(run, tmp, rate_3d_hz=rate)
-    return {**stats, "file": str(out_path)}
+    return replace(stats, file=str(out_path))
 
 
-def write_recording(run: VerifyRun, path: Path, *, rate_3d_hz: float | None = None) -> dict[str, Any]:
+def write_recording(run: VerifyRun, path: Path, *, rate_3d_hz: float | None = None) -> RecordingInfo:
     """Write ``run`` as a ``.rrd`` file at ``path`` as it is (the caller makes it atomic).
 
     Args:
@@ -141,9 +157,7 @@ def write_recording(run: VerifyRun, path: Path, *, rate_3d_hz: float | None = No
         rate_3d_hz: As :func:`render_recording`.
 
     Returns:
-        ``{"file", "recording_id", "entities", "rows", "rows_3d", "rate_3d_hz", "size_bytes"}``:
-        the file, its recording id, the entities in it, the rows of temporal data logged (and of
-        them those of the 3D view), the 3D rate in force and the file's size [bytes].
+        What it wrote (:class:`RecordingInfo`).
 
     Raises:
         OSError: the file cannot be written (:class:`mirrorkit.io.outputs.Outputs` names the cause).
@@ -208,15 +222,15 @@ def write_recording(run: VerifyRun, path: Path, *, rate_3d_hz: float | None = No
                 f.write(stream.read() or b"")
         finally:
             rec.disconnect()
-    return {
-        "file": str(path),
-        "recording_id": rec_id,
-        "entities": len(out.entities),
-        "rows": out.rows,
-        "rows_3d": rows_3d,
-        "rate_3d_hz": float(rate),
-        "size_bytes": path.stat().st_size,
-    }
+    return RecordingInfo(
+        file=str(path),
+        recording_id=rec_id,
+        entities=len(out.entities),
+        rows=out.rows,
+        rows_3d=rows_3d,
+        rate_3d_hz=float(rate),
+        size_bytes=path.stat().st_size,
+    )
 
 
 #: The 3D rate accepted [Hz]: a transform every 100 s at least, and above the command's rate every

@@ -20,7 +20,14 @@ from mirrorkit.dynamics import ImpedanceParams
 from mirrorkit.errors import ConfigError, ModelError, OutputError
 from mirrorkit.ik import IKParams
 from mirrorkit.io.outputs import write_trajectory
-from mirrorkit.render import DEFAULT_RATE_3D_HZ, recording_id, render_recording, resolved_urdf, thin
+from mirrorkit.render import (
+    DEFAULT_RATE_3D_HZ,
+    RecordingInfo,
+    recording_id,
+    render_recording,
+    resolved_urdf,
+    thin,
+)
 from mirrorkit.retarget import Calibration
 from mirrorkit.robot import forward_kinematics
 from mirrorkit.stream import Selection
@@ -50,7 +57,7 @@ def run() -> pipeline.VerifyRun:
 @pytest.fixture(scope="module")
 def rendered(
     run: pipeline.VerifyRun, tmp_path_factory: pytest.TempPathFactory
-) -> tuple[Path, dict[str, Any]]:
+) -> tuple[Path, RecordingInfo]:
     path = tmp_path_factory.mktemp("render") / "demo.rrd"
     return path, render_recording(run, path)
 
@@ -102,7 +109,7 @@ class Recording:
 
 
 @pytest.fixture(scope="module")
-def recording(rendered: tuple[Path, dict[str, Any]]) -> Recording:
+def recording(rendered: tuple[Path, RecordingInfo]) -> Recording:
     return Recording(rendered[0])
 
 
@@ -114,12 +121,12 @@ def _since_t0(run: pipeline.VerifyRun, t_ns: np.ndarray) -> np.ndarray:
 # The file as rerun sees it
 
 
-def test_rerun_verifies_the_file(rendered: tuple[Path, dict[str, Any]]) -> None:
+def test_rerun_verifies_the_file(rendered: tuple[Path, RecordingInfo]) -> None:
     done = subprocess.run([RERUN, "rrd", "verify", rendered[0]], capture_output=True, text=True, check=False)
     assert done.returncode == 0, done.stderr
 
 
-def test_the_entities_are_there(recording: Recording, rendered: tuple[Path, dict[str, Any]]) -> None:
+def test_the_entities_are_there(recording: Recording, rendered: tuple[Path, RecordingInfo]) -> None:
     joints = [f"/arm/joints/panda_joint{j}" for j in range(1, 8)]
     plots = [f"/plots/orientation/{c}/{s}" for c in "wxyz" for s in ("input", "command")]
     plots += [f"/plots/{p}/{s}" for p in ("angular_speed", "linear_speed") for s in ("command", "limit")]
@@ -131,7 +138,7 @@ def test_the_entities_are_there(recording: Recording, rendered: tuple[Path, dict
     scene = ["/scene/hand", "/scene/hand_samples", "/scene/command", "/scene/tool_path"]
     expected = {"/arm/panda", "/arm/tf_static", *joints, *plots, *scene, "/log/findings", "/log/checks"}
     assert expected <= recording.entities
-    assert rendered[1]["entities"] == len(recording.entities - {"/__properties"})
+    assert rendered[1].entities == len(recording.entities - {"/__properties"})
     assert recording.blueprints, "the file holds its blueprint"
 
 
@@ -337,12 +344,12 @@ def test_findings_and_failed_checks_are_logged_at_their_time(
 
 
 def test_same_input_twice_gives_recordings_rerun_calls_equal(
-    run: pipeline.VerifyRun, rendered: tuple[Path, dict[str, Any]], tmp_path: Path
+    run: pipeline.VerifyRun, rendered: tuple[Path, RecordingInfo], tmp_path: Path
 ) -> None:
     again = pipeline.verify(LOG, Selection(subject="Hand"), _config(), keep_stage1=True)
     second = render_recording(again, tmp_path / "again.rrd")
-    assert second["recording_id"] == rendered[1]["recording_id"] == recording_id(run)
-    assert Recording(tmp_path / "again.rrd").store.recording_id == rendered[1]["recording_id"]
+    assert second.recording_id == rendered[1].recording_id == recording_id(run)
+    assert Recording(tmp_path / "again.rrd").store.recording_id == rendered[1].recording_id
     # The same data, in whatever order rerun's asynchronous batcher flushed its chunks (rerun's own
     # advice for comparing recordings: its data model is unordered).
     done = subprocess.run(
@@ -355,11 +362,11 @@ def test_same_input_twice_gives_recordings_rerun_calls_equal(
 
 
 def test_3d_rate_thins_the_3d_only_and_changes_the_recording(
-    run: pipeline.VerifyRun, rendered: tuple[Path, dict[str, Any]], tmp_path: Path
+    run: pipeline.VerifyRun, rendered: tuple[Path, RecordingInfo], tmp_path: Path
 ) -> None:
     stats = render_recording(run, tmp_path / "sparse.rrd", rate_3d_hz=20)
-    assert stats["recording_id"] != rendered[1]["recording_id"]
-    assert stats["size_bytes"] < rendered[1]["size_bytes"]
+    assert stats.recording_id != rendered[1].recording_id
+    assert stats.size_bytes < rendered[1].size_bytes
     sparse = Recording(tmp_path / "sparse.rrd")
     keep = thin(run.trajectory.t_ns, 20)
     t, _ = sparse.array("/arm/joints/panda_joint4", "Transform3D:translation")
@@ -442,7 +449,7 @@ def test_without_the_slerp_stage_or_the_targets(run: pipeline.VerifyRun, tmp_pat
     _, q_w = back.array("/plots/orientation/w/command", "Scalars:scalars")
     np.testing.assert_allclose(q_w[:, 0], run.trajectory.q[:, 0], atol=1e-11)
     assert back.static_value("/plots/angular_speed/command", "SeriesLines:names") == ["|ω| output"]
-    assert stats["rows"] > 0
+    assert stats.rows > 0
 
 
 def test_importing_the_module_does_not_import_rerun() -> None:

@@ -58,10 +58,10 @@ def test_render_a_minute(tmp_path: Path) -> None:
         "render",
         seconds=seconds,
         size_mb=size_mb,
-        mb_at_25_hz=sparse["size_bytes"] / 1e6,
-        mb_at_1000_hz=full["size_bytes"] / 1e6,
+        mb_at_25_hz=sparse.size_bytes / 1e6,
+        mb_at_1000_hz=full.size_bytes / 1e6,
         samples=str(len(run.trajectory)),
-        rows=str(stats["rows"]),
+        rows=str(stats.rows),
         rate_3d_hz=DEFAULT_RATE_3D_HZ,
     )
     assert len(run.trajectory) >= SECONDS * 1000 - 10
