@@ -16,15 +16,21 @@ import warnings
 from collections.abc import Callable
 from functools import wraps
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
 from mirrorkit.errors import Interrupted, MirrorkitError
+from mirrorkit.limit_profiles import CARTESIAN_PROFILES, FRANKA_CARTESIAN_LIMITS
 from mirrorkit.signals import stop_on_signals
 
 from . import many
 from .progress import progress_bar
+
+if TYPE_CHECKING:
+    from mirrorkit.config import VerifyConfig
+    from mirrorkit.pipeline import UpsampleRun
+    from mirrorkit.upsample import UpsampleParams, UpsampleStats, UpsampleSummary
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -170,6 +176,7 @@ def info(
 
 def upsample_options(func: F) -> F:
     """Options of the up-sampler (DESIGN §4); None means "from the config file or the default"."""
+    franka = FRANKA_CARTESIAN_LIMITS
     options = [
         click.option("--rate", "rate_hz", type=int, help="Output rate [Hz], must divide 1e9 (default 1000)."),
         click.option(
@@ -183,9 +190,10 @@ def upsample_options(func: F) -> F:
         click.option(
             "--limits",
             "limits_profile",
-            type=click.Choice(["franka"]),
-            help="libfranka's published limits: Cartesian 1.7 m/s, 13 m/s^2, 2.5 rad/s, 25 rad/s^2 "
-            "(and, for verify-limits, its joint limits).",
+            type=click.Choice(list(CARTESIAN_PROFILES)),
+            help=f"libfranka's published limits: Cartesian {franka['v_max_m_s']:g} m/s, "
+            f"{franka['a_max_m_s2']:g} m/s^2, {franka['omega_max_rad_s']:g} rad/s, "
+            f"{franka['alpha_max_rad_s2']:g} rad/s^2 (and, for verify-limits, its joint limits).",
         ),
         click.option(
             "--method",
@@ -257,55 +265,84 @@ def robot_options(func: F) -> F:
     return func
 
 
-def _upsample_params(kwargs: dict[str, Any], config: dict[str, Any], config_path: Path | None) -> Any:
-    from mirrorkit.config import build
-    from mirrorkit.upsample import PROFILES, UpsampleParams
+#: The up-sampler's options, under their ``[upsample]`` keys (``--no-sync`` is ``sync = false``).
+UPSAMPLE_KEYS = (
+    "rate_hz",
+    "omega_max_rad_s",
+    "v_max_m_s",
+    "alpha_max_rad_s2",
+    "a_max_m_s2",
+    "method",
+    "max_gap_s",
+    "max_duration_s",
+)
+#: The retargeting options, under their ``[retarget]`` keys.
+RETARGET_KEYS = ("mirror", "scale", "up", "anchor", "place", "orientation", "rotation_scale", "time_scale")
 
-    profile = kwargs.pop("limits_profile")
-    overrides = {
-        k: kwargs.pop(k)
-        for k in (
-            "rate_hz",
-            "omega_max_rad_s",
-            "v_max_m_s",
-            "alpha_max_rad_s2",
-            "a_max_m_s2",
-            "method",
-            "max_gap_s",
-            "max_duration_s",
-        )
-    }
+
+def _given(values: dict[str, Any]) -> dict[str, Any]:
+    """The options the user gave (Click leaves the others None)."""
+    return {k: v for k, v in values.items() if v is not None}
+
+
+def _upsample_overrides(kwargs: dict[str, Any]) -> tuple[dict[str, Any], str | None]:
+    """Pop the up-sampler's options from a command's kwargs: those given, and the ``--limits``
+    profile."""
+    given = _given({k: kwargs.pop(k) for k in UPSAMPLE_KEYS})
     if kwargs.pop("no_sync"):
-        overrides["sync"] = False
-    base = PROFILES[profile] if profile else None
-    return build(UpsampleParams, "upsample", config, overrides, path=config_path, base=base), profile
+        given["sync"] = False
+    return given, kwargs.pop("limits_profile")
 
 
-def _delay_text(st: dict[str, Any], params: Any) -> str:
+def _verify_config(kwargs: dict[str, Any], config_path: Path | None) -> VerifyConfig:
+    """Pop the options of verify-limits and render from a command's kwargs into the parameters
+    in force (:func:`mirrorkit.config.load_verify`)."""
+    from mirrorkit.config import load_verify
+
+    upsample, profile = _upsample_overrides(kwargs)
+    home = kwargs.pop("home")
+    if home is not None and "," in home:
+        try:
+            home = tuple(float(x) for x in home.split(","))
+        except ValueError:
+            raise click.BadParameter(f"not a list of numbers: {home}", param_hint="--home") from None
+    srdf = kwargs.pop("srdf")
+    robot = {
+        "name": kwargs.pop("robot"),
+        "ee_frame": kwargs.pop("ee_frame"),
+        "srdf": None if srdf is None else str(srdf),
+        "home": home,
+    }
+    retarget = {key: kwargs.pop(key) for key in RETARGET_KEYS}
+    overrides = {"upsample": upsample, "robot": _given(robot), "retarget": _given(retarget)}
+    return load_verify(config_path, overrides, profile=profile)
+
+
+def _delay_text(st: UpsampleStats, params: UpsampleParams) -> str:
     """The delay line; a delay at the end of the search is a lower bound, and says why."""
-    if not st.get("delay_at_limit"):
-        return f"delay {1000 * st['delay_s']:.1f} ms"
+    if not st.delay_at_limit:
+        return f"delay {1000 * st.delay_s:.1f} ms"
     shares = [
-        (st.get("input_above_v_max", 0.0), f"v_max {params.v_max_m_s:g} m/s"),
-        (st.get("input_above_omega_max", 0.0), f"omega_max {params.omega_max_rad_s:g} rad/s"),
+        (st.input_above_v_max, f"v_max {params.v_max_m_s:g} m/s"),
+        (st.input_above_omega_max, f"omega_max {params.omega_max_rad_s:g} rad/s"),
     ]
     share, limit = max(shares, key=lambda x: x[0])
     why = f"input above {limit} for {100 * share:.0f} % of the log" if share > 0 else "it lags the input"
-    return f"delay ≥ {1000 * st['delay_s']:.0f} ms (the command falls behind: {why})"
+    return f"delay ≥ {1000 * st.delay_s:.0f} ms (the command falls behind: {why})"
 
 
-def _print_upsample_summary(run: Any, params: Any) -> None:
+def _print_upsample_summary(run: UpsampleRun[UpsampleSummary], params: UpsampleParams) -> None:
     st = run.result.stats
-    rate = st.get("input_rate_hz")
+    rate = st.input_rate_hz
     lines = [
-        f"input: {run.inspection.stream.source.name}, {st['samples_in']} samples"
+        f"input: {run.inspection.stream.source.name}, {st.samples_in} samples"
         + (f" at {rate:.2f} Hz" if rate else ""),
-        f"output: {st['samples_out']} samples at {params.rate_hz} Hz ({params.method})",
-        f"max |w| {st['max_omega_rad_s']:.4f} rad/s (limit {params.omega_max_rad_s:g}), "
-        f"max |v| {st['max_v_m_s']:.4f} m/s (limit {params.v_max_m_s:g})",
-        f"max angular acceleration {st['max_alpha_rad_s2']:.3f} rad/s^2"
+        f"output: {st.samples_out} samples at {params.rate_hz} Hz ({params.method})",
+        f"max |w| {st.max_omega_rad_s:.4f} rad/s (limit {params.omega_max_rad_s:g}), "
+        f"max |v| {st.max_v_m_s:.4f} m/s (limit {params.v_max_m_s:g})",
+        f"max angular acceleration {st.max_alpha_rad_s2:.3f} rad/s^2"
         + (f" (limit {params.alpha_max_rad_s2:g})" if params.alpha_max_rad_s2 else "")
-        + f", max linear acceleration {st['max_a_m_s2']:.3f} m/s^2"
+        + f", max linear acceleration {st.max_a_m_s2:.3f} m/s^2"
         + (f" (limit {params.a_max_m_s2:g})" if params.a_max_m_s2 else ""),
         _delay_text(st, params),
     ]
@@ -348,10 +385,10 @@ def upsample(
     Several logs (or folders of logs) go to --out-dir DIR, as DIR/<log>.<format>.
     """
     from mirrorkit import pipeline
-    from mirrorkit.config import load_config
+    from mirrorkit.config import load_upsample
 
-    config = load_config(config_path)
-    params, _ = _upsample_params(kwargs, config, config_path)
+    overrides, profile = _upsample_overrides(kwargs)
+    params = load_upsample(config_path, overrides, profile=profile)
     selection = make_selection(kwargs)
     if many.is_batch(logs, out_dir, scheduler):
         many.refuse(**{"-o/--output": output})
@@ -372,48 +409,7 @@ def upsample(
         click.echo(f"wrote {output}", err=True)
 
 
-def _verify_config(kwargs: dict[str, Any], config_path: Path | None) -> Any:
-    from mirrorkit import pipeline
-    from mirrorkit.config import build, load_config, section
-    from mirrorkit.dynamics import ImpedanceParams
-    from mirrorkit.ik import IKParams
-    from mirrorkit.retarget import Calibration
-
-    config = load_config(config_path)
-    params, profile = _upsample_params(kwargs, config, config_path)
-    home = kwargs.pop("home")
-    if home is not None and "," in home:
-        try:
-            home = tuple(float(x) for x in home.split(","))
-        except ValueError:
-            raise click.BadParameter(f"not a list of numbers: {home}", param_hint="--home") from None
-    robot_overrides = {
-        "name": kwargs.pop("robot"),
-        "ee_frame": kwargs.pop("ee_frame"),
-        "srdf": None if kwargs["srdf"] is None else str(kwargs["srdf"]),
-        "home": home,
-        "limits_profile": profile,
-    }
-    kwargs.pop("srdf")
-    calibration = {
-        key: kwargs.pop(key)
-        for key in ("mirror", "scale", "up", "anchor", "place", "orientation", "rotation_scale", "time_scale")
-    }
-    if calibration["rotation_scale"] is not None and calibration["orientation"] is None:
-        calibration["orientation"] = config.get("retarget", {}).get("orientation", "scaled")
-    limits = section("limits", config, {}, path=config_path)
-    return pipeline.VerifyConfig(
-        upsample=params,
-        calibration=build(Calibration, "retarget", config, calibration, path=config_path),
-        robot=build(pipeline.RobotSpec, "robot", config, robot_overrides, path=config_path),
-        limit_overrides=dict(limits),
-        ik=build(IKParams, "ik", config, {}, path=config_path),
-        impedance=build(ImpedanceParams, "dynamics", config, {}, path=config_path),
-        checks=build(pipeline.CheckParams, "checks", config, {}, path=config_path),
-    )
-
-
-def _inputs(log: Path, config_path: Path | None, config: Any) -> tuple[str | Path | None, ...]:
+def _inputs(log: Path, config_path: Path | None, config: VerifyConfig) -> tuple[str | Path | None, ...]:
     """Every file a verify run reads: no output may be one of them."""
     return (log, config_path, config.robot.name, config.robot.srdf)
 

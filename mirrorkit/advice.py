@@ -47,12 +47,12 @@ import numpy as np
 
 from mirrorkit import quat
 from mirrorkit.attribution import describe
+from mirrorkit.config import VerifyConfig
 from mirrorkit.errors import ConfigError
 from mirrorkit.pipeline import (
     UPSAMPLED_FORMATS,
     Inspection,
     Progress,
-    VerifyConfig,
     VerifyRun,
     verify_inspection,
 )

@@ -60,7 +60,7 @@ class Job:
         key: The base name of its outputs.
         selection: Which stream.
         params: :class:`mirrorkit.upsample.UpsampleParams` (upsample), a
-            :class:`mirrorkit.pipeline.VerifyConfig` (verify-limits, render) or None (info).
+            :class:`mirrorkit.config.VerifyConfig` (verify-limits, render) or None (info).
         outputs: Output role → file: ``output`` (upsample, render), ``report``, ``markdown``,
             ``joints`` (verify-limits), ``info`` (info), ``row`` (the summary row of this log).
         force: Overwrite existing outputs.
@@ -281,8 +281,8 @@ def _upsample(job: Job) -> Row:
     st, par = run.result.stats, job.params
     w_max, v_max = par.omega_max_rad_s, par.v_max_m_s
     worst = (
-        f"max |w| {_percent(st['max_omega_rad_s'], w_max)} the limit {w_max:g} rad/s",
-        f"max |v| {_percent(st['max_v_m_s'], v_max)} the limit {v_max:g} m/s",
+        f"max |w| {_percent(st.max_omega_rad_s, w_max)} the limit {w_max:g} rad/s",
+        f"max |v| {_percent(st.max_v_m_s, v_max)} the limit {v_max:g} m/s",
     )
     return Row(job.log, job.key, "ok", 0, (), worst, info["duration_s"], info["rate_hz"])
 

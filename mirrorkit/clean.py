@@ -27,7 +27,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from mirrorkit import quat
-from mirrorkit.errors import InputError
+from mirrorkit.errors import InputError, Place
 from mirrorkit.stream import Finding, PoseStream, StreamInfo, describe_stamp, first_out_of_range
 
 #: A quaternion whose norm is off 1 by more than this is not trusted.
@@ -60,7 +60,7 @@ def clean(
         raise InputError(
             f"time {describe_stamp(int(stream.t_ns[late]))} is outside ±2^62 ns, the range mirrorkit reads",
             path=src.path,
-            where=f"sample {late}",
+            where=Place(sample=late),
             hint="the stamp is corrupt",
         )
     findings: list[Finding] = []

@@ -1,5 +1,10 @@
 """Parameters: one TOML file holds them all; command-line options override it.
 
+:func:`load_upsample` (``mirrorkit upsample``) and :func:`load_verify` (``verify-limits``,
+``render``) own the precedence, key by key: an option given > the config file > a profile
+(``--limits franka``) > the dataclass's default. The command line passes only the options the user
+gave.
+
 The file has one table per stage, whose keys are the fields of that stage's parameter dataclass::
 
     [upsample]            # mirrorkit.upsample.UpsampleParams
@@ -18,12 +23,23 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
+
+import numpy as np
 
 from mirrorkit import retarget
+from mirrorkit.checks import SINGULARITY_FAIL, SINGULARITY_WARN
 from mirrorkit.errors import ConfigError
+from mirrorkit.limit_profiles import CARTESIAN_PROFILES, JOINT_PROFILES
+
+if TYPE_CHECKING:
+    from mirrorkit.dynamics import ImpedanceParams
+    from mirrorkit.ik import IKParams
+    from mirrorkit.retarget import Calibration
+    from mirrorkit.upsample import UpsampleParams
 
 T = TypeVar("T")
 
@@ -132,7 +148,7 @@ KEYS: dict[str, dict[str, Key]] = {
         "ee_frame": Key("text", optional=True),
         "srdf": Key("text", optional=True),
         "home": Key("text|numbers", -1e3, 1e3, "rad", optional=True),
-        "limits_profile": Key("choice", choices=("urdf", "franka"), optional=True),
+        "limits_profile": Key("choice", choices=JOINT_PROFILES, optional=True),
     },
     "limits": {
         "q_min": Key("number|numbers", -1e3, 1e3, "rad or m"),
@@ -271,16 +287,15 @@ def _as(kind: str, value: Any, spec: Key) -> tuple[bool, Any]:
 def section(
     name: str, config: dict[str, dict[str, Any]], overrides: dict[str, Any], *, path: str | Path | None = None
 ) -> dict[str, Any]:
-    """The values of one table, the non-None ``overrides`` on top, each checked against :data:`KEYS`.
+    """The values of one table, the non-None ``overrides`` on top, each checked against :data:`KEYS`
+    (an error names the file only for a value that comes from it).
 
     Raises:
         ConfigError: as :func:`check_value`.
     """
-    values = {**config.get(name, {}), **{k: v for k, v in overrides.items() if v is not None}}
-    return {
-        k: check_value(name, k, v, path=path if k in config.get(name, {}) else None)
-        for k, v in values.items()
-    }
+    given = {k: v for k, v in overrides.items() if v is not None}
+    values = {**config.get(name, {}), **given}
+    return {k: check_value(name, k, v, path=None if k in given else path) for k, v in values.items()}
 
 
 def build(
@@ -312,6 +327,181 @@ def build(
     try:
         return cls(**values)
     except ConfigError as exc:
-        raise ConfigError(prefix + exc.what, path=path, where=exc.where, hint=exc.hint) from None
+        raise ConfigError(prefix + exc.what, path=path, where=exc.place, hint=exc.hint) from None
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{prefix}{exc}", path=path) from None
+
+
+# ---------------------------------------------------------------------------------------------
+# The parameters of the commands
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """Which arm, and how (the ``[robot]`` table; limit overrides are the ``[limits]`` table).
+
+    Attributes:
+        name: ``"panda"``, ``"xarm7"``, ``"ur5"`` or a URDF file.
+        ee_frame: Tool frame (default per built-in robot).
+        srdf: SRDF file with named states.
+        home: SRDF state name or one value per joint [rad].
+        limits_profile: ``"urdf"`` or ``"franka"`` (default ``franka`` for the Panda).
+    """
+
+    name: str = "panda"
+    ee_frame: str | None = None
+    srdf: str | None = None
+    home: str | tuple[float, ...] | None = None
+    limits_profile: str | None = None
+
+
+@dataclass(frozen=True)
+class CheckParams:
+    """Thresholds of the checks that have no robot limit (the ``[checks]`` table).
+
+    Attributes:
+        joint_margin_rad: A joint closer than this to a position limit fails ``joint_position`` [rad].
+        ik_residual_mm, ik_residual_deg: Largest IK residual that passes [mm], [deg].
+        tracking_error_mm, tracking_error_deg: Largest tracking error of the simulated arm [mm], [deg].
+        singularity_warn, singularity_fail: Condition number of the Jacobian (MoveIt Servo: 17, 30).
+    """
+
+    joint_margin_rad: float = 0.01
+    ik_residual_mm: float = 1.0
+    ik_residual_deg: float = 1.0
+    tracking_error_mm: float = 10.0
+    tracking_error_deg: float = 5.0
+    singularity_warn: float = SINGULARITY_WARN
+    singularity_fail: float = SINGULARITY_FAIL
+
+
+@dataclass(frozen=True)
+class VerifyConfig:
+    """Every parameter of ``verify-limits`` (and ``render``)."""
+
+    upsample: UpsampleParams
+    calibration: Calibration
+    robot: RobotSpec
+    limit_overrides: dict[str, Any]
+    ik: IKParams
+    impedance: ImpedanceParams
+    checks: CheckParams
+
+    def to_json(self) -> dict[str, Any]:
+        return jsonable(
+            {
+                "upsample": dataclasses.asdict(self.upsample),
+                "retarget": dataclasses.asdict(self.calibration),
+                "robot": dataclasses.asdict(self.robot),
+                "limits": self.limit_overrides,
+                "ik": dataclasses.asdict(self.ik),
+                "dynamics": dataclasses.asdict(self.impedance),
+                "checks": dataclasses.asdict(self.checks),
+            }
+        )
+
+
+def jsonable(value: Any) -> Any:
+    """Tuples → lists, numpy scalars → Python numbers, inf/NaN → strings: plain JSON."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, (np.bool_, bool)):
+        return bool(value)
+    if isinstance(value, (np.integer, int)):
+        return int(value)
+    if isinstance(value, (np.floating, float)):
+        v = float(value)
+        return v if np.isfinite(v) else str(v)
+    return value
+
+
+#: The tables :func:`load_verify` takes overrides for, in the order it builds them (so that of
+#: two bad values the same one is named first, whichever way the parameters are given).
+VERIFY_TABLES = ("upsample", "limits", "retarget", "robot", "ik", "dynamics", "checks")
+
+Overrides = Mapping[str, Any]
+
+
+def load_upsample(
+    path: str | Path | None, overrides: Overrides | None = None, *, profile: str | None = None
+) -> UpsampleParams:
+    """The up-sampler's parameters (``mirrorkit upsample``): per key, ``overrides`` > the config
+    file's ``[upsample]`` table > ``profile`` > the default. Every table of the file is checked,
+    whichever command reads it.
+
+    Args:
+        path: The TOML file, or None.
+        overrides: ``{key: value}`` of ``[upsample]`` keys, the options the user gave (a None
+            value counts as not given).
+        profile: A Cartesian profile (:data:`mirrorkit.limit_profiles.CARTESIAN_PROFILES`), or None.
+
+    Raises:
+        ConfigError: as :func:`load_config`; an override out of :data:`KEYS`, an unknown profile,
+            or values :class:`~mirrorkit.upsample.UpsampleParams` rejects.
+    """
+    return _upsample_params(load_config(path), path, overrides or {}, profile)
+
+
+def _upsample_params(
+    config: dict[str, dict[str, Any]], path: str | Path | None, overrides: Overrides, profile: str | None
+) -> UpsampleParams:
+    from mirrorkit.upsample import UpsampleParams
+
+    if profile is not None and profile not in CARTESIAN_PROFILES:
+        raise ConfigError(
+            f"unknown profile {profile!r}", hint="known profiles: " + ", ".join(CARTESIAN_PROFILES)
+        )
+    base = dict(CARTESIAN_PROFILES[profile]) if profile is not None else None
+    return build(UpsampleParams, "upsample", config, dict(overrides), path=path, base=base)
+
+
+def load_verify(
+    path: str | Path | None,
+    overrides: Mapping[str, Overrides] | None = None,
+    *,
+    profile: str | None = None,
+) -> VerifyConfig:
+    """Every parameter of ``verify-limits`` and ``render``: per key, ``overrides`` > the config
+    file > ``profile`` > the default.
+
+    Args:
+        path: The TOML file, or None.
+        overrides: ``{table: {key: value}}`` for the tables of :data:`VERIFY_TABLES`, the options
+            the user gave (a None value counts as not given).
+        profile: ``--limits``: a Cartesian profile for the up-sampler, and the same name as the
+            arm's ``limits_profile`` (over the file's).
+
+    A ``rotation_scale`` override without an ``orientation`` one implies the file's orientation,
+    or ``"scaled"``.
+
+    Raises:
+        ConfigError: as :func:`load_upsample`, for every table.
+        ValueError: ``overrides`` names a table that is not in :data:`VERIFY_TABLES`.
+    """
+    from mirrorkit.dynamics import ImpedanceParams
+    from mirrorkit.ik import IKParams
+
+    given = dict(overrides or {})
+    unknown = sorted(set(given) - set(VERIFY_TABLES))
+    if unknown:
+        raise ValueError(f"overrides for unknown tables {unknown}; the tables are {VERIFY_TABLES}")
+    config = load_config(path)
+    params = _upsample_params(config, path, given.get("upsample", {}), profile)
+    limits = section("limits", config, dict(given.get("limits", {})), path=path)
+    calibration = dict(given.get("retarget", {}))
+    if calibration.get("rotation_scale") is not None and calibration.get("orientation") is None:
+        calibration["orientation"] = config.get("retarget", {}).get("orientation", "scaled")
+    robot = {**given.get("robot", {}), **({} if profile is None else {"limits_profile": profile})}
+    return VerifyConfig(
+        upsample=params,
+        calibration=build(retarget.Calibration, "retarget", config, calibration, path=path),
+        robot=build(RobotSpec, "robot", config, robot, path=path),
+        limit_overrides=dict(limits),
+        ik=build(IKParams, "ik", config, dict(given.get("ik", {})), path=path),
+        impedance=build(ImpedanceParams, "dynamics", config, dict(given.get("dynamics", {})), path=path),
+        checks=build(CheckParams, "checks", config, dict(given.get("checks", {})), path=path),
+    )

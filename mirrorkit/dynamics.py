@@ -52,10 +52,14 @@ def inverse_dynamics(robot: Robot, q: npt.ArrayLike, dq: npt.ArrayLike, ddq: npt
 
     Returns:
         (M, n) torques [N·m].
+
+    Raises:
+        ValueError: The arrays are not (M, n) alike (the caller broke the contract).
+        InputError: They hold NaN or infinite values.
     """
     Q, V, A = (_joint_array(robot, x, name) for x, name in ((q, "q"), (dq, "dq"), (ddq, "ddq")))
     if not Q.shape == V.shape == A.shape:
-        raise InputError(f"q, dq, ddq shapes disagree: {Q.shape}, {V.shape}, {A.shape}")
+        raise ValueError(f"q, dq, ddq shapes disagree: {Q.shape}, {V.shape}, {A.shape}")
     if Q.shape[0] == 0:
         return np.zeros_like(Q)
     # (M, n) C-ordered transposes to the (n, M) column-major batch Pinocchio expects, without a copy.
@@ -179,6 +183,10 @@ def rollout(
         lag: Compute ``lag_s`` (else it is 0: the caller measures the lag over many chunks).
         pose_d: The tool poses of q_d, (M, 3) [m] and (M, 4) (w, x, y, z), if already known (the
             IK's); else their forward kinematics.
+
+    Raises:
+        ValueError: The shapes disagree (the caller broke the contract).
+        InputError: Values that are not finite, or times that do not strictly increase.
     """
     params = params or ImpedanceParams()
     t = np.ascontiguousarray(t_ns, dtype=np.int64).reshape(-1)
@@ -186,7 +194,7 @@ def rollout(
     Vd = _joint_array(robot, dq_d, "dq_d")
     m, n = Qd.shape
     if t.shape[0] != m or Vd.shape != Qd.shape:
-        raise InputError(f"rollout shapes disagree: t_ns {t.shape}, q_d {Qd.shape}, dq_d {Vd.shape}")
+        raise ValueError(f"rollout shapes disagree: t_ns {t.shape}, q_d {Qd.shape}, dq_d {Vd.shape}")
     if m > 1 and np.any(np.diff(t) <= 0):
         raise InputError("rollout sample times do not strictly increase")
     K, D, m_eff = _gains(robot, params)
@@ -257,7 +265,7 @@ def rollout(
 def _joint_array(robot: Robot, x: npt.ArrayLike, name: str) -> FloatArray:
     a = np.ascontiguousarray(x, dtype=np.float64)
     if a.ndim != 2 or a.shape[1] != robot.nq:
-        raise InputError(f"{name} must have shape (M, {robot.nq}), got {a.shape}")
+        raise ValueError(f"{name} must have shape (M, {robot.nq}), got {a.shape}")
     if not np.all(np.isfinite(a)):
         raise InputError(f"{name} holds NaN or infinite values")
     return a

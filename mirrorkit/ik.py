@@ -44,7 +44,7 @@ import numpy.typing as npt
 
 from mirrorkit import _ik_kernel
 from mirrorkit import _joint_limits_kernel as _jl
-from mirrorkit.errors import ConfigError, InputError
+from mirrorkit.errors import ConfigError, InputError, NotWithinLimits, Place
 from mirrorkit.robot import Robot
 from mirrorkit.stream import Finding
 
@@ -233,33 +233,34 @@ def solve_ik(
         The joint trajectory with residuals, condition numbers, demand and findings.
 
     Raises:
-        InputError: Shapes disagree, times do not increase, or targets are not finite or not unit.
-        ConfigError: q_init outside the joint limits, or given with state.
+        ValueError: Shapes disagree, or q_init given with state (the caller broke the contract).
+        InputError: Times do not increase, or targets are not finite or not unit.
+        NotWithinLimits: q_init outside the joint limits.
     """
     params = params or IKParams()
     if state is not None and q_init is not None:
-        raise ConfigError("give either q_init (a new trajectory) or state (a continued one), not both")
+        raise ValueError("give either q_init (a new trajectory) or state (a continued one), not both")
     t = np.ascontiguousarray(t_ns, dtype=np.int64).reshape(-1)
     m = t.shape[0]
     P = np.ascontiguousarray(p, dtype=np.float64)
     W = np.ascontiguousarray(q_wxyz, dtype=np.float64)
     V = np.zeros((m, 6)) if twist is None else np.ascontiguousarray(twist, dtype=np.float64)
     if P.shape != (m, 3) or W.shape != (m, 4) or V.shape != (m, 6):
-        raise InputError(
+        raise ValueError(
             f"IK targets need shapes (M,), (M, 3), (M, 4), (M, 6); got {t.shape}, {P.shape}, {W.shape}, "
             f"{V.shape}"
         )
     if not (np.all(np.isfinite(P)) and np.all(np.isfinite(W)) and np.all(np.isfinite(V))):
-        raise InputError("IK targets hold NaN or infinite values", where=f"sample {_first_bad(P, W)}")
+        raise InputError("IK targets hold NaN or infinite values", where=Place(sample=_first_bad(P, W)))
     norms = np.linalg.norm(W, axis=1)
     if m and np.max(np.abs(norms - 1.0)) > 1e-6:
         raise InputError(
-            "IK target quaternions are not unit", where=f"sample {int(np.argmax(np.abs(norms - 1)))}"
+            "IK target quaternions are not unit", where=Place(sample=int(np.argmax(np.abs(norms - 1))))
         )
     W = W / norms[:, None] if m else W
     if m > 1 and np.any(np.diff(t) <= 0):
         raise InputError(
-            "IK sample times do not strictly increase", where=f"sample {int(np.argmin(np.diff(t))) + 1}"
+            "IK sample times do not strictly increase", where=Place(sample=int(np.argmin(np.diff(t))) + 1)
         )
     if state is not None and m and t[0] <= state.t_ns:
         raise InputError("IK chunk starts before the previous one ended", where=f"t_ns {int(t[0])}")
@@ -275,8 +276,16 @@ def solve_ik(
         u_min, u_max = state.u_min.copy(), state.u_max.copy()
     else:
         q_start = robot.q_home.copy() if q_init is None else np.array(q_init, dtype=np.float64).reshape(n)
-        if np.any(q_start < robot.limits.q_min) or np.any(q_start > robot.limits.q_max):
-            raise ConfigError(f"IK start configuration {q_start.tolist()} is outside the joint limits")
+        outside = np.flatnonzero((q_start < robot.limits.q_min) | (q_start > robot.limits.q_max))
+        if outside.size:
+            j = int(outside[0])
+            raise NotWithinLimits(
+                f"IK start configuration {q_start.tolist()} is outside the joint limits",
+                joint=robot.joint_names[j],
+                value=q_start[j],
+                lower=robot.limits.q_min[j],
+                upper=robot.limits.q_max[j],
+            )
         q_start = np.clip(q_start, bounds[_ik_kernel.B_Q_MIN], bounds[_ik_kernel.B_Q_MAX])
         kernel_state[0] = q_start
         t_prev = -1

@@ -15,8 +15,9 @@ from typing import TYPE_CHECKING, Any, Generic, Protocol, TypeVar
 import numpy as np
 
 from mirrorkit import __version__, checks
-from mirrorkit.checks import SINGULARITY_FAIL, SINGULARITY_WARN, Check
+from mirrorkit.checks import Check
 from mirrorkit.clean import clean
+from mirrorkit.config import VerifyConfig, jsonable
 from mirrorkit.errors import ConfigError
 from mirrorkit.io import read_log
 from mirrorkit.rate import RateEstimate, estimate_rate, timing_findings
@@ -24,10 +25,9 @@ from mirrorkit.stream import Finding, FloatArray, IntArray, LogContents, PoseStr
 from mirrorkit.verdict import Verdict
 
 if TYPE_CHECKING:
-    from mirrorkit.dynamics import ImpedanceParams, Rollout, RolloutState
-    from mirrorkit.ik import IKParams, IKState, JointTrajectory
+    from mirrorkit.dynamics import Rollout, RolloutState
+    from mirrorkit.ik import IKState, JointTrajectory
     from mirrorkit.io.outputs import TrajectoryLike
-    from mirrorkit.retarget import Calibration
     from mirrorkit.robot import Robot
     from mirrorkit.upsample import UpsampleParams, UpsampleResult, UpsampleSummary
 
@@ -129,7 +129,7 @@ class UpsampleRun(Generic[R]):
             "mirrorkit": __version__,
             "input": {"file": Path(src.path).name, "format": src.format, "stream": src.name},
             "upsample": dataclasses.asdict(params),
-            "stats": _jsonable(self.result.stats),
+            "stats": jsonable(self.result.stats.to_json()),
         }
 
 
@@ -195,71 +195,6 @@ def upsample_to_file(
 
 # ---------------------------------------------------------------------------------------------
 # verify-limits: … → retarget → upsample → IK → dynamics → checks
-
-
-@dataclass(frozen=True)
-class RobotSpec:
-    """Which arm, and how (the ``[robot]`` table; limit overrides are the ``[limits]`` table).
-
-    Attributes:
-        name: ``"panda"``, ``"xarm7"``, ``"ur5"`` or a URDF file.
-        ee_frame: Tool frame (default per built-in robot).
-        srdf: SRDF file with named states.
-        home: SRDF state name or one value per joint [rad].
-        limits_profile: ``"urdf"`` or ``"franka"`` (default ``franka`` for the Panda).
-    """
-
-    name: str = "panda"
-    ee_frame: str | None = None
-    srdf: str | None = None
-    home: str | tuple[float, ...] | None = None
-    limits_profile: str | None = None
-
-
-@dataclass(frozen=True)
-class CheckParams:
-    """Thresholds of the checks that have no robot limit (the ``[checks]`` table).
-
-    Attributes:
-        joint_margin_rad: A joint closer than this to a position limit fails ``joint_position`` [rad].
-        ik_residual_mm, ik_residual_deg: Largest IK residual that passes [mm], [deg].
-        tracking_error_mm, tracking_error_deg: Largest tracking error of the simulated arm [mm], [deg].
-        singularity_warn, singularity_fail: Condition number of the Jacobian (MoveIt Servo: 17, 30).
-    """
-
-    joint_margin_rad: float = 0.01
-    ik_residual_mm: float = 1.0
-    ik_residual_deg: float = 1.0
-    tracking_error_mm: float = 10.0
-    tracking_error_deg: float = 5.0
-    singularity_warn: float = SINGULARITY_WARN
-    singularity_fail: float = SINGULARITY_FAIL
-
-
-@dataclass(frozen=True)
-class VerifyConfig:
-    """Every parameter of ``verify-limits`` (and ``render``)."""
-
-    upsample: UpsampleParams
-    calibration: Calibration
-    robot: RobotSpec
-    limit_overrides: dict[str, Any]
-    ik: IKParams
-    impedance: ImpedanceParams
-    checks: CheckParams
-
-    def to_json(self) -> dict[str, Any]:
-        return _jsonable(
-            {
-                "upsample": dataclasses.asdict(self.upsample),
-                "retarget": dataclasses.asdict(self.calibration),
-                "robot": dataclasses.asdict(self.robot),
-                "limits": self.limit_overrides,
-                "ik": dataclasses.asdict(self.ik),
-                "dynamics": dataclasses.asdict(self.impedance),
-                "checks": dataclasses.asdict(self.checks),
-            }
-        )
 
 
 @dataclass(frozen=True)
@@ -685,21 +620,3 @@ def input_coverage(
     if upsampled is not None:
         accepted = accepted & ~np.isin(seen, upsampled.rejected_t_ns)
     return checks.input_coverage(stream.t_ns, accepted, inspection.rate.rate_hz)
-
-
-def _jsonable(value: Any) -> Any:
-    """Tuples → lists, numpy scalars → Python numbers, inf/NaN → strings: plain JSON."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, (np.bool_, bool)):
-        return bool(value)
-    if isinstance(value, (np.integer, int)):
-        return int(value)
-    if isinstance(value, (np.floating, float)):
-        v = float(value)
-        return v if np.isfinite(v) else str(v)
-    return value

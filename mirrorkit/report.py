@@ -41,7 +41,7 @@ def build_report(run: VerifyRun | VerifySummary, advice: Advice | None = None) -
         "torque_saturated_samples": int(run.torque_saturated_samples),
     }
     if run.upsampled is not None:
-        stats = run.upsampled.stats
+        stats = run.upsampled.stats.to_json()
         summary.update(
             {
                 k: (_r(v) if isinstance(v, float) else v)

@@ -233,17 +233,21 @@ def retarget_arrays(
 
     Returns:
         Tool positions (N, 3) [m] and unit quaternions (N, 4) (w, x, y, z), base frame.
+
+    Raises:
+        ValueError: As many positions as orientations are not given, or relative mode without
+            ``home_p``, ``home_q`` and ``reference`` (the caller broke the contract).
     """
     P = np.asarray(p, dtype=np.float64).reshape(-1, 3)
     W = np.asarray(q_wxyz, dtype=np.float64).reshape(-1, 4)
     if P.shape[0] != W.shape[0]:
-        raise InputError(f"retarget: {P.shape[0]} positions but {W.shape[0]} orientations")
+        raise ValueError(f"retarget: {P.shape[0]} positions but {W.shape[0]} orientations")
     q_r = calibration.tracker_rotation()
     M = calibration.mirror_matrix()
     s = calibration.scale
     if calibration.mode == "relative":
         if home_p is None or home_q is None or reference is None:
-            raise ConfigError("relative retargeting needs the home tool pose and a reference hand pose")
+            raise ValueError("relative retargeting needs the home tool pose and a reference hand pose")
         pa = np.asarray(reference[0], dtype=np.float64).reshape(3)
         q0 = np.asarray(reference[1], dtype=np.float64).reshape(4)
         # p_tool = p_h + o + s·M·R (p − p_a)

@@ -23,23 +23,12 @@ import pinocchio as pin
 
 from mirrorkit import _kinematics_kernel
 from mirrorkit._stderr import native_stderr
-from mirrorkit.errors import ConfigError, ModelError
+from mirrorkit.errors import ConfigError, ModelError, NotWithinLimits
+from mirrorkit.limit_profiles import FRANKA_JOINT_LIMITS, JOINT_PROFILES
 
 FloatArray = npt.NDArray[np.float64]
 
 ERD_DISTRIBUTION = "example-robot-data"
-
-# libfranka's published limits for the Franka Emika Robot (Panda), "Robot and interface
-# specifications" (joint space). The position, velocity and torque limits equal the URDF's.
-FRANKA_LIMITS: dict[str, tuple[float, ...]] = {
-    "q_min": (-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973),
-    "q_max": (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973),
-    "dq_max": (2.1750, 2.1750, 2.1750, 2.1750, 2.6100, 2.6100, 2.6100),
-    "ddq_max": (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0),
-    "dddq_max": (7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0),
-    "tau_max": (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0),
-    "dtau_max": (1000.0,) * 7,
-}
 
 # A URDF has no acceleration or jerk limits; these are MoveIt's defaults for a joint without them
 # (trajectory_processing/ruckig_traj_smoothing.cpp): 10 rad/s², 1000 rad/s³. Override them in the
@@ -52,7 +41,6 @@ URDF_DEFAULT_DDDQ_MAX = 1000.0
 MIN_JOINTS = 6
 
 LIMIT_KEYS = ("q_min", "q_max", "dq_max", "ddq_max", "dddq_max", "tau_max", "dtau_max")
-PROFILES = ("urdf", "franka")
 
 # Named SRDF states tried, in this order, when no home is given.
 _HOME_STATES = ("default", "home", "ready", "neutral")
@@ -396,9 +384,9 @@ def load_robot(
         limits_profile = "urdf" if limits_profile is None else limits_profile
         package_dirs = (urdf_path.parent,)
         source = str(name_or_urdf)
-    if limits_profile not in PROFILES:
+    if limits_profile not in JOINT_PROFILES:
         raise ConfigError(
-            f"unknown limits profile {limits_profile!r}", hint=f"use one of {', '.join(PROFILES)}"
+            f"unknown limits profile {limits_profile!r}", hint=f"use one of {', '.join(JOINT_PROFILES)}"
         )
 
     try:
@@ -456,7 +444,7 @@ def load_robot(
         if model.nq != 7:
             raise ConfigError(f"the franka limits profile is for 7 joints, this arm has {model.nq}")
         joint_limits = JointLimits(
-            **{k: np.array(v, dtype=np.float64) for k, v in FRANKA_LIMITS.items()}, profile="franka"
+            **{k: np.array(v, dtype=np.float64) for k, v in FRANKA_JOINT_LIMITS.items()}, profile="franka"
         )
     else:
         joint_limits = _urdf_limits(model, urdf_path, limits or {})
@@ -464,8 +452,13 @@ def load_robot(
     outside = (q_home < joint_limits.q_min) | (q_home > joint_limits.q_max)
     if np.any(outside):
         bad = [model.names[int(j) + 1] for j in np.flatnonzero(outside)]
-        raise ModelError(
+        j = int(np.flatnonzero(outside)[0])
+        raise NotWithinLimits(
             f"home configuration outside the joint limits at {', '.join(bad)}",
+            joint=bad[0],
+            value=q_home[j],
+            lower=joint_limits.q_min[j],
+            upper=joint_limits.q_max[j],
             path=urdf_path,
             hint="give a home within q_min..q_max",
         )

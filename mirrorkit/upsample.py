@@ -20,6 +20,7 @@ output, bit for bit, as feeding it in one piece. The hot loop is the numba kerne
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import time
@@ -32,23 +33,12 @@ from typing import Any
 import numpy as np
 
 from mirrorkit import quat
-from mirrorkit.errors import ConfigError, InputError
+from mirrorkit.errors import ConfigError, InputError, Place
+from mirrorkit.limit_profiles import CARTESIAN_PROFILES
 from mirrorkit.rate import GAP_FACTOR, FrequencyObserver, changed_mask
 from mirrorkit.stream import BoolArray, Finding, FloatArray, IntArray, PoseStream, collapse
 
 METHODS = ("filtered-slerp", "slerp", "filter")
-
-#: libfranka's Cartesian limits (``franka::kMaxTranslationalVelocity`` etc.): translation 1.7 m/s,
-#: 13 m/s²; rotation 2.5 rad/s, 25 rad/s².
-PROFILES: dict[str, dict[str, Any]] = {
-    "franka": {
-        "v_max_m_s": 1.7,
-        "a_max_m_s2": 13.0,
-        "omega_max_rad_s": 2.5,
-        "alpha_max_rad_s2": 25.0,
-    },
-}
-
 
 #: Default :attr:`UpsampleParams.max_gap_s` [s]: longer than any occlusion or pause of a real log
 #: seen (93 s in a 1.6 Hz localisation topic), far shorter than a recording paused for the night;
@@ -164,14 +154,17 @@ class UpsampleParams:
 
     @classmethod
     def from_profile(cls, name: str, **overrides: Any) -> UpsampleParams:
-        """Parameters with a robot's Cartesian limits (:data:`PROFILES`), then ``overrides``.
+        """Parameters with a robot's Cartesian limits
+        (:data:`mirrorkit.limit_profiles.CARTESIAN_PROFILES`), then ``overrides``.
 
         Raises:
             ConfigError: unknown profile.
         """
-        if name not in PROFILES:
-            raise ConfigError(f"unknown profile {name!r}", hint="known profiles: " + ", ".join(PROFILES))
-        return cls(**{**PROFILES[name], **overrides})
+        if name not in CARTESIAN_PROFILES:
+            raise ConfigError(
+                f"unknown profile {name!r}", hint="known profiles: " + ", ".join(CARTESIAN_PROFILES)
+            )
+        return cls(**{**CARTESIAN_PROFILES[name], **overrides})
 
     @property
     def period_ns(self) -> int:
@@ -263,6 +256,57 @@ def _empty_trajectory(keep: bool) -> Trajectory:
 
 
 @dataclass(frozen=True)
+class UpsampleStats:
+    """What the up-sampler measured of a run (the report's ``summary`` and the output files'
+    ``meta`` echo them, in this order).
+
+    Attributes:
+        input_rate_hz: The median rate of the accepted targets [Hz] (None with fewer than two).
+        samples_in: Input samples seen. samples_out: Output samples. targets: Accepted targets.
+        max_omega_rad_s, max_v_m_s: The output's largest |ω| [rad/s] and |v| [m/s].
+        max_alpha_rad_s2, max_a_m_s2: Their largest finite-difference rates [rad/s²], [m/s²].
+        delay_s: The shift that best aligns the output with the accepted targets [s] (see
+            :func:`delay_s`). delay_at_limit: That shift is the end of the search, so the delay
+            is at least ``delay_s``.
+        guard_clamps, guard_max_excess: See :attr:`Upsampler.guard_clamps`.
+        accel_limited_ticks: See :attr:`Upsampler.accel_limited_ticks`.
+        outliers_rejected, jumps_followed: Targets rejected as outliers, jumps followed.
+        settled: The output reached the last target within the tail.
+        input_max_v_m_s, input_max_omega_rad_s, input_median_v_m_s, input_median_omega_rad_s: Of
+            the accepted targets (see :func:`input_speeds`) [m/s], [rad/s].
+        input_above_v_max, input_above_omega_max: The share of the input's time above each limit
+            (0..1).
+    """
+
+    input_rate_hz: float | None
+    samples_in: int
+    samples_out: int
+    targets: int
+    max_omega_rad_s: float
+    max_v_m_s: float
+    max_alpha_rad_s2: float
+    max_a_m_s2: float
+    delay_s: float
+    delay_at_limit: bool
+    guard_clamps: int
+    guard_max_excess: float
+    accel_limited_ticks: int
+    outliers_rejected: int
+    jumps_followed: int
+    settled: bool
+    input_max_v_m_s: float
+    input_max_omega_rad_s: float
+    input_median_v_m_s: float
+    input_median_omega_rad_s: float
+    input_above_v_max: float
+    input_above_omega_max: float
+
+    def to_json(self) -> dict[str, Any]:
+        """The statistics under their names, in field order."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
 class UpsampleSummary:
     """What up-sampling found and measured (:class:`StreamedUpsample` returns it: the trajectory
     itself went to a writer piece by piece).
@@ -270,21 +314,12 @@ class UpsampleSummary:
     Attributes:
         findings: Outliers rejected, jumps followed, limits a method does not enforce, a tail that
             did not settle.
+        stats: What the up-sampler measured (:class:`UpsampleStats`).
         rejected_t_ns: (K,) the times of the input samples rejected as outliers [ns].
-        stats: ``input_rate_hz``, ``samples_in``, ``samples_out``, ``targets``, ``max_omega_rad_s``,
-            ``max_v_m_s``, ``max_alpha_rad_s2``, ``max_a_m_s2`` (finite differences of w, v),
-            ``delay_s`` (the shift that best aligns the output with the accepted targets, see
-            :func:`delay_s`) and ``delay_at_limit`` (True when that shift is the end of the search,
-            so the delay is at least ``delay_s``), ``guard_clamps`` and ``guard_max_excess`` (see
-            :attr:`Upsampler.guard_clamps`), ``accel_limited_ticks``, ``outliers_rejected``,
-            ``jumps_followed``, ``settled``; and of the accepted targets (see :func:`input_speeds`):
-            ``input_max_v_m_s``, ``input_max_omega_rad_s``, ``input_median_v_m_s``,
-            ``input_median_omega_rad_s``, ``input_above_v_max``, ``input_above_omega_max`` (the
-            share of the input's time above each limit, 0..1).
     """
 
     findings: tuple[Finding, ...]
-    stats: dict[str, Any] = field(default_factory=dict)
+    stats: UpsampleStats
     rejected_t_ns: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
 
@@ -443,7 +478,7 @@ class Upsampler:
             raise InputError(
                 "sample times are not strictly increasing",
                 path=chunk.source.path,
-                where=f"sample {self._seen + int(np.argmax(np.diff(t, prepend=before) <= 0))}",
+                where=Place(sample=self._seen + int(np.argmax(np.diff(t, prepend=before) <= 0))),
                 hint="clean the stream first (mirrorkit.clean.clean)",
             )
         self._check_gaps(chunk)
@@ -777,7 +812,7 @@ def refuse_long_gaps(
         f"no valid sample for {end_s - start_s:.6g} s (t = {start_s:.6g} s to {end_s:.6g} s), longer "
         f"than max_gap_s = {params.max_gap_s:g} s: a gap is not filled at {params.rate_hz} Hz",
         path=stream.source.path,
-        where=f"sample {first_index + int(index[k + 1])}",
+        where=Place(sample=first_index + int(index[k + 1])),
         hint=cut + f"allow the gap with --max-gap {math.ceil(end_s - start_s)}",
     )
 
@@ -839,15 +874,15 @@ def _finding_time(f: Finding) -> int:
 
 
 def _findings(
-    ups: Upsampler, stats: dict[str, Any], par: UpsampleParams, cut: Finding | None = None
+    ups: Upsampler, stats: UpsampleStats, par: UpsampleParams, cut: Finding | None = None
 ) -> tuple[Finding, ...]:
     """The up-sampler's findings, the input's speeds against the limits, the part of the log left
     out (``cut``), and a bug report if a velocity limit was exceeded; in time order, repeats
     collapsed."""
     findings = list(ups.findings) + _speed_findings(stats, par) + ([cut] if cut is not None else [])
     if par.method != "filter" and (
-        stats["max_omega_rad_s"] > par.omega_max_rad_s * (1 + 1e-6)
-        or stats["max_v_m_s"] > par.v_max_m_s * (1 + 1e-6)
+        stats.max_omega_rad_s > par.omega_max_rad_s * (1 + 1e-6)
+        or stats.max_v_m_s > par.v_max_m_s * (1 + 1e-6)
     ):
         findings.append(
             Finding("limit_exceeded", "the output exceeds a velocity limit (a bug: please report it)")
@@ -904,31 +939,31 @@ def _stats(
     ups: Upsampler,
     par: UpsampleParams,
     delay: tuple[float, bool],
-) -> dict[str, Any]:
+) -> UpsampleStats:
     intervals = np.diff(target_t)
     speeds = input_speeds(stream, accepted)
     share = speeds.share_above(par.v_max_m_s, par.omega_max_rad_s)
-    return {
-        "input_rate_hz": float(1e9 / np.median(intervals)) if intervals.size else None,
-        "samples_in": len(stream),
-        "samples_out": out.samples,
-        "targets": int(target_t.size),
+    return UpsampleStats(
+        input_rate_hz=float(1e9 / np.median(intervals)) if intervals.size else None,
+        samples_in=len(stream),
+        samples_out=out.samples,
+        targets=int(target_t.size),
         **out.to_json(),
-        "delay_s": delay[0],
-        "delay_at_limit": delay[1],
-        "guard_clamps": ups.guard_clamps,
-        "guard_max_excess": ups.guard_max_excess,
-        "accel_limited_ticks": ups.accel_limited_ticks,
-        "outliers_rejected": ups.outliers_rejected,
-        "jumps_followed": ups.jumps_followed,
-        "settled": ups.settled,
-        "input_max_v_m_s": speeds.max_v_m_s,
-        "input_max_omega_rad_s": speeds.max_omega_rad_s,
-        "input_median_v_m_s": speeds.median_v_m_s,
-        "input_median_omega_rad_s": speeds.median_omega_rad_s,
-        "input_above_v_max": share[0],
-        "input_above_omega_max": share[1],
-    }
+        delay_s=delay[0],
+        delay_at_limit=delay[1],
+        guard_clamps=ups.guard_clamps,
+        guard_max_excess=ups.guard_max_excess,
+        accel_limited_ticks=ups.accel_limited_ticks,
+        outliers_rejected=ups.outliers_rejected,
+        jumps_followed=ups.jumps_followed,
+        settled=ups.settled,
+        input_max_v_m_s=speeds.max_v_m_s,
+        input_max_omega_rad_s=speeds.max_omega_rad_s,
+        input_median_v_m_s=speeds.median_v_m_s,
+        input_median_omega_rad_s=speeds.median_omega_rad_s,
+        input_above_v_max=share[0],
+        input_above_omega_max=share[1],
+    )
 
 
 @dataclass(frozen=True)
@@ -1026,23 +1061,23 @@ def _share(x: float) -> str:
     return "< 1 %" if 0.0 < x < 0.005 else f"{100 * x:.0f} %"
 
 
-def _speed_findings(stats: dict[str, Any], par: UpsampleParams) -> list[Finding]:
+def _speed_findings(stats: UpsampleStats, par: UpsampleParams) -> list[Finding]:
     """The share of the input's time above each velocity limit (``input_above_v_max``,
     ``input_above_omega_max``), and a command faster than the input ever was (``catch_up_v``,
     ``catch_up_omega``). None for method ``filter``, which enforces no limit."""
     if par.method == "filter":
         return []
     out = []
+    # Per channel: its name, the limit's name, unit and value, the verb, and the input's share of
+    # time above the limit, its median and peak speed, and the command's peak speed.
     channels = (
-        ("v", "v_max", "m_s", "m/s", par.v_max_m_s, "moves"),
-        ("omega", "omega_max", "rad_s", "rad/s", par.omega_max_rad_s, "turns"),
-    )
-    for key, limit_name, suffix, unit, limit, verb in channels:
-        share = stats[f"input_above_{limit_name}"]
-        peak_in = stats[f"input_max_{key}_{suffix}"]
-        peak_out = stats[f"max_{key}_{suffix}"]
+        ("v", "v_max", "m/s", par.v_max_m_s, "moves", stats.input_above_v_max,
+         stats.input_median_v_m_s, stats.input_max_v_m_s, stats.max_v_m_s),
+        ("omega", "omega_max", "rad/s", par.omega_max_rad_s, "turns", stats.input_above_omega_max,
+         stats.input_median_omega_rad_s, stats.input_max_omega_rad_s, stats.max_omega_rad_s),
+    )  # fmt: skip
+    for key, limit_name, unit, limit, verb, share, median, peak_in, peak_out in channels:
         if share > 0.0:
-            median = stats[f"input_median_{key}_{suffix}"]
             out.append(
                 Finding(
                     f"input_above_{limit_name}",

@@ -16,12 +16,13 @@ import numpy as np
 
 from mirrorkit import attribution, checks
 from mirrorkit.checks import Check
+from mirrorkit.limit_profiles import FRANKA_CARTESIAN_LIMITS
 
 if TYPE_CHECKING:
+    from mirrorkit.config import VerifyConfig
     from mirrorkit.dynamics import Rollout
     from mirrorkit.ik import JointTrajectory
     from mirrorkit.io.outputs import TrajectoryLike
-    from mirrorkit.pipeline import VerifyConfig
     from mirrorkit.robot import Robot
     from mirrorkit.stream import FloatArray
 
@@ -35,13 +36,11 @@ class Verdict:
     """
 
     def __init__(self, robot: Robot, config: VerifyConfig) -> None:
-        from mirrorkit.upsample import PROFILES
-
         self.robot = robot
         lim = robot.limits
         names = robot.joint_names
         up = config.upsample
-        cart = PROFILES["franka"] if lim.profile.startswith("franka") else {}
+        cart = FRANKA_CARTESIAN_LIMITS if lim.profile.startswith("franka") else {}
         alpha_max = up.alpha_max_rad_s2 if up.alpha_max_rad_s2 is not None else cart.get("alpha_max_rad_s2")
         a_max = up.a_max_m_s2 if up.a_max_m_s2 is not None else cart.get("a_max_m_s2")
         c = self.thresholds = config.checks

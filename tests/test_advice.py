@@ -174,21 +174,22 @@ def test_the_demo_advises_what_the_makefile_runs(tmp_path: Path) -> None:
 def test_the_up_axis_is_suggested_from_the_reader_or_the_positions() -> None:
     from mirrorkit import pipeline
     from mirrorkit.advice import _suggested_up
+    from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig
     from mirrorkit.dynamics import ImpedanceParams
     from mirrorkit.ik import IKParams
     from mirrorkit.retarget import Calibration
     from mirrorkit.stream import Selection
     from mirrorkit.upsample import UpsampleParams
 
-    def config(up: str) -> pipeline.VerifyConfig:
-        return pipeline.VerifyConfig(
+    def config(up: str) -> VerifyConfig:
+        return VerifyConfig(
             UpsampleParams(),
             Calibration(up=up),
-            pipeline.RobotSpec(),
+            RobotSpec(),
             {},
             IKParams(),
             ImpedanceParams(),
-            pipeline.CheckParams(),
+            CheckParams(),
         )
 
     motive = pipeline.inspect(FIXTURES / "hand_motive.csv", Selection(subject="Hand"))

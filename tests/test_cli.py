@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 from click.testing import CliRunner
@@ -109,6 +110,21 @@ def test_unknown_error_is_exit_4_without_traceback(monkeypatch: pytest.MonkeyPat
     monkeypatch.setattr(pipeline, "inspect", boom)
     code, _, err = run("info", str(FIXTURES / "hand_nexus.csv"))
     assert_one_line_error(code, err, 4, "internal error: RuntimeError: kaboom", "--debug")
+
+
+def test_a_broken_contract_inside_the_pipeline_is_exit_4(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Wrong shapes handed to a stage are a bug of its caller: ValueError, so exit 4 (not 3, which
+    # would blame the input).
+    from mirrorkit import dynamics
+
+    real = dynamics.inverse_dynamics
+
+    def sliced(robot: Any, q: Any, dq: Any, ddq: Any) -> Any:
+        return real(robot, q[:, :-1], dq[:, :-1], ddq[:, :-1])
+
+    monkeypatch.setattr(dynamics, "inverse_dynamics", sliced)
+    code, _, err = run("verify-limits", str(FIXTURES / "hand_nexus.csv"), "--subject", "Hand", "-q")
+    assert_one_line_error(code, err, 4, "internal error: ValueError: q must have shape (M, 7)", "--debug")
 
 
 # The failure ladder, through the command line, for every format. Each damaged file must give exit 3

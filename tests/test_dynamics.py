@@ -15,7 +15,7 @@ from mirrorkit.dynamics import (
     inverse_dynamics,
     rollout,
 )
-from mirrorkit.errors import ConfigError, InputError
+from mirrorkit.errors import ConfigError
 from mirrorkit.ik import solve_ik
 from mirrorkit.robot import Robot, forward_kinematics, load_robot
 
@@ -74,9 +74,10 @@ def test_at_rest_the_torque_is_gravity(panda: Robot) -> None:
 
 
 def test_inverse_dynamics_checks_shapes(panda: Robot) -> None:
-    with pytest.raises(InputError, match="shape"):
+    # Shapes are the caller's contract (a bug if broken), values the input's.
+    with pytest.raises(ValueError, match="shape"):
         inverse_dynamics(panda, np.zeros((3, 6)), np.zeros((3, 6)), np.zeros((3, 6)))
-    with pytest.raises(InputError, match="disagree"):
+    with pytest.raises(ValueError, match="disagree"):
         inverse_dynamics(panda, np.zeros((3, 7)), np.zeros((2, 7)), np.zeros((3, 7)))
     assert inverse_dynamics(panda, np.zeros((0, 7)), np.zeros((0, 7)), np.zeros((0, 7))).shape == (0, 7)
 

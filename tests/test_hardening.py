@@ -779,8 +779,7 @@ def test_numbers_still_parse_in_every_ascii_form(tmp_path: Path) -> None:
 
 
 def test_every_key_has_a_range_and_docs_cli_lists_it() -> None:
-    from mirrorkit import pipeline
-    from mirrorkit.config import KEYS
+    from mirrorkit.config import KEYS, CheckParams, RobotSpec
     from mirrorkit.dynamics import ImpedanceParams
     from mirrorkit.ik import IKParams
     from mirrorkit.retarget import Calibration
@@ -790,10 +789,10 @@ def test_every_key_has_a_range_and_docs_cli_lists_it() -> None:
     fields = {
         "upsample": UpsampleParams,
         "retarget": Calibration,
-        "robot": pipeline.RobotSpec,
+        "robot": RobotSpec,
         "ik": IKParams,
         "dynamics": ImpedanceParams,
-        "checks": pipeline.CheckParams,
+        "checks": CheckParams,
     }
     for table, cls in fields.items():
         assert set(KEYS[table]) == {f.name for f in dataclasses.fields(cls)}, table

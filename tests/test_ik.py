@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from mirrorkit import _kinematics_kernel
 from mirrorkit._joint_limits_kernel import BY_POSITION
-from mirrorkit.errors import ConfigError, InputError
+from mirrorkit.errors import ConfigError, InputError, NotWithinLimits
 from mirrorkit.ik import IKParams, JointTrajectory, solve_ik
 from mirrorkit.robot import Robot, forward_kinematics, load_robot
 
@@ -284,16 +284,19 @@ def test_bad_inputs_are_input_errors(panda: Robot) -> None:
         solve_ik(panda, [0, 1], [p0, [np.nan, 0, 0]], [w0, w0])
     with pytest.raises(InputError, match="increase"):
         solve_ik(panda, [0, 0], [p0, p0], [w0, w0])
-    with pytest.raises(InputError, match="shapes"):
+    with pytest.raises(ValueError, match="shapes"):  # the caller's bug, not the input's
         solve_ik(panda, [0], [p0, p0], [w0])
     with pytest.raises(InputError, match="unit"):
         solve_ik(panda, [0], [p0], [2 * w0])
     with pytest.raises(ConfigError):
         IKParams(iterations=0)
-    with pytest.raises(ConfigError, match="outside the joint limits"):
+    with pytest.raises(NotWithinLimits, match="outside the joint limits") as outside:
         solve_ik(panda, [0], [p0], [w0], q_init=np.zeros(7))
+    # Joint 4 of the Panda cannot be straight: its range is -3.07..-0.07 rad.
+    assert (outside.value.joint, outside.value.value) == ("panda_joint4", 0.0)
+    assert outside.value.limit == outside.value.upper == panda.limits.q_max[3]
     start = solve_ik(panda, [0], [p0], [w0])
-    with pytest.raises(ConfigError, match="not both"):
+    with pytest.raises(ValueError, match="not both"):
         solve_ik(panda, [1], [p0], [w0], q_init=panda.q_home, state=start.state)
     with pytest.raises(InputError, match="before the previous one ended"):
         solve_ik(panda, [0], [p0], [w0], state=start.state)

@@ -16,6 +16,7 @@ import pytest
 from conftest import FIXTURES
 
 from mirrorkit import pipeline, quat
+from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig
 from mirrorkit.dynamics import ImpedanceParams
 from mirrorkit.errors import ConfigError, ModelError, OutputError
 from mirrorkit.ik import IKParams
@@ -37,15 +38,15 @@ RERUN = Path(sys.executable).parent / "rerun"
 LOG = FIXTURES / "hand_nexus.csv"
 
 
-def _config() -> pipeline.VerifyConfig:
-    return pipeline.VerifyConfig(
+def _config() -> VerifyConfig:
+    return VerifyConfig(
         UpsampleParams(omega_max_rad_s=1.0, v_max_m_s=0.5, alpha_max_rad_s2=10, a_max_m_s2=5),
         Calibration(mirror=True, scale=0.5),
-        pipeline.RobotSpec(),
+        RobotSpec(),
         {},
         IKParams(),
         ImpedanceParams(),
-        pipeline.CheckParams(),
+        CheckParams(),
     )
 
 
@@ -55,9 +56,7 @@ def run() -> pipeline.VerifyRun:
 
 
 @pytest.fixture(scope="module")
-def rendered(
-    run: pipeline.VerifyRun, tmp_path_factory: pytest.TempPathFactory
-) -> tuple[Path, RecordingInfo]:
+def rendered(run: pipeline.VerifyRun, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, RecordingInfo]:
     path = tmp_path_factory.mktemp("render") / "demo.rrd"
     return path, render_recording(run, path)
 

@@ -164,8 +164,14 @@ def test_bad_calibrations_are_config_errors() -> None:
         Calibration(q_base_tracker=(1.0, 1.0, 0.0, 0.0))
     with pytest.raises(ConfigError, match="facing_axis"):
         Calibration(facing_axis=(0.0, 0.0, 0.0))
-    with pytest.raises(ConfigError, match="home tool pose"):
+
+
+def test_a_caller_breaking_the_contract_gets_a_value_error() -> None:
+    # Missing arguments and shapes that disagree are bugs of the caller (exit 4), not bad input.
+    with pytest.raises(ValueError, match="home tool pose"):
         retarget_arrays(np.zeros((1, 3)), [[1.0, 0, 0, 0]], Calibration())
+    with pytest.raises(ValueError, match="2 positions but 1 orientations"):
+        retarget_arrays(np.zeros((2, 3)), [[1.0, 0, 0, 0]], Calibration(mode="absolute"))
 
 
 # --- axes, anchor, offset, orientation mappings, time: each against a hand-computed case ---------

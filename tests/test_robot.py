@@ -11,9 +11,9 @@ import pinocchio as pin
 import pytest
 
 from mirrorkit import robot as robot_module
-from mirrorkit.errors import ConfigError, ModelError
+from mirrorkit.errors import ConfigError, ModelError, NotWithinLimits
+from mirrorkit.limit_profiles import FRANKA_JOINT_LIMITS
 from mirrorkit.robot import (
-    FRANKA_LIMITS,
     URDF_DEFAULT_DDDQ_MAX,
     URDF_DEFAULT_DDQ_MAX,
     forward_kinematics,
@@ -117,7 +117,7 @@ def test_urdf_profile_reads_the_urdf_limits() -> None:
     assert np.all(robot.limits.dddq_max == URDF_DEFAULT_DDDQ_MAX)
     # libfranka's position, velocity and torque limits agree with the URDF.
     for key in ("q_min", "q_max", "dq_max", "tau_max"):
-        np.testing.assert_array_equal(getattr(robot.limits, key), FRANKA_LIMITS[key])
+        np.testing.assert_array_equal(getattr(robot.limits, key), FRANKA_JOINT_LIMITS[key])
 
 
 def test_limit_overrides_scalar_and_per_joint() -> None:
@@ -170,8 +170,10 @@ def test_home_given_by_state_name_or_values() -> None:
     with pytest.raises(ModelError) as info:
         load_robot("panda", home="ready")
     assert info.value.candidates == ("default",)
-    with pytest.raises(ModelError, match="outside the joint limits"):
+    with pytest.raises(NotWithinLimits, match="outside the joint limits at panda_joint4;") as outside:
         load_robot("panda", home=[0.0] * 7)
+    assert isinstance(outside.value, ModelError)
+    assert (outside.value.joint, outside.value.value, outside.value.limit) == ("panda_joint4", 0.0, -0.0698)
     with pytest.raises(ModelError, match="needs 7 joint values"):
         load_robot("panda", home=[0.0] * 3)
 

@@ -76,7 +76,7 @@ def test_streamed_statistics_and_pieces_are_those_of_upsample(
     for name in ("t_ns", "p", "q", "v", "w"):
         np.testing.assert_array_equal(getattr(joined, name), getattr(ref.trajectory, name))
     assert summary.stats == ref.stats
-    assert summary.stats["outliers_rejected"] == 1 and summary.stats["delay_s"] > 0
+    assert summary.stats.outliers_rejected == 1 and summary.stats.delay_s > 0
     assert summary.findings == ref.findings
 
 

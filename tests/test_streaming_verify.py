@@ -11,7 +11,7 @@ import pytest
 from conftest import FIXTURES
 
 from mirrorkit import pipeline
-from mirrorkit.config import build, load_config
+from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig, build, load_config
 from mirrorkit.dynamics import ImpedanceParams
 from mirrorkit.ik import IKParams
 from mirrorkit.io.joints_out import open_joints
@@ -23,20 +23,20 @@ LOG = FIXTURES / "hand_nexus.csv"
 SELECT = Selection(subject="Hand")
 
 
-def _config(scale: float) -> pipeline.VerifyConfig:
+def _config(scale: float) -> VerifyConfig:
     cfg = load_config(FIXTURES / "demo.toml")
-    return pipeline.VerifyConfig(
+    return VerifyConfig(
         upsample=build(UpsampleParams, "upsample", cfg, {}),
         calibration=build(Calibration, "retarget", cfg, {"scale": scale}),
-        robot=build(pipeline.RobotSpec, "robot", cfg, {}),
+        robot=build(RobotSpec, "robot", cfg, {}),
         limit_overrides={},
         ik=IKParams(),
         impedance=ImpedanceParams(),
-        checks=pipeline.CheckParams(),
+        checks=CheckParams(),
     )
 
 
-def _whole(log: Path, select: Selection | None, config: pipeline.VerifyConfig, joints: Path) -> str:
+def _whole(log: Path, select: Selection | None, config: VerifyConfig, joints: Path) -> str:
     from mirrorkit.report import build_report, report_json
 
     run = pipeline.verify(log, select, config)
@@ -46,7 +46,7 @@ def _whole(log: Path, select: Selection | None, config: pipeline.VerifyConfig, j
 
 
 def _streamed(
-    log: Path, select: Selection | None, config: pipeline.VerifyConfig, joints: Path, chunk: int | None
+    log: Path, select: Selection | None, config: VerifyConfig, joints: Path, chunk: int | None
 ) -> str:
     from mirrorkit.report import build_report, report_json
 

@@ -145,11 +145,11 @@ def test_kernel_matches_the_reference_on_random_logs() -> None:
         # Velocities are pose differences over dt: compare the step per tick.
         for name in ("v", "w"):
             assert np.max(np.abs(getattr(tr, name) - ra[name]), initial=0.0) * dt <= 1e-12, name
-        assert got.stats["guard_clamps"] == ref.guard_clamps
-        assert got.stats["guard_max_excess"] == pytest.approx(ref.guard_max_excess, rel=1e-6, abs=1e-12)
+        assert got.stats.guard_clamps == ref.guard_clamps
+        assert got.stats.guard_max_excess == pytest.approx(ref.guard_max_excess, rel=1e-6, abs=1e-12)
         # A step exactly at A·dt may count on one side of the comparison and not the other.
-        assert abs(got.stats["accel_limited_ticks"] - ref.accel_limited) <= 2
-        assert got.stats["settled"] == ref.settled
+        assert abs(got.stats.accel_limited_ticks - ref.accel_limited) <= 2
+        assert got.stats.settled == ref.settled
         checked += 1
 
 
@@ -202,24 +202,24 @@ def test_paper_comparison_figs_3_to_5() -> None:
     s = paper_signal(25.0, 4.0)
     out = {m: upsample(s, UpsampleParams(method=m)) for m in ("filter", "slerp", "filtered-slerp")}
     w_max = UpsampleParams().omega_max_rad_s
-    targets = out["slerp"].stats["targets"]
+    targets = out["slerp"].stats.targets
     assert targets == len(s)
 
     filt = out["filter"]
-    assert filt.stats["max_omega_rad_s"] > 1.5 * w_max
+    assert filt.stats.max_omega_rad_s > 1.5 * w_max
     assert speed_peaks(filt.trajectory) > 0.5 * targets
     assert any(f.code == "limits_not_enforced" for f in filt.findings)
 
     slerp = out["slerp"]
-    assert slerp.stats["max_omega_rad_s"] <= w_max * (1 + 1e-9)
+    assert slerp.stats.max_omega_rad_s <= w_max * (1 + 1e-9)
     jumps = np.linalg.norm(np.diff(slerp.trajectory.w, axis=0), axis=1) > 0.05  # rad/s within 1 ms
     assert jumps.sum() > 0.9 * targets
 
     fs = out["filtered-slerp"]
-    assert fs.stats["max_omega_rad_s"] <= w_max * (1 + 1e-9)
-    assert fs.stats["max_alpha_rad_s2"] < 50.0  # no jumps: < 0.05 rad/s per tick
+    assert fs.stats.max_omega_rad_s <= w_max * (1 + 1e-9)
+    assert fs.stats.max_alpha_rad_s2 < 50.0  # no jumps: < 0.05 rad/s per tick
     assert speed_peaks(fs.trajectory) < 0.1 * targets
-    assert fs.stats["guard_clamps"] == 0
+    assert fs.stats.guard_clamps == 0
     for result in out.values():
         assert_guarantees(result.trajectory, UpsampleParams(method="filter"))
 
@@ -237,8 +237,8 @@ def test_held_values_are_the_rate_of_their_data() -> None:
     slow = fast.take(np.flatnonzero(np.diff(source, prepend=-1)))
     par = UpsampleParams(initial_period_s=0.001)
     a, b = upsample(slow, par), upsample(fast, par)
-    assert b.stats["input_rate_hz"] == pytest.approx(30.0, rel=0.02)
-    assert b.stats["samples_in"] == len(fast) and b.stats["targets"] == len(slow)
+    assert b.stats.input_rate_hz == pytest.approx(30.0, rel=0.02)
+    assert b.stats.samples_in == len(fast) and b.stats.targets == len(slow)
     n = len(a.trajectory)
     for name in ("t_ns", "p", "q", "v", "w"):
         assert np.array_equal(getattr(b.trajectory, name)[:n], getattr(a.trajectory, name))
@@ -250,17 +250,17 @@ def test_low_and_high_input_rates(rate_hz: float) -> None:
     par = UpsampleParams()
     res = upsample(s, par)
     assert_guarantees(res.trajectory, par)
-    assert res.stats["input_rate_hz"] == pytest.approx(rate_hz)
+    assert res.stats.input_rate_hz == pytest.approx(rate_hz)
     # One sample of stage 1 plus the filter's D/K; the sinusoid is not quite a ramp.
-    assert res.stats["delay_s"] == pytest.approx(1.0 / rate_hz + par.D / par.K, abs=0.015)
-    assert res.stats["settled"] and res.stats["guard_clamps"] == 0
+    assert res.stats.delay_s == pytest.approx(1.0 / rate_hz + par.D / par.K, abs=0.015)
+    assert res.stats.settled and res.stats.guard_clamps == 0
     assert res.trajectory.t_ns[-1] > s.t_ns[-1]
 
 
 def test_delay_of_slerp_is_one_sample() -> None:
     s = paper_signal(25.0, 4.0, scale=0.2)
     res = upsample(s, UpsampleParams(method="slerp"))
-    assert res.stats["delay_s"] == pytest.approx(0.04, abs=0.002)
+    assert res.stats.delay_s == pytest.approx(0.04, abs=0.002)
 
 
 @pytest.mark.parametrize("kind", ["invalid", "silence"])
@@ -292,7 +292,7 @@ def test_a_teleport_outlier_is_rejected_with_a_finding() -> None:
     base = upsample(smooth, UpsampleParams())
     (finding,) = [f for f in res.findings if f.code == "outlier"]
     assert finding.t_ns == smooth.t_ns[30] and finding.details == {"index": 30}
-    assert res.stats["outliers_rejected"] == 1
+    assert res.stats.outliers_rejected == 1
     # Never followed: the output stays within a few cm of the output without the outlier.
     n = min(len(res.trajectory), len(base.trajectory))
     assert np.max(np.linalg.norm(res.trajectory.p[:n] - base.trajectory.p[:n], axis=1)) < 0.05
@@ -334,8 +334,8 @@ def test_real_recordings(name: str, topic: str) -> None:
     par = UpsampleParams.from_profile("franka")
     res = upsample(s, par)
     assert_guarantees(res.trajectory, par)
-    assert res.stats["settled"] and res.stats["guard_clamps"] == 0
-    assert 10.0 < res.stats["input_rate_hz"] < 40.0
+    assert res.stats.settled and res.stats.guard_clamps == 0
+    assert 10.0 < res.stats.input_rate_hz < 40.0
 
 
 # --- Acceleration limits, sync, the tail -----------------------------------------------------
@@ -353,7 +353,7 @@ def test_franka_limits_hold_together_on_fast_random_motion() -> None:
         g2 = par.gains[1]
         jerk = np.linalg.norm(np.diff(res.trajectory.w, n=2, axis=0), axis=1) / dt**2
         assert np.max(jerk) <= 2 * g2 * par.alpha_max_rad_s2 / dt * (1 + 1e-6)
-        assert res.stats["settled"]
+        assert res.stats.settled
 
 
 def test_acceleration_limited_stop_hardly_overshoots() -> None:
@@ -369,7 +369,7 @@ def test_acceleration_limited_stop_hardly_overshoots() -> None:
         turned = 2 * np.arctan2(res.trajectory.q[:, 3], res.trajectory.q[:, 0])
         assert np.max(turned) - angle[-1] < 0.01
         assert np.max(res.trajectory.p[:, 0]) - p[-1, 0] < 0.005
-        assert res.stats["settled"]
+        assert res.stats.settled
 
 
 def step_log(angle: float, dist: float) -> PoseStream:
@@ -396,14 +396,14 @@ def test_tail_rests_on_the_last_target_or_says_so(monkeypatch: pytest.MonkeyPatc
     par = UpsampleParams(outlier_speed_m_s=math.inf, outlier_rate_rad_s=math.inf)
     res = upsample(s, par)
     tr = res.trajectory
-    assert res.stats["settled"] and not [f for f in res.findings if f.code == "tail_not_settled"]
+    assert res.stats.settled and not [f for f in res.findings if f.code == "tail_not_settled"]
     assert quat.rotation_angle(tr.q[-1], s.q[-1]) <= up.SETTLE_EPS
     assert np.linalg.norm(tr.p[-1] - s.p[-1]) <= up.SETTLE_EPS
     assert np.linalg.norm(tr.w[-1]) <= up.SETTLE_EPS and np.linalg.norm(tr.v[-1]) <= up.SETTLE_EPS
     assert np.linalg.norm(tr.w[-2]) > up.SETTLE_EPS or quat.rotation_angle(tr.q[-2], s.q[-1]) > up.SETTLE_EPS
     monkeypatch.setattr(up, "TAIL_TIME_CONSTANTS", 1.0)
     short = upsample(s, par)
-    assert not short.stats["settled"]
+    assert not short.stats.settled
     assert [f.code for f in short.findings if f.code == "tail_not_settled"] == ["tail_not_settled"]
 
 
@@ -459,9 +459,9 @@ def test_stats_report_what_the_issue_asks() -> None:
         "guard_clamps",
         "outliers_rejected",
     ):
-        assert key in res.stats
-    assert res.stats["samples_out"] == len(res.trajectory)
-    assert 0.0 < res.stats["delay_s"] < 0.5
+        assert key in res.stats.to_json()
+    assert res.stats.samples_out == len(res.trajectory)
+    assert 0.0 < res.stats.delay_s < 0.5
 
 
 def test_trajectory_checks_shapes_and_concatenates() -> None:
@@ -503,15 +503,15 @@ def _line(speed_m_s: float, seconds: float, rate_hz: int = 50) -> PoseStream:
 
 def test_a_delay_at_the_end_of_the_search_is_a_lower_bound_with_its_reason() -> None:
     res = upsample(_line(1.5, 10.0), UpsampleParams())
-    assert res.stats["delay_s"] == pytest.approx(up.DELAY_SEARCH_S)
-    assert res.stats["delay_at_limit"] is True
-    assert res.stats["input_above_v_max"] == pytest.approx(1.0)
-    assert res.stats["input_median_v_m_s"] == pytest.approx(1.5)
+    assert res.stats.delay_s == pytest.approx(up.DELAY_SEARCH_S)
+    assert res.stats.delay_at_limit is True
+    assert res.stats.input_above_v_max == pytest.approx(1.0)
+    assert res.stats.input_median_v_m_s == pytest.approx(1.5)
     (above,) = [f for f in res.findings if f.code == "input_above_v_max"]
     assert "for 100 % of its time (median 1.5 m/s" in above.message
     slow = upsample(_line(0.5, 3.0), UpsampleParams())
-    assert slow.stats["delay_at_limit"] is False and slow.stats["delay_s"] < 0.2
-    assert slow.stats["input_above_v_max"] == 0.0
+    assert slow.stats.delay_at_limit is False and slow.stats.delay_s < 0.2
+    assert slow.stats.input_above_v_max == 0.0
     assert not [f for f in slow.findings if f.code.startswith(("input_above", "catch_up"))]
 
 
@@ -525,8 +525,8 @@ def test_a_command_faster_than_its_input_is_reported_as_catch_up() -> None:
     q = quat.from_rotvec(np.column_stack([0 * angle, 0 * angle, angle]))
     par = UpsampleParams.from_profile("franka")
     res = upsample(stream(t, np.column_stack([x, 0 * x, 0 * x]), q), par)
-    assert res.stats["input_max_omega_rad_s"] == pytest.approx(1.5)
-    assert res.stats["max_omega_rad_s"] > 2.4
+    assert res.stats.input_max_omega_rad_s == pytest.approx(1.5)
+    assert res.stats.max_omega_rad_s > 2.4
     codes = [f.code for f in res.findings]
     assert "catch_up_omega" in codes and "input_above_v_max" in codes
     assert "catch_up_v" not in codes and "input_above_omega_max" not in codes
@@ -545,7 +545,7 @@ def test_repeated_findings_collapse_into_one_with_a_count() -> None:
     p[5:45:2] += [3.0, 0.0, 0.0]
     res = upsample(stream(s.t_ns, p, s.q), UpsampleParams())
     (outliers,) = [f for f in res.findings if f.code == "outlier"]
-    assert res.stats["outliers_rejected"] == 20 == outliers.count
+    assert res.stats.outliers_rejected == 20 == outliers.count
     assert outliers.message.startswith("20 times; the first: a target 3.01 m")
     assert outliers.t_ns == s.t_ns[5] and outliers.details["t_ns_last"] == s.t_ns[43]
     assert outliers.details["t_ns_first"] == s.t_ns[5:25:2].tolist()

@@ -77,7 +77,7 @@ def comparison(path: Path) -> None:
             comp.set_ylim(-0.6, 1.05)
             speed = axes[row, 1]
             speed.set_gid(f"axes-{method}-omega")
-            peak, accel = res.stats["max_omega_rad_s"], res.stats["max_alpha_rad_s2"]
+            peak, accel = res.stats.max_omega_rad_s, res.stats.max_alpha_rad_s2
             speed.set_title(f"ω: max |ω| {peak:.2f} rad/s, max |Δω|/dt {accel:.0f} rad/s²")
             for k, (name, color) in enumerate(COMPONENTS[1:]):
                 speed.plot(t, tr.w[:, k], color=color, linewidth=0.7, label=f"ω_{name} (world)")
@@ -105,7 +105,7 @@ def tradeoff(path: Path) -> str:
             res = upsample(s, UpsampleParams(K=a * a, tau=1.0, D=2.0 * a))
             jerks = np.diff(res.trajectory.w, n=2, axis=0) / 1e-3**2
             rows.append(
-                (res.stats["delay_s"], res.stats["max_alpha_rad_s2"], float(np.sqrt(np.mean(jerks**2) * 3)))
+                (res.stats.delay_s, res.stats.max_alpha_rad_s2, float(np.sqrt(np.mean(jerks**2) * 3)))
             )
             table[a].append("{:.0f} ms, {:.1f}, {:.0f}".format(1e3 * rows[-1][0], *rows[-1][1:]))
         curves[rate] = [np.array(c) for c in zip(*rows, strict=True)]

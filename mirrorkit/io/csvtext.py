@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mirrorkit.errors import InputError
+from mirrorkit.errors import InputError, Place
 from mirrorkit.stream import Finding, FloatArray
 
 #: How many non-blank lines the delimiter is judged on.
@@ -49,7 +49,7 @@ def comma_separated(lines: list[str], path: str | Path) -> tuple[list[str], Find
         raise InputError(
             "the cells are separated by semicolons, not commas",
             path=path,
-            where="line 1",
+            where=Place(line=1),
             hint="export the file again with commas as the delimiter and points as decimal marks",
         )
     return [line.replace("\t", ",") for line in lines], Finding(

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mirrorkit.errors import InputError, SelectionError
+from mirrorkit.errors import InputError, Place, SelectionError
 from mirrorkit.io.csvtext import comma_separated, parse_numbers
 from mirrorkit.io.selection import choose, part_matcher, split_name
 from mirrorkit.io.vicon import _decode, _show, helical_to_quat
@@ -165,7 +165,7 @@ def _scan(path: Path) -> _File:
         raise InputError(
             "expected the settings row (Format Version,...)",
             path=path,
-            where="line 1",
+            where=Place(line=1),
             hint="an OptiTrack Motive CSV export starts with its settings",
         )
     settings = {first[i]: first[i + 1] for i in range(0, len(first) - 1, 2) if first[i]}
@@ -186,14 +186,14 @@ def _scan(path: Path) -> _File:
             raise InputError(
                 f"the header has no {needed} row",
                 path=path,
-                where=f"line {min(i, end) + 1}",
+                where=Place(line=min(i, end) + 1),
                 hint="export again from Motive (File > Export Tracking Data, CSV); is the file cut short?",
             )
     if i + 1 >= len(lines) or not lines[i].startswith(",,") or not lines[i + 1].startswith("Frame,"):
         raise InputError(
             "expected the row of kinds (,,Rotation,...) and the row of labels (Frame,Time (Seconds),...)",
             path=path,
-            where=f"line {min(i, end) + 1}",
+            where=Place(line=min(i, end) + 1),
             hint="export again from Motive; is the file cut short?",
         )
     kinds, labels = _split(lines[i]), _split(lines[i + 1])
@@ -217,7 +217,7 @@ def _assets(
             raise InputError(
                 f"column {c + 1} ({kind} {labels[c]}) has no {'type' if not key[0] else 'name'}",
                 path=path,
-                where=f"line {line + 2}, column {c + 1}",
+                where=Place(line=line + 2, column=c + 1),
                 hint="the Type and Name rows name the asset of every column",
             )
         cols = order.setdefault(key, {})
@@ -226,7 +226,7 @@ def _assets(
             raise InputError(
                 f"{key[1]} has two {kind} {labels[c]} columns",
                 path=path,
-                where=f"line {line + 2}, column {c + 1}",
+                where=Place(line=line + 2, column=c + 1),
                 hint="each component appears once per asset",
             )
         cols[component] = c
@@ -247,7 +247,7 @@ def _rate(f: _File) -> Fraction | None:
             raise InputError(
                 f"{key} must be a positive number (up to 1 MHz), got {_show(text)}",
                 path=f.path,
-                where="line 1",
+                where=Place(line=1),
                 hint="the settings row names the frame rate in Hz",
             )
         return rate
@@ -263,7 +263,7 @@ def _length_scale(f: _File) -> float:
         raise InputError(
             f"unknown Length Units {_show(unit)}",
             path=f.path,
-            where="line 1",
+            where=Place(line=1),
             hint="known units: Meters, Centimeters, Millimeters",
         )
     return LENGTH_UNITS[unit.lower()]
@@ -281,7 +281,7 @@ def _table(f: _File) -> FloatArray:
         raise InputError(
             "the file ends inside a row (no line break after the last one): it was cut short",
             path=f.path,
-            where=f"line {first + len(rows) - 1}",
+            where=Place(line=first + len(rows) - 1),
             hint="export it again, or delete the last line to read the rows before it",
         )
     while rows and not rows[-1].strip():
@@ -290,7 +290,7 @@ def _table(f: _File) -> FloatArray:
         raise InputError(
             "the export has a header but no data rows",
             path=f.path,
-            where=f"line {first}",
+            where=Place(line=first),
             hint="export a take with at least one frame",
         )
     declared = f.settings.get("Total Exported Frames", "")
@@ -311,7 +311,7 @@ def _table(f: _File) -> FloatArray:
             raise InputError(
                 f"the row has {len(cells)} cells, the header {f.width}",
                 path=f.path,
-                where=f"line {first + k}",
+                where=Place(line=first + k),
                 hint="is the file cut short or edited? export it again from Motive",
             )
         for c, cell in enumerate(cells):
@@ -324,13 +324,13 @@ def _table(f: _File) -> FloatArray:
                 raise InputError(
                     f"not a number: {_show(text)}",
                     path=f.path,
-                    where=f"line {first + k}, column {c + 1}",
+                    where=Place(line=first + k, column=c + 1),
                     hint="data cells hold numbers or nothing (an occlusion)",
                 ) from None
     raise InputError(  # every cell parses on its own: a number numpy cannot read in bulk
         "the data rows cannot be read as numbers",
         path=f.path,
-        where=f"line {first}",
+        where=Place(line=first),
         hint="data cells hold numbers or nothing (an occlusion)",
     )
 
@@ -349,7 +349,7 @@ def _times(f: _File, table: FloatArray) -> IntArray:
         raise InputError(
             "Frame must be a whole number" if rate is not None else "Time (Seconds) must be a number",
             path=f.path,
-            where=f"line {first + k}, column {column + 1}",
+            where=Place(line=first + k, column=column + 1),
             hint="every data row starts with its frame number and time",
         )
     if rate is None:
@@ -363,7 +363,7 @@ def _times(f: _File, table: FloatArray) -> IntArray:
         raise InputError(
             f"frame times at {float(rate):g} Hz overflow 64-bit nanoseconds",
             path=f.path,
-            where="line 1",
+            where=Place(line=1),
             hint="check the frame rate and the frame numbers",
         )
     # t = frame / rate [s]; in ns, rounded half up in integers: ⌊(2·frame·den·1e9 + num) / 2num⌋.
@@ -382,7 +382,7 @@ def _columns(f: _File, table: FloatArray, asset: _Asset, kind: str, labels: str)
         raise InputError(
             f"{asset.name} has no {kind.title()} {'/'.join(missing)} column (its columns: {have})",
             path=f.path,
-            where=f"line {f.labels_line + 1}",
+            where=Place(line=f.labels_line + 1),
             hint=f"a {asset.type} needs {kind.title()} {','.join(labels)}",
         )
     return np.column_stack([table[:, asset.columns[(kind, lab)]] for lab in labels])
@@ -411,7 +411,7 @@ def _pose(f: _File, asset: _Asset, table: FloatArray) -> tuple[FloatArray, Float
         raise InputError(
             f"unknown Rotation Type {_show(rotation)}" if rotation else "the file names no Rotation Type",
             path=f.path,
-            where="line 1",
+            where=Place(line=1),
             hint="export with Rotation Type Quaternion (or one of " + ", ".join(EULER_ORDERS) + ")",
         )
     p = _columns(f, table, asset, "position", "XYZ") * _length_scale(f)
@@ -505,7 +505,7 @@ def _fit_markers(
             raise SelectionError(
                 f"--markers {wanted} {what}",
                 path=f.path,
-                where=f"line {f.labels_line - 2}",
+                where=Place(line=f.labels_line - 2),
                 candidates=[m.name for m in markers],
                 hint=f"the markers are: {_listing(markers)}" if not found else "name it as Asset:Marker",
             )
@@ -516,6 +516,6 @@ def _fit_markers(
     try:
         fit = fit_rigid_body(points, names=names)
     except RigidFitError as exc:
-        raise InputError(exc.what, path=f.path, where=f"line {f.labels_line - 2}", hint=exc.hint) from None
+        raise InputError(exc.what, path=f.path, where=Place(line=f.labels_line - 2), hint=exc.hint) from None
     f.findings.extend(fit_findings(fit, names))
     return ",".join(names), fit.p, fit.q, fit.valid

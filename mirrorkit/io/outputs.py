@@ -358,7 +358,7 @@ class Outputs:
         except OutputError as exc:
             if exc.path is not None:
                 raise
-            raise OutputError(exc.what, path=out.target, where=exc.where, hint=exc.hint) from None
+            raise OutputError(exc.what, path=out.target, where=exc.place, hint=exc.hint) from None
         out.written = True
 
     def write(self, path: str | Path, writer: Callable[[Path], object]) -> None:

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mirrorkit.errors import InputError
+from mirrorkit.errors import InputError, Place
 from mirrorkit.io.csvtext import comma_separated
 from mirrorkit.io.outputs import CSV_HEADER
 from mirrorkit.stream import T_NS_LIMIT, LogContents, PoseStream, Selection, Source, StreamInfo
@@ -55,12 +55,12 @@ def read_table(path: Path) -> TrajectoryTable:
         raise InputError(
             "not a mirrorkit trajectory CSV header",
             path=path,
-            where="line 1",
+            where=Place(line=1),
             hint=f"expected {CSV_HEADER}",
         )
     lines = lines[1:]
     if not lines:
-        raise InputError("no data rows after the header", path=path, where="line 2")
+        raise InputError("no data rows after the header", path=path, where=Place(line=2))
     t_ns = _stamps(path, lines)
     try:
         values = np.loadtxt(lines, delimiter=",", usecols=range(1, 14), ndmin=2, dtype=np.float64)
@@ -69,10 +69,10 @@ def read_table(path: Path) -> TrajectoryTable:
         raise InputError(
             f"malformed row ({exc})".replace("\n", " "),
             path=path,
-            where=f"line {row + 2}",
+            where=Place(line=row + 2),
             hint="each row needs 14 numbers: " + CSV_HEADER,
         ) from None
-    _check(path, t_ns, values, lambda row: f"line {row + 2}")
+    _check(path, t_ns, values, lambda row: Place(line=row + 2))
     return TrajectoryTable(
         t_ns=t_ns,
         p=np.ascontiguousarray(values[:, 0:3]),
@@ -83,7 +83,7 @@ def read_table(path: Path) -> TrajectoryTable:
 
 
 def _check(
-    path: Path, t_ns: npt.NDArray[np.int64], values: npt.NDArray[np.float64], where: Callable[[int], str]
+    path: Path, t_ns: npt.NDArray[np.int64], values: npt.NDArray[np.float64], where: Callable[[int], Place]
 ) -> None:
     """Refuse non-finite values and stamps that do not increase; ``where(row)`` names a row."""
     if not np.isfinite(values).all():
@@ -133,7 +133,7 @@ def read_npz_table(path: Path) -> tuple[TrajectoryTable, dict[str, Any]]:
         raise InputError("the NPZ holds no samples", path=path, where="t_ns", hint=hint)
     t_ns = arrays["t_ns"].astype(np.int64)
     values = np.hstack([arrays[name].astype(np.float64) for name in ("p", "q", "v", "w")])
-    _check(path, t_ns, values, lambda row: f"sample {row}")
+    _check(path, t_ns, values, lambda row: Place(sample=row))
     try:
         meta = json.loads(meta_text)
     except json.JSONDecodeError:
@@ -161,7 +161,7 @@ def _stamps(path: Path, lines: list[str]) -> npt.NDArray[np.int64]:
             raise InputError(
                 f"t_ns must be a whole number of nanoseconds within ±2^62, got {cell[:40]!r}",
                 path=path,
-                where=f"line {i + 2}",
+                where=Place(line=i + 2),
                 hint="re-run mirrorkit upsample",
             )
         out[i] = value

@@ -18,6 +18,7 @@ from test_bench_pipeline import _long_log, _wall
 
 from mirrorkit import pipeline
 from mirrorkit.advice import advise
+from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig
 from mirrorkit.dynamics import ImpedanceParams
 from mirrorkit.ik import IKParams
 from mirrorkit.retarget import Calibration
@@ -28,15 +29,15 @@ MIRRORKIT = str(Path(sys.executable).parent / "mirrorkit")
 REALDATA = Path(__file__).resolve().parents[3] / "shared" / "realdata"
 
 
-def _config() -> pipeline.VerifyConfig:
-    return pipeline.VerifyConfig(
+def _config() -> VerifyConfig:
+    return VerifyConfig(
         UpsampleParams(),
         Calibration(),
-        pipeline.RobotSpec(),
+        RobotSpec(),
         {},
         IKParams(),
         ImpedanceParams(),
-        pipeline.CheckParams(),
+        CheckParams(),
     )
 
 

@@ -120,22 +120,9 @@ def _verify_command(
 ) -> Command:
     """The command that verify-limits makes of a log (the configuration as the CLI builds it)."""
     from mirrorkit import pipeline
-    from mirrorkit.config import build, load_config
-    from mirrorkit.dynamics import ImpedanceParams
-    from mirrorkit.ik import IKParams
-    from mirrorkit.retarget import Calibration
-    from mirrorkit.upsample import UpsampleParams
+    from mirrorkit.config import load_verify
 
-    cfg = load_config(config_path)
-    config = pipeline.VerifyConfig(
-        upsample=build(UpsampleParams, "upsample", cfg, {}, path=config_path),
-        calibration=build(Calibration, "retarget", cfg, calibration, path=config_path),
-        robot=build(pipeline.RobotSpec, "robot", cfg, {}, path=config_path),
-        limit_overrides=dict(cfg.get("limits", {})),
-        ik=build(IKParams, "ik", cfg, {}, path=config_path),
-        impedance=build(ImpedanceParams, "dynamics", cfg, {}, path=config_path),
-        checks=build(pipeline.CheckParams, "checks", cfg, {}, path=config_path),
-    )
+    config = load_verify(config_path, {"retarget": calibration})
     run = pipeline.verify(path, selection, config)
     tr = run.trajectory
     kwargs = {

@@ -64,7 +64,7 @@ def test_verify_limits_one_minute(logs: dict[str, Path]) -> None:
     from benchutil import best_of
 
     from mirrorkit import pipeline
-    from mirrorkit.config import build, load_config
+    from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig, build, load_config
     from mirrorkit.dynamics import ImpedanceParams
     from mirrorkit.ik import IKParams
     from mirrorkit.retarget import Calibration
@@ -73,14 +73,14 @@ def test_verify_limits_one_minute(logs: dict[str, Path]) -> None:
 
     config_path = Path(__file__).resolve().parents[2] / "fixtures" / "demo.toml"
     cfg = load_config(config_path)
-    config = pipeline.VerifyConfig(
+    config = VerifyConfig(
         build(UpsampleParams, "upsample", cfg, {}),
         build(Calibration, "retarget", cfg, {}),
-        build(pipeline.RobotSpec, "robot", cfg, {}),
+        build(RobotSpec, "robot", cfg, {}),
         {},
         IKParams(),
         ImpedanceParams(),
-        pipeline.CheckParams(),
+        CheckParams(),
     )
     pipeline.verify(logs["60s"], Selection(), config)  # warm
     in_process = best_of(lambda: pipeline.verify(logs["60s"], Selection(), config))

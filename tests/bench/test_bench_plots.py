@@ -17,7 +17,7 @@ from benchutil import best_of, report
 from test_bench_pipeline import MIRRORKIT, _long_log, _wall
 
 from mirrorkit import pipeline, plots
-from mirrorkit.config import build, load_config
+from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig, build, load_config
 from mirrorkit.dynamics import ImpedanceParams
 from mirrorkit.ik import IKParams
 from mirrorkit.report import build_report
@@ -28,16 +28,16 @@ from mirrorkit.upsample import UpsampleParams
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _config() -> pipeline.VerifyConfig:
+def _config() -> VerifyConfig:
     cfg = load_config(ROOT / "fixtures" / "demo.toml")
-    return pipeline.VerifyConfig(
+    return VerifyConfig(
         build(UpsampleParams, "upsample", cfg, {}),
         build(Calibration, "retarget", cfg, {}),
-        build(pipeline.RobotSpec, "robot", cfg, {}),
+        build(RobotSpec, "robot", cfg, {}),
         {},
         IKParams(),
         ImpedanceParams(),
-        pipeline.CheckParams(),
+        CheckParams(),
     )
 
 

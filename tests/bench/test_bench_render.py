@@ -11,6 +11,7 @@ from motion import occlusions, reach_and_grasp
 from writers_vicon import write_nexus_segments_csv
 
 from mirrorkit import pipeline
+from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig
 from mirrorkit.dynamics import ImpedanceParams
 from mirrorkit.ik import IKParams
 from mirrorkit.render import DEFAULT_RATE_3D_HZ, render_recording
@@ -35,14 +36,14 @@ def minute_log(path: Path) -> Path:
 
 
 def test_render_a_minute(tmp_path: Path) -> None:
-    config = pipeline.VerifyConfig(
+    config = VerifyConfig(
         UpsampleParams(omega_max_rad_s=1.0, v_max_m_s=0.5, alpha_max_rad_s2=10, a_max_m_s2=5),
         Calibration(mirror=True, scale=0.5),
-        pipeline.RobotSpec(),
+        RobotSpec(),
         {},
         IKParams(),
         ImpedanceParams(),
-        pipeline.CheckParams(),
+        CheckParams(),
     )
     log = minute_log(tmp_path / "minute.csv")
     run = pipeline.verify(log, Selection(subject="Hand"), config, keep_stage1=True)

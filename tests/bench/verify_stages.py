@@ -22,7 +22,7 @@ def main(log: str, config_path: str) -> None:
     clock = time.process_time
     began = clock()
     from mirrorkit import pipeline
-    from mirrorkit.config import build, load_config
+    from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig, build, load_config
     from mirrorkit.dynamics import ImpedanceParams
     from mirrorkit.ik import IKParams
     from mirrorkit.report import build_report, report_json
@@ -31,14 +31,14 @@ def main(log: str, config_path: str) -> None:
     from mirrorkit.upsample import UpsampleParams
 
     cfg = load_config(config_path)
-    config = pipeline.VerifyConfig(
+    config = VerifyConfig(
         build(UpsampleParams, "upsample", cfg, {}),
         build(Calibration, "retarget", cfg, {}),
-        build(pipeline.RobotSpec, "robot", cfg, {}),
+        build(RobotSpec, "robot", cfg, {}),
         {},
         build(IKParams, "ik", cfg, {}),
         build(ImpedanceParams, "dynamics", cfg, {}),
-        pipeline.CheckParams(),
+        CheckParams(),
     )
     imported = clock()
 
