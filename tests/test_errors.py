@@ -3,9 +3,15 @@ one-line message built from them."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import numpy as np
 import pytest
 
 from mirrorkit.errors import ConfigError, InputError, ModelError, NotWithinLimits, Place
+from mirrorkit.io import read_log
+from mirrorkit.stream import PoseStream, Source
+from mirrorkit.upsample import UpsampleParams, Upsampler
 
 
 @pytest.mark.parametrize(
@@ -56,3 +62,27 @@ def test_a_limit_error_carries_the_joint_the_value_and_the_limit() -> None:
     below = NotWithinLimits("outside", joint="j", value=-4.0, lower=-3.0, upper=3.0)
     assert below.limit == -3.0
     assert below.one_line() == "outside"
+
+
+def test_a_reader_error_places_its_line_and_column(tmp_path: Path) -> None:
+    # A VICON Nexus CSV with a letter O in a number: row 7 of the file, column 7 (TY).
+    head = "Segments\n100\n,,Hand:Hand,,,,,\nFrame,Sub Frame,RX,RY,RZ,TX,TY,TZ\n,,deg,deg,deg,mm,mm,mm\n"
+    rows = "1,0,0,0,90,100,200,300\n2,0,0,0,91,101,2O1,301\n"
+    path = tmp_path / "bad.csv"
+    path.write_text(head + rows, encoding="utf-8")
+    with pytest.raises(InputError) as info:
+        read_log(path)
+    assert info.value.place == Place(line=7, column=7, text="Hand:Hand TY")
+    assert info.value.one_line().startswith(f"{path}:line 7, column 7 (Hand:Hand TY): not a number")
+
+
+def test_a_stage_error_places_its_sample() -> None:
+    stream = PoseStream.from_arrays(
+        np.array([0, 10, 10], dtype=np.int64),
+        np.zeros((3, 3)),
+        np.tile([1.0, 0.0, 0.0, 0.0], (3, 1)),
+        Source(path="hand.csv", format="test", name="Hand"),
+    )
+    with pytest.raises(InputError) as info:
+        Upsampler(UpsampleParams()).feed(stream)
+    assert info.value.place == Place(sample=2)
