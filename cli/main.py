@@ -630,12 +630,15 @@ def render(
         with outs.writing(output) as tmp:
             stats = write_recording(run, tmp, rate_3d_hz=rate_3d)
     if not quiet:
-        verdict = "passed" if run.passed else "failed"
+        failing = [c.id for c in run.checks if not c.passed]
+        verdict = f"checks failed: {', '.join(failing)}" if failing else "checks passed"
         click.echo(
             f"wrote {output} ({stats.size_bytes / 1e6:.1f} MB, {stats.entities} entities); "
-            f"checks {verdict}; open it with: rerun {output}",
+            f"{verdict}; open it with: rerun {output}",
             err=True,
         )
+    if not run.passed:
+        sys.exit(1)  # as verify-limits: the recording is written, a check failed
 
 
 #: Options left out of the command lines that the advice suggests: outputs and their handling.

@@ -196,7 +196,10 @@ def _failing(trial: _Trial) -> str:
                 + f"{joint}{cause})"
             )
     more = len(failing) - _NAMED_CHECKS
-    return ", ".join(parts) + (f" and {more} more" if more > 0 else "")
+    text = ", ".join(parts) + (f" and {more} more" if more > 0 else "")
+    # A preview's numbers are those of the coarser grid (accelerations, residuals and condition
+    # numbers differ from a full-rate run's): say so.
+    return f"{text} (on the {PREVIEW_RATE_HZ} Hz preview)" if trial.preview else text
 
 
 def advise(
@@ -282,7 +285,7 @@ class _Search:
             done = self.previews + self.full_runs
             self.progress("advice", min(done / _EXPECTED_RUNS, 0.99))
         judged = tuple(c for c in run.checks if not (preview and c.id in RATE_BOUND_CHECKS))
-        return _Trial(run, judged)
+        return _Trial(run, judged, preview and up.rate_hz != self.config.upsample.rate_hz)
 
     def nearest(
         self,
@@ -511,6 +514,7 @@ class _Trial:
 
     run: VerifyRun
     checks: tuple[Check, ...]
+    preview: bool = False
 
     @property
     def passed(self) -> bool:

@@ -360,7 +360,7 @@ def _margin_text(check: dict[str, Any]) -> str:
     joint = f" ({check['joint']})" if check.get("joint") else ""
     unit = f" {check['unit']}" if check["unit"] else ""
     if check["kind"] == "min":
-        return f"{check['id']} {check['value']:.3g}{unit} from its limit (needs {check['limit']:.3g}){joint}"
+        return f"{check['id']} {check['value']:.3g}{unit} (needs at least {check['limit']:.3g}{unit}){joint}"
     if not math.isfinite(float(check["value"])):
         return f"{check['id']} at an exact singularity (rank lost){joint}"
     compared = _percent(check["value"], check["limit"])
@@ -552,7 +552,7 @@ def summary_markdown(rows: Sequence[Row]) -> str:
     lines = [
         "# mirrorkit batch summary",
         "",
-        f"{len(rows)} logs: {tally}; exit code {exit_code(rows)}.",
+        f"{len(rows)} log{'' if len(rows) == 1 else 's'}: {tally}; exit code {exit_code(rows)}.",
         "",
         "| log | verdict | failing checks | worst margins | duration | rate | time | error |",
         "|---|---|---|---|---|---|---|---|",

@@ -99,7 +99,7 @@ def inspect(path: str | Path, selection: Selection | None = None, *, orientation
     contents = read_log(path, selection)
     stream, cleaning = clean(contents.stream, contents.streams, orientation=orientation)
     rate = estimate_rate(stream)
-    timing = timing_findings(rate, stream.source)
+    timing = timing_findings(rate, stream.source, int(np.count_nonzero(stream.valid)))
     return Inspection(contents, stream, rate, contents.findings + cleaning + timing)
 
 
@@ -351,7 +351,7 @@ def verify_inspection(
         assert fitted.targets is not None
         upsampled = upsample(
             fitted.targets,
-            config.upsample,
+            fitted.upsample,
             keep_stage1=keep_stage1,
             progress=lambda f: report("upsample", 0.2 * f),
         )
@@ -364,7 +364,7 @@ def verify_inspection(
     report("checks", 0.95)
     verdict = Verdict(robot, config)
     verdict.add(trajectory, joints, tau, sim)
-    coverage = input_coverage(inspection, upsampled, fitted.targets)
+    coverage = input_coverage(inspection, upsampled, fitted)
     lag = motion.lag_s()
     checks = (coverage, *verdict.checks(lag))
     report("checks", 1.0)
@@ -454,7 +454,7 @@ def verify_streamed(
             pool.shutdown()
     else:
         assert fitted.targets is not None
-        streamed = StreamedUpsample(fitted.targets, config.upsample, chunk_samples=chunk_samples)
+        streamed = StreamedUpsample(fitted.targets, fitted.upsample, chunk_samples=chunk_samples)
         streamed.measure(progress=lambda f: report("upsample", 0.05 * f))
         try:
             upsampled = streamed.run(take, progress=lambda f: report("verify", 0.05 + 0.9 * f))
@@ -463,7 +463,7 @@ def verify_streamed(
                 pending.popleft().result()
             pool.shutdown()
     report("checks", 0.95)
-    coverage = input_coverage(inspection, upsampled, fitted.targets)
+    coverage = input_coverage(inspection, upsampled, fitted)
     lag = motion.lag_s()
     checks = (coverage, *verdict.checks(lag))
     report("checks", 1.0)
@@ -498,13 +498,20 @@ class Fitted:
     targets: PoseStream | None
     trajectory: TrajectoryLike | None
     step_s: float
+    log: PoseStream
+
+    @property
+    def upsample(self) -> UpsampleParams:
+        """The up-sampler's parameters for :attr:`targets`: those in force, without
+        ``max_duration_s``, which :func:`fit` applied to the log already (in its own time)."""
+        return dataclasses.replace(self.config.upsample, max_duration_s=None)
 
 
 def fit(inspection: Inspection, robot: Robot, config: VerifyConfig) -> Fitted:
     """Retarget a log to the arm (placing it first with ``place = "auto"``)."""
     from mirrorkit.placement import place
     from mirrorkit.retarget import retarget, velocities, vertical_axis_finding
-    from mirrorkit.upsample import Trajectory
+    from mirrorkit.upsample import Trajectory, first_part
 
     calibration = config.calibration
     hint = vertical_axis_finding(inspection.stream, calibration)
@@ -514,10 +521,15 @@ def fit(inspection: Inspection, robot: Robot, config: VerifyConfig) -> Fitted:
         calibration = placement.calibration
         config = dataclasses.replace(config, calibration=calibration)
         findings += (placement.finding(),)
+    # max_duration_s counts the log's own seconds: cut before retargeting, where --time-scale
+    # stretches the times, so a slower replay checks the same stretch of the recording.
+    stream, truncated = first_part(inspection.stream, config.upsample)
+    if truncated is not None:
+        findings += (truncated,)
     home_p, home_q = robot.home_pose()
-    command = retarget(inspection.stream, calibration, home_p=home_p, home_q=home_q)
+    command = retarget(stream, calibration, home_p=home_p, home_q=home_q)
     if inspection.contents.format not in UPSAMPLED_FORMATS:
-        return Fitted(config, findings, command, None, config.upsample.period_ns * 1e-9)
+        return Fitted(config, findings, command, None, config.upsample.period_ns * 1e-9, stream)
     # Already up-sampled (in the tracker frame): map it to the base frame as it is. The map is
     # rigid times the scale, so the velocities are the differences of the mapped poses.
     if calibration.time_scale != 1.0:
@@ -529,7 +541,7 @@ def fit(inspection: Inspection, robot: Robot, config: VerifyConfig) -> Fitted:
     v, w = velocities(command.t_ns, command.p, command.q)
     t = command.t_ns
     step_s = float(t[-1] - t[0]) * 1e-9 / (t.size - 1) if t.size > 1 else config.upsample.period_ns * 1e-9
-    return Fitted(config, findings, None, Trajectory(t, command.p, command.q, v, w), step_s)
+    return Fitted(config, findings, None, Trajectory(t, command.p, command.q, v, w), step_s, stream)
 
 
 class JointMotion:
@@ -608,14 +620,15 @@ class JointMotion:
 
 
 def input_coverage(
-    inspection: Inspection, upsampled: UpsampleResult | UpsampleSummary | None, targets: PoseStream | None
+    inspection: Inspection, upsampled: UpsampleResult | UpsampleSummary | None, fitted: Fitted
 ) -> Check:
     """The ``input_coverage`` check of a log: its accepted samples (valid, not rejected as
-    outliers) cover the log's duration, at a plausible rate."""
-    stream = inspection.stream
+    outliers) cover the duration of the part checked (the first ``max_duration_s``, or all of
+    it), at a plausible rate."""
+    stream = fitted.log
     # The up-sampler saw the targets: the same samples in the same order, their stamps stretched
     # by ``time_scale``.
-    seen = stream.t_ns if targets is None else targets.t_ns
+    seen = stream.t_ns if fitted.targets is None else fitted.targets.t_ns
     accepted = stream.valid
     if upsampled is not None:
         accepted = accepted & ~np.isin(seen, upsampled.rejected_t_ns)

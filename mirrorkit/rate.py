@@ -309,11 +309,24 @@ def _holds(t: IntArray, changed: BoolArray, vidx: IntArray, longer_than_ns: floa
     )
 
 
-def timing_findings(rate: RateEstimate, source: Source) -> tuple[Finding, ...]:
-    """What the timing of a log says, one finding each: gaps (no data), holds (the pose repeats)
-    and a rate no tracker has (the stamps are not capture times)."""
-    out = [f for f in (gap_finding(rate), hold_finding(rate), rate_finding(rate, source)) if f is not None]
-    return tuple(out)
+def timing_findings(rate: RateEstimate, source: Source, valid: int | None = None) -> tuple[Finding, ...]:
+    """What the timing of a log says, one finding each: a single valid sample (``valid``, nothing
+    moves), gaps (no data), holds (the pose repeats) and a rate no tracker has (the stamps are not
+    capture times)."""
+    single = single_sample_finding(source) if valid == 1 else None
+    found = (single, gap_finding(rate), hold_finding(rate), rate_finding(rate, source))
+    return tuple(f for f in found if f is not None)
+
+
+def single_sample_finding(source: Source) -> Finding:
+    """A stream of one valid sample: a static transform or a lone message, not a motion."""
+    return Finding(
+        "single_sample",
+        f"the stream {source.name!r} holds one valid sample: nothing moves (a static transform or a "
+        "lone message?), the output only holds that pose; choose the moving stream (mirrorkit info "
+        "lists the streams)",
+        count=1,
+    )
 
 
 def gap_finding(rate: RateEstimate) -> Finding | None:

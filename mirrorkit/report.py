@@ -109,11 +109,19 @@ def _finite(value: Any) -> Any:
     return value
 
 
+def _count(n: int, noun: str) -> str:
+    """``1 sample``, ``2 samples``."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 def _fmt(x: float | None, unit: str = "") -> str:
     if x is None:
         return "—"
     if not np.isfinite(x):
         return "∞ (singular)" if x > 0 else "not a number"
+    if unit == "mm" and abs(x) >= 1000.0:  # a residual of metres reads in metres
+        x, unit = x / 1000.0, "m"
+    unit = unit.replace("*", "·")  # N·m, as the advice writes it
     text = f"{x:.4g}"
     return f"{text} {unit}".strip()
 
@@ -123,8 +131,11 @@ def _margin(c: dict[str, Any]) -> str:
     value, limit = c["value"], c["limit"]
     if value is None or limit is None:
         return "—"
-    if c["kind"] == "min":
-        return f"{value - limit:+.4g} {c['unit'].split()[0]}"
+    if c["kind"] == "min":  # a quantity that must stay at least the limit
+        unit = c["unit"].split()[0]
+        unit = "percentage points" if unit == "%" else unit
+        side = "above" if value >= limit else "below"
+        return f"{abs(value - limit):.4g} {unit} {side} the minimum"
     if limit == 0:
         return "—"
     if not np.isfinite(value):
@@ -318,14 +329,16 @@ def summary_text(report: dict[str, Any], paths: dict[str, Path | None]) -> str:
         details = c.get("details") or {}
         op = "<" if c["kind"] == "min" else ">"
         what = details.get("problem") or f"{_fmt(c['value'], c['unit'])} {op} {_fmt(c['limit'], c['unit'])}"
-        lines.append(f"  FAIL {c['id']}: {what}{joint}{at}, {c['violations']} samples")
+        lines.append(f"  FAIL {c['id']}: {what}{joint}{at}, {_count(c['violations'], 'sample')}")
         for iv in (details.get("intervals") or [])[:3]:
             lines.append(
                 f"    {iv['start_s']:.3f}–{iv['end_s']:.3f} s: "
                 + "; ".join(attribution.describe(x) for x in iv["causes"])
             )
     passed = sum(c["passed"] for c in report["checks"])
-    lines.append(f"  {passed}/{len(report['checks'])} checks passed, {len(report['findings'])} findings")
+    lines.append(
+        f"  {passed}/{len(report['checks'])} checks passed, {_count(len(report['findings']), 'finding')}"
+    )
     for name, path in paths.items():
         if path is not None:
             lines.append(f"  {name}: {path}")

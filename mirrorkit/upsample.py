@@ -747,7 +747,7 @@ def upsample(
     par = params if params is not None else UpsampleParams()
     if not np.any(stream.valid):
         raise _no_valid_sample(stream)
-    stream, cut = _first_part(stream, par)
+    stream, cut = first_part(stream, par)
     refuse_long_gaps(stream, par)
     _check_size(stream, par)
     ups = Upsampler(par, keep_stage1=keep_stage1)
@@ -850,7 +850,7 @@ def _check_size(stream: PoseStream, par: UpsampleParams) -> None:
     )
 
 
-def _first_part(stream: PoseStream, par: UpsampleParams) -> tuple[PoseStream, Finding | None]:
+def first_part(stream: PoseStream, par: UpsampleParams) -> tuple[PoseStream, Finding | None]:
     """The samples within ``max_duration_s`` of the first valid one, and a finding if any were cut."""
     if par.max_duration_s is None:
         return stream, None
@@ -1305,7 +1305,7 @@ class StreamedUpsample:
         self.params = params if params is not None else UpsampleParams()
         if not np.any(stream.valid):
             raise _no_valid_sample(stream)
-        stream, self._cut = _first_part(stream, self.params)
+        stream, self._cut = first_part(stream, self.params)
         refuse_long_gaps(stream, self.params)
         _check_size(stream, self.params)
         self.stream = stream

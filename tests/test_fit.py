@@ -116,6 +116,24 @@ def test_time_scale_replays_the_log_slower(tmp_path: Path) -> None:
     assert code == 3 and "time_scale applies to a tracker log" in err
 
 
+def test_max_duration_counts_the_logs_own_seconds_whatever_the_time_scale(tmp_path: Path) -> None:
+    """--max-duration 3 checks the first 3 s of the recording, slowed down or not: a slower
+    replay is never judged on a shorter stretch of the hand's motion (its advice would pass
+    where the failure starts later)."""
+    args = (str(FIXTURES / "hand_nexus.csv"), "--subject", "Hand", "--no-advice", "--max-duration", "3")
+    _run(*args, "--report", str(tmp_path / "1.json"))
+    _run(*args, "--time-scale", "2", "--report", str(tmp_path / "2.json"))
+    one, two = _report(tmp_path / "1.json"), _report(tmp_path / "2.json")
+    cut = [[f for f in r["findings"] if f["code"] == "truncated"] for r in (one, two)]
+    assert len(cut[0]) == len(cut[1]) == 1 and cut[0][0]["count"] == cut[1][0]["count"] > 0
+    assert "first 3 s of the log" in cut[1][0]["message"]
+    assert 3.0 <= one["summary"]["command_duration_s"] < 4.0
+    assert 6.0 <= two["summary"]["command_duration_s"] < 7.0
+    # The coverage is that of the stretch checked, not of the whole log.
+    coverage = next(c for c in one["checks"] if c["id"] == "input_coverage")
+    assert coverage["passed"]
+
+
 def test_rotation_scale_alone_implies_the_scaled_orientation(tmp_path: Path) -> None:
     args = (str(FIXTURES / "hand_nexus.csv"), "--subject", "Hand", "--no-advice")
     _run(*args, "--rotation-scale", "0.5", "--report", str(tmp_path / "r.json"))

@@ -327,7 +327,7 @@ def test_no_output_is_an_input_through_a_link(tmp_path: Path) -> None:
     mirrorkit("upsample", log, "-o", tmp_path / "hard.csv", "--force").error(3, "output is the input file")
     cfg = write(tmp_path / "c.toml", "[upsample]\nv_max_m_s = 1.0\n")
     mirrorkit("upsample", log, "-o", tmp_path / "c.toml", "--config", cfg, "--force").error(
-        3, "unknown output type"
+        2, "unknown output type"
     )
     mirrorkit("verify-limits", log, "--report", cfg, "--config", cfg, "--force").error(
         3, "output is the input file"

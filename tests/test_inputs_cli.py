@@ -232,3 +232,38 @@ def test_info_json_prints_the_error_as_json_and_keeps_exit_3(tmp_path: Path) -> 
     assert code == 3 and json.loads(out)["error"]["what"] == "no such file"
     code, out, _ = run("info", str(missing))
     assert code == 3 and out == ""
+
+
+@pytest.mark.parametrize(("factor", "norm"), [(0.0, "0"), (3.0, "3")])
+def test_a_damaged_quaternion_in_a_command_is_refused_naming_its_line(
+    outputs: dict[str, Path], tmp_path: Path, factor: float, norm: str
+) -> None:
+    """A command's row whose quaternion is zero or scaled (a damaged file) is refused: taking it as
+    it is made a turn of thousands of rad/s out of one sample, blamed on the arm."""
+    lines = outputs["csv"].read_text().splitlines()
+    row = lines[40].split(",")
+    row[4:8] = [repr(factor * float(x)) for x in row[4:8]]
+    lines[40] = ",".join(row)
+    damaged = tmp_path / "damaged.csv"
+    damaged.write_text("\n".join(lines) + "\n")
+    for command in ("info", "verify-limits"):
+        code, _, err = run(command, str(damaged))
+        assert code == 3, err
+        assert f"damaged.csv:line 41: the quaternion (qw, qx, qy, qz) has norm {norm}, not 1" in err
+    arrays = dict(np.load(outputs["npz"]))
+    arrays["q"][7] *= factor
+    np.savez(tmp_path / "damaged.npz", **arrays)
+    code, _, err = run("info", str(tmp_path / "damaged.npz"))
+    assert (
+        code == 3 and f"damaged.npz:sample 7: the quaternion (qw, qx, qy, qz) has norm {norm}, not 1" in err
+    )
+
+
+def test_a_stream_of_one_sample_is_named_not_up_sampled_silently(tmp_path: Path) -> None:
+    bag = writers_ros.write_ros2_bag(tmp_path / "bag", "/pose", "PoseStamped", *_line(1, 0.1, 50))
+    code, _, err = run("upsample", str(bag), "-o", str(tmp_path / "x.csv"))
+    assert code == 0, err
+    assert "single_sample: the stream '/pose' holds one valid sample: nothing moves" in err
+    two = writers_ros.write_ros2_bag(tmp_path / "two", "/pose", "PoseStamped", *_line(2, 0.1, 50))
+    code, _, err = run("upsample", str(two), "-o", str(tmp_path / "y.csv"))
+    assert code == 0 and "single_sample" not in err

@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from mirrorkit.errors import OutputError
+from mirrorkit.errors import OutputError, UsageError
 from mirrorkit.io.outputs import CSV_HEADER, MCAP_TOPIC, atomic_output, write_trajectory
 from mirrorkit.io.trajectory_csv import read_table
 
@@ -94,5 +94,5 @@ def test_input_is_never_written_even_with_force(tmp_path: Path) -> None:
 
 
 def test_unknown_suffix_is_refused(tmp_path: Path) -> None:
-    with pytest.raises(OutputError, match=r"unknown output type \.txt; use a \.csv, \.npz or \.mcap file"):
+    with pytest.raises(UsageError, match=r"unknown output type \.txt; use a \.csv, \.npz or \.mcap file"):
         write_trajectory(tmp_path / "a.txt", _traj(), {})

@@ -455,3 +455,16 @@ def test_importing_the_module_does_not_import_rerun() -> None:
     code = "import sys, mirrorkit.render; print('rerun' in sys.modules)"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "False"
+
+
+def test_render_of_a_failing_log_writes_the_recording_and_exits_1(tmp_path: Path) -> None:
+    """As verify-limits: exit 1 when a check fails, naming the checks; the recording is written."""
+    from click.testing import CliRunner
+
+    from mirrorkit.cli.main import cli
+
+    out = tmp_path / "t.rrd"
+    result = CliRunner().invoke(cli, ["render", str(FIXTURES / "hand_tracker.csv"), "-o", str(out)])
+    assert result.exit_code == 1, result.stderr
+    assert "checks failed: " in result.stderr and "ik_residual" in result.stderr
+    assert out.stat().st_size > 0

@@ -10,7 +10,7 @@ import pytest
 from conftest import FIXTURES
 
 from mirrorkit import pipeline
-from mirrorkit.errors import OutputError
+from mirrorkit.errors import UsageError
 from mirrorkit.io.outputs import write_trajectory
 from mirrorkit.stream import PoseStream, Selection, Source
 from mirrorkit.upsample import StreamedUpsample, Trajectory, UpsampleParams, upsample
@@ -81,5 +81,5 @@ def test_streamed_statistics_and_pieces_are_those_of_upsample(
 
 
 def test_unknown_output_type_is_refused_before_any_work(tmp_path: Path) -> None:
-    with pytest.raises(OutputError, match="unknown output type"):
+    with pytest.raises(UsageError, match="unknown output type"):
         pipeline.upsample_to_file(tmp_path / "missing-log.csv", SELECT, PARAMS, tmp_path / "a.txt")

@@ -319,7 +319,7 @@ class Outputs:
         """
         target = Path(path)
         if suffixes and target.suffix.lower() not in suffixes:
-            raise OutputError(
+            raise UsageError(
                 f"unknown output type {target.suffix or '(none)'}",
                 path=target,
                 hint=f"use a {_either(suffixes)} file",
@@ -510,8 +510,8 @@ def check_trajectory_output(
 
 def _trajectory_suffix(path: str | Path) -> str:
     suffix = Path(path).suffix.lower()
-    if suffix not in TRAJECTORY_SUFFIXES:
-        raise OutputError(
+    if suffix not in TRAJECTORY_SUFFIXES:  # a usage error (exit 2), as --joints-out's
+        raise UsageError(
             f"unknown output type {suffix or '(none)'}", path=path, hint="use a .csv, .npz or .mcap file"
         )
     return suffix

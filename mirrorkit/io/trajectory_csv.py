@@ -82,16 +82,34 @@ def read_table(path: Path) -> TrajectoryTable:
     )
 
 
+#: A command's quaternion may differ from unit norm by this much (``upsample`` writes 12 digits; a
+#: hand-made command rounded to 4 digits still passes). Beyond it the row is damaged, and taking it
+#: as it is would make a turn of thousands of rad/s out of one sample.
+QUATERNION_NORM_TOLERANCE = 1e-3
+
+
 def _check(
     path: Path, t_ns: npt.NDArray[np.int64], values: npt.NDArray[np.float64], where: Callable[[int], Place]
 ) -> None:
-    """Refuse non-finite values and stamps that do not increase; ``where(row)`` names a row."""
+    """Refuse non-finite values, stamps that do not increase and quaternions that are not unit;
+    ``where(row)`` names a row."""
     if not np.isfinite(values).all():
         row = int(np.argmax(~np.isfinite(values).all(axis=1)))
         raise InputError("non-finite value", path=path, where=where(row), hint="re-run mirrorkit upsample")
     if np.any(np.diff(t_ns) <= 0):
         row = int(np.argmax(np.diff(t_ns) <= 0)) + 1
         raise InputError("t_ns not increasing", path=path, where=where(row), hint="re-run mirrorkit upsample")
+    norm = np.linalg.norm(values[:, 3:7], axis=1)
+    off = np.abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE
+    if np.any(off):
+        row = int(np.argmax(off))
+        raise InputError(
+            f"the quaternion (qw, qx, qy, qz) has norm {norm[row]:.6g}, not 1: a command holds unit "
+            f"quaternions, so the file is damaged",
+            path=path,
+            where=where(row),
+            hint="re-run mirrorkit upsample on the original log",
+        )
 
 
 def read_npz_table(path: Path) -> tuple[TrajectoryTable, dict[str, Any]]:
