@@ -228,10 +228,22 @@ def advise(
         problem = (coverage.details or {}).get("problem") or "the accepted samples do not cover the log"
         why = f"nothing searched: input_coverage fails ({problem}); no fitting option changes the log"
         return Advice((_skipped("input_coverage", why),), 0, 0, PREVIEW_RATE_HZ)
-    suggestions = [search.scale(argv), search.rotation(argv), search.time(argv), search.placement(argv)]
+    first: list[Suggestion] = []
     axis = _suggested_up(run.inspection, config)
     if axis is not None:
-        suggestions.insert(0, search.up(argv, axis))
+        first.append(search.up(argv, axis))
+        if not first[0].passed:
+            # The log says which axis is up: the other settings are searched read that way, so
+            # that what they advise fits the recording as it was made, not a tilted reading of it.
+            search.reread(up=axis)
+            argv = with_options(argv, ("--up", axis))
+    suggestions = [
+        *first,
+        search.scale(argv),
+        search.rotation(argv),
+        search.time(argv),
+        search.placement(argv),
+    ]
     if not any(s.passed for s in suggestions):
         suggestions.append(search.combined(argv))
     return Advice(tuple(suggestions), search.previews, search.full_runs, PREVIEW_RATE_HZ)
@@ -270,6 +282,12 @@ class _Search:
         #: The hand's peak speed between consecutive valid samples [m/s].
         dt = np.diff(t).astype(np.float64) * 1e-9
         self.speed_m_s = float(np.max(np.linalg.norm(np.diff(p, axis=0), axis=1) / dt)) if dt.size else 0.0
+
+    def reread(self, **calibration: Any) -> None:
+        """Search from now on with these calibration settings in force (``up="y"``)."""
+        self.config = dataclasses.replace(
+            self.config, calibration=dataclasses.replace(self.config.calibration, **calibration)
+        )
 
     def run(self, preview: bool, **changes: Any) -> _Trial:
         """The pipeline with ``changes`` to the calibration, at the preview or the full rate."""

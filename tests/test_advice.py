@@ -200,6 +200,22 @@ def test_the_up_axis_is_suggested_from_the_reader_or_the_positions() -> None:
     assert _suggested_up(vicon, config("z")) is None
 
 
+def test_a_y_up_log_is_advised_read_y_up(tmp_path: Path) -> None:
+    """The Motive fixture (Y-up, read Z-up by default): --up y alone fails, so every other setting
+    is searched read y-up, and its command, which carries --up y, passes."""
+    code, err = _verify(
+        str(FIXTURES / "hand_motive.csv"), "--subject", "Hand", "--report", str(tmp_path / "r.json")
+    )
+    assert code == 1
+    advice = json.loads((tmp_path / "r.json").read_text())["advice"]["suggestions"]
+    assert advice[0]["option"] == "--up" and not advice[0]["passed"]
+    passing = _assert_suggestions_pass(json.loads((tmp_path / "r.json").read_text()), err)
+    assert passing
+    for s in passing:
+        tokens = shlex.split(s["command"])
+        assert tokens[tokens.index("--up") + 1] == "y"
+
+
 def test_a_log_that_does_not_cover_its_duration_gets_no_search(tmp_path: Path) -> None:
     n = 300
     t = np.arange(n) / 100.0
