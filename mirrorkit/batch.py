@@ -232,16 +232,20 @@ def outputs_for(
 
 
 def run_job(job: Job) -> Row:
-    """Run one log and write its outputs; a deliberate error becomes the row's error line.
+    """Run one log and write its outputs; a deliberate error becomes the row's error line. Of the
+    selection, each log gets the fields its format reads (:func:`mirrorkit.io.selection_for`).
 
     Runs anywhere: here, in a worker process, or on a Dask worker (it needs only the paths).
     """
+    from mirrorkit.io import selection_for
+
     began = time.perf_counter()
     try:
         for role, path in job.outputs.items():
             if role != "row":
                 _check_output(path, job)
-        row = _RUNNERS[job.command](job)
+        # --subject picks in the VICON and OptiTrack files, --topic/--frame in the bags and MCAP.
+        row = _RUNNERS[job.command](replace(job, selection=selection_for(job.log, job.selection)))
     except MirrorkitError as exc:
         row = Row(job.log, job.key, "error", exc.exit_code, error=exc.one_line())
     except OSError as exc:

@@ -207,3 +207,15 @@ def test_an_unreachable_scheduler_is_one_line(monkeypatch: pytest.MonkeyPatch) -
     code, _, err = run("info", str(FIXTURES / "hand_tracker.csv"), "--scheduler", "tcp://127.0.0.1:9")
     assert code == 3 and "cannot reach the Dask scheduler at tcp://127.0.0.1:9" in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_selection_options_apply_to_the_logs_that_read_them(tmp_path: Path) -> None:
+    """--subject picks in the VICON file and is not an error row for the bag and the MCAP file."""
+    logs = [str(FIXTURES / name) for name in ("hand_nexus.csv", "hand_ros1.bag", "hand_odom.mcap")]
+    code, _, err = run("info", *logs, "--subject", "Hand", "--out-dir", str(tmp_path / "o"))
+    assert code == 0, err
+    rows = _rows(tmp_path / "o")
+    assert [r["verdict"] for r in rows] == ["ok", "ok", "ok"] and not any(r["error"] for r in rows)
+    # One log on its own is still refused an option its format does not read.
+    code, _, err = run("info", logs[1], "--subject", "Hand")
+    assert code == 3 and "--subject selects VICON subjects and markers" in err

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import os
 import stat
@@ -107,6 +108,30 @@ def _refuse_bag_part(p: Path, head: bytes) -> None:
         raise InputError(
             "is a zstd-compressed file", path=p, where="byte 0", hint="decompress it first (zstd -d)"
         )
+
+
+#: The selection fields each kind of format reads; the others are refused by its reader.
+_SELECTS = {
+    "vicon-csv": ("subject", "markers"),
+    "optitrack-csv": ("subject", "markers"),
+    "ros1-bag": ("topic", "frame", "parent"),
+    "ros2-bag": ("topic", "frame", "parent"),
+    "mcap": ("topic", "frame", "parent"),
+}
+
+
+def selection_for(path: str | Path, selection: Selection) -> Selection:
+    """``selection`` without the fields that the format of ``path`` does not read: in a batch of
+    VICON files and bags, ``--subject`` picks in the VICON files and ``--topic`` in the bags.
+
+    Raises:
+        InputError: as :func:`detect_format`.
+    """
+    kept = _SELECTS.get(detect_format(path))
+    if kept is None:  # mirrorkit's own outputs hold one stream
+        return selection
+    cleared = {"topic": None, "frame": None, "parent": None, "subject": None, "markers": ()}
+    return dataclasses.replace(selection, **{k: v for k, v in cleared.items() if k not in kept})
 
 
 def read_log(path: str | Path, selection: Selection | None = None) -> LogContents:
