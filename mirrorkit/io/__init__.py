@@ -7,6 +7,7 @@ import errno
 import os
 import stat
 from pathlib import Path
+from typing import Any
 
 from mirrorkit.errors import InputError
 from mirrorkit.io.csvtext import sniff_delimiter
@@ -130,7 +131,7 @@ def selection_for(path: str | Path, selection: Selection) -> Selection:
     kept = _SELECTS.get(detect_format(path))
     if kept is None:  # mirrorkit's own outputs hold one stream
         return selection
-    cleared = {"topic": None, "frame": None, "parent": None, "subject": None, "markers": ()}
+    cleared: dict[str, Any] = {"topic": None, "frame": None, "parent": None, "subject": None, "markers": ()}
     return dataclasses.replace(selection, **{k: v for k, v in cleared.items() if k not in kept})
 
 
