@@ -13,15 +13,70 @@ carries forces to the parent, X_fᵀ carries motions to the child.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba as nb
 import numpy as np
+import numpy.typing as npt
 
-from mirrorkit._kinematics_kernel import rodrigues
+from mirrorkit._kinematics_kernel import KinematicChain, rodrigues
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+#: The workspace of :func:`_aba` (:func:`_aba_workspace`).
+Workspace = tuple[
+    FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,
+    FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,
+]  # fmt: skip
+
+
+class Command(NamedTuple):
+    """The joint command of :func:`rollout`, each (M, n): q_d [rad], dq_d [rad/s], and tau_d, its
+    inverse dynamics M q̈_d + C q̇_d + g(q_d) [N·m] (read only with the feed-forward)."""
+
+    q_d: FloatArray
+    dq_d: FloatArray
+    tau_d: FloatArray
+
+
+class Gains(NamedTuple):
+    """The impedance controller, each (n,): stiffness K [N·m/rad], damping D [N·m·s/rad], and the
+    effort limits the torque saturates at [N·m]."""
+
+    stiffness: FloatArray
+    damping: FloatArray
+    tau_max: FloatArray
+
+
+class LoopState(NamedTuple):
+    """Where a rollout stands, each (n,), read before the first sample and written after the last:
+    the simulated q [rad], q̇ [rad/s] at the last sample, the command held from there (q_d, q̇_d,
+    τ_ff) and the torque recorded there [N·m]."""
+
+    q: FloatArray
+    v: FloatArray
+    q_d: FloatArray
+    dq_d: FloatArray
+    ff: FloatArray
+    tau: FloatArray
+
+
+class RolloutRows(NamedTuple):
+    """The rows :func:`rollout` writes, one per sample: q (M, n) [rad], dq (M, n) [rad/s], tau (M, n)
+    [N·m] and saturated (M,), whether a torque was clipped there or in the substeps before."""
+
+    q: FloatArray
+    dq: FloatArray
+    tau: FloatArray
+    saturated: BoolArray
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _joint_transforms(joint_R, joint_p, axis, prismatic, q, R, p, S):  # type: ignore[no-untyped-def]
+def _joint_transforms(
+    chain: KinematicChain, q: FloatArray, R: FloatArray, p: FloatArray, S: FloatArray
+) -> None:
     """R (n,3,3), p (n,3): each joint frame in its parent's at q; S (n,6): the motion subspaces."""
+    joint_R, joint_p, axis, prismatic = chain.joint_R, chain.joint_p, chain.axis, chain.prismatic
     for i in range(q.shape[0]):
         ax, ay, az = axis[i, 0], axis[i, 1], axis[i, 2]
         if prismatic[i]:
@@ -43,7 +98,7 @@ def _joint_transforms(joint_R, joint_p, axis, prismatic, q, R, p, S):  # type: i
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _motion_to_child(R, p, m, out):  # type: ignore[no-untyped-def]
+def _motion_to_child(R: FloatArray, p: FloatArray, m: FloatArray, out: FloatArray) -> None:
     """out = X⁻¹ m: (Rᵀ(v − p × ω), Rᵀω)."""
     wx, wy, wz = m[3], m[4], m[5]
     lx = m[0] - (p[1] * wz - p[2] * wy)
@@ -55,7 +110,7 @@ def _motion_to_child(R, p, m, out):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _force_to_parent_add(R, p, f, out):  # type: ignore[no-untyped-def]
+def _force_to_parent_add(R: FloatArray, p: FloatArray, f: FloatArray, out: FloatArray) -> None:
     """out += X_f f: (R f, R n + p × R f)."""
     for r in range(3):
         fr = R[r, 0] * f[0] + R[r, 1] * f[1] + R[r, 2] * f[2]
@@ -70,7 +125,9 @@ def _force_to_parent_add(R, p, f, out):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _inertia_to_parent_add(R, p, inertia, T, out):  # type: ignore[no-untyped-def]
+def _inertia_to_parent_add(
+    R: FloatArray, p: FloatArray, inertia: FloatArray, T: FloatArray, out: FloatArray
+) -> None:
     """out += X_f I X_fᵀ for a symmetric I (6, 6) = [[A, B], [Bᵀ, C]]; T (6, 6) is workspace.
 
     Rotate first, I' = diag(R, R) I diag(R, R)ᵀ, then shift by p (P = p̂, Pᵀ = −P):
@@ -114,7 +171,16 @@ def _inertia_to_parent_add(R, p, inertia, T, out):  # type: ignore[no-untyped-de
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _gravity_torque(inertia6, gravity, R, p, S, g, A, F):  # type: ignore[no-untyped-def]
+def _gravity_torque(
+    inertia6: FloatArray,
+    gravity: FloatArray,
+    R: FloatArray,
+    p: FloatArray,
+    S: FloatArray,
+    g: FloatArray,
+    A: FloatArray,
+    F: FloatArray,
+) -> None:
     """g(q) = RNEA(q, 0, 0) into g (n,): the base accelerates at −gravity; A, F (n, 6) workspace."""
     n = g.shape[0]
     for i in range(n):
@@ -139,7 +205,18 @@ def _gravity_torque(inertia6, gravity, R, p, S, g, A, F):  # type: ignore[no-unt
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _aba(inertia6, armature, gravity, R, p, S, v, tau, ddq, W):  # type: ignore[no-untyped-def]
+def _aba(
+    inertia6: FloatArray,
+    armature: FloatArray,
+    gravity: FloatArray,
+    R: FloatArray,
+    p: FloatArray,
+    S: FloatArray,
+    v: FloatArray,
+    tau: FloatArray,
+    ddq: FloatArray,
+    W: Workspace,
+) -> None:
     """q̈ = ABA(q, q̇, τ) into ddq (n,) (Featherstone's three passes), given the joint transforms.
 
     ``W`` is the workspace of :func:`_aba_workspace`.
@@ -224,7 +301,7 @@ def _aba(inertia6, armature, gravity, R, p, S, v, tau, ddq, W):  # type: ignore[
 
 
 @nb.njit(cache=True, nogil=True)
-def _aba_workspace(n):  # type: ignore[no-untyped-def]
+def _aba_workspace(n: int) -> Workspace:
     """For :func:`_aba`: V, C, PA, U, A (n, 6); IA (n, 6, 6); Ia, T (6, 6); tmp, base (6,); d_inv, u (n,)."""
     return (
         np.empty((n, 6)),
@@ -243,80 +320,78 @@ def _aba_workspace(n):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True)
-def forward_dynamics(joint_R, joint_p, axis, prismatic, inertia6, armature, gravity, q, v, tau, ddq):  # type: ignore[no-untyped-def]
+def forward_dynamics(
+    chain: KinematicChain, q: FloatArray, v: FloatArray, tau: FloatArray, ddq: FloatArray
+) -> None:
     """q̈ (n,) for one state, into ddq (for tests against Pinocchio's ``aba``)."""
     n = q.shape[0]
     R, p, S = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 6))
-    _joint_transforms(joint_R, joint_p, axis, prismatic, q, R, p, S)
-    _aba(inertia6, armature, gravity, R, p, S, v, tau, ddq, _aba_workspace(n))
+    _joint_transforms(chain, q, R, p, S)
+    _aba(chain.inertia6, chain.armature, chain.gravity, R, p, S, v, tau, ddq, _aba_workspace(n))
 
 
 @nb.njit(cache=True, nogil=True)
-def generalized_gravity(joint_R, joint_p, axis, prismatic, inertia6, gravity, q, g):  # type: ignore[no-untyped-def]
+def generalized_gravity(chain: KinematicChain, q: FloatArray, g: FloatArray) -> None:
     """g(q) (n,) for one configuration, into g (for tests against Pinocchio)."""
     n = q.shape[0]
     R, p, S = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 6))
-    _joint_transforms(joint_R, joint_p, axis, prismatic, q, R, p, S)
-    _gravity_torque(inertia6, gravity, R, p, S, g, np.empty((n, 6)), np.empty((n, 6)))
+    _joint_transforms(chain, q, R, p, S)
+    _gravity_torque(chain.inertia6, chain.gravity, R, p, S, g, np.empty((n, 6)), np.empty((n, 6)))
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _impedance_torque(gains, q_d, dq_d, ff, q, v, g, tau):  # type: ignore[no-untyped-def]
+def _impedance_torque(
+    gains: Gains,
+    q_d: FloatArray,
+    dq_d: FloatArray,
+    ff: FloatArray,
+    q: FloatArray,
+    v: FloatArray,
+    g: FloatArray,
+    tau: FloatArray,
+) -> bool:
     """tau (n,) = sat(K(q_d − q) + D(q̇_d − q̇) + g + τ_ff) at the effort limits; True if one saturates."""
     clipped = False
     for i in range(q.shape[0]):
-        value = gains[0, i] * (q_d[i] - q[i]) + gains[1, i] * (dq_d[i] - v[i]) + g[i] + ff[i]
-        if value > gains[2, i]:
-            value = gains[2, i]
+        value = gains.stiffness[i] * (q_d[i] - q[i]) + gains.damping[i] * (dq_d[i] - v[i]) + g[i] + ff[i]
+        if value > gains.tau_max[i]:
+            value = gains.tau_max[i]
             clipped = True
-        elif value < -gains[2, i]:
-            value = -gains[2, i]
+        elif value < -gains.tau_max[i]:
+            value = -gains.tau_max[i]
             clipped = True
         tau[i] = value
     return clipped
 
 
-# Rows of the rollout kernel's ``state``: the simulated q, q̇ at the last sample, the command held
-# from there (q_d, q̇_d, τ_ff) and the torque recorded there.
-S_Q, S_V, S_QD, S_DQD, S_FF, S_TAU = range(6)
-
-
 @nb.njit(cache=True, nogil=True)
-def rollout(  # type: ignore[no-untyped-def]
-    joint_R,
-    joint_p,
-    axis,
-    prismatic,
-    inertia6,
-    armature,
-    gravity,
-    h,
-    substeps,
-    cmd,
-    feedforward,
-    gains,
-    state,
-    Q,
-    V,
-    T,
-    saturated,
-):
+def rollout(
+    chain: KinematicChain,
+    h: FloatArray,
+    substeps: int,
+    cmd: Command,
+    feedforward: bool,
+    gains: Gains,
+    state: LoopState,
+    out: RolloutRows,
+) -> None:
     """Closed loop over the samples: impedance torque, ABA, semi-implicit Euler.
 
     At sample k: first, if h[k] > 0, integrate from the previous sample over ``substeps`` substeps
     of h[k] [s] with its command held (zero-order hold): τ = sat(K(q_d − q) + D(q̇_d − q̇) + g(q) +
     τ_ff), q̇ ← q̇ + h q̈, q ← q + h q̇, the first substep with the torque recorded there; then record
-    the state and the torque of sample k's command in Q, V, T (and in ``saturated`` whether a
-    torque was clipped there or in the substeps before it). τ_ff = τ_d − g(q_d) (``cmd[k, 2]`` is
-    τ_d) when ``feedforward``, else 0.
+    the state and the torque of sample k's command in ``out`` (and whether a torque was clipped
+    there or in the substeps before it). τ_ff = τ_d − g(q_d) when ``feedforward``, else 0.
 
-    ``state`` (6, n) (rows ``S_*``) is read before the first sample and written after the last, so
-    that a trajectory run in chunks integrates exactly as in one piece.
+    ``state`` is read before the first sample and written after the last, so that a trajectory run
+    in chunks integrates exactly as in one piece.
     """
+    inertia6, armature, gravity = chain.inertia6, chain.armature, chain.gravity
+    Q, V, T, saturated = out
     m, n = Q.shape
-    q = state[S_Q].copy()
-    v = state[S_V].copy()
-    q_d, dq_d, ff, tau_prev = state[S_QD].copy(), state[S_DQD].copy(), state[S_FF].copy(), state[S_TAU].copy()
+    q = state.q.copy()
+    v = state.v.copy()
+    q_d, dq_d, ff, tau_prev = state.q_d.copy(), state.dq_d.copy(), state.ff.copy(), state.tau.copy()
     tau = np.empty(n)
     R, p, S = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 6))
     g, a = np.empty(n), np.empty(n)
@@ -325,7 +400,7 @@ def rollout(  # type: ignore[no-untyped-def]
     for k in range(m):
         if h[k] > 0.0:
             for s in range(substeps):
-                _joint_transforms(joint_R, joint_p, axis, prismatic, q, R, p, S)
+                _joint_transforms(chain, q, R, p, S)
                 if s == 0:
                     tau[:] = tau_prev
                 else:
@@ -336,25 +411,25 @@ def rollout(  # type: ignore[no-untyped-def]
                 for i in range(n):
                     v[i] += h[k] * a[i]
                     q[i] += h[k] * v[i]
-        q_d[:] = cmd[k, 0]
-        dq_d[:] = cmd[k, 1]
+        q_d[:] = cmd.q_d[k]
+        dq_d[:] = cmd.dq_d[k]
         if feedforward:
-            _joint_transforms(joint_R, joint_p, axis, prismatic, q_d, R, p, S)
+            _joint_transforms(chain, q_d, R, p, S)
             _gravity_torque(inertia6, gravity, R, p, S, g, A, F)
             for i in range(n):
-                ff[i] = cmd[k, 2, i] - g[i]
+                ff[i] = cmd.tau_d[k, i] - g[i]
         else:
             ff[:] = 0.0
-        _joint_transforms(joint_R, joint_p, axis, prismatic, q, R, p, S)
+        _joint_transforms(chain, q, R, p, S)
         _gravity_torque(inertia6, gravity, R, p, S, g, A, F)
         if _impedance_torque(gains, q_d, dq_d, ff, q, v, g, tau):
             saturated[k] = True
         for i in range(n):
             Q[k, i], V[k, i], T[k, i] = q[i], v[i], tau[i]
         tau_prev[:] = tau
-    state[S_Q] = q
-    state[S_V] = v
-    state[S_QD] = q_d
-    state[S_DQD] = dq_d
-    state[S_FF] = ff
-    state[S_TAU] = tau_prev
+    state.q[:] = q
+    state.v[:] = v
+    state.q_d[:] = q_d
+    state.dq_d[:] = dq_d
+    state.ff[:] = ff
+    state.tau[:] = tau_prev

@@ -12,22 +12,123 @@ angular velocity), both in the base frame (Pinocchio's ``LOCAL_WORLD_ALIGNED``).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
+import numpy.typing as npt
 
 from mirrorkit._joint_limits_kernel import FREE, acceleration_bounds
-from mirrorkit._kinematics_kernel import fk_jacobian, matrix_to_quat
+from mirrorkit._kinematics_kernel import KinematicChain, fk_jacobian, matrix_to_quat
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
 
 # Bits of the per-sample flags written by :func:`solve_trajectory`.
 FLAG_DAMPED = 4
 
-# Rows of the ``bounds`` array of :func:`solve_trajectory`, each (n,).
-B_Q_MIN, B_Q_MAX, B_DQ_MAX, B_DDQ_MAX, B_DDDQ_MAX, B_REACH_HI, B_REACH_LO = range(7)
+
+class Targets(NamedTuple):
+    """The command: t_ns (M,) sample times [ns]; p (M, 3) [m], q (M, 4) (w, x, y, z) the tool targets
+    in the base frame; twist (M, 6) the command's velocity (linear [m/s], angular [rad/s]), base frame."""
+
+    t_ns: IntArray
+    p: FloatArray
+    q: FloatArray
+    twist: FloatArray
+
+
+class JointBounds(NamedTuple):
+    """The design limits of the joint motion, each (n,): q_min, q_max [rad], dq_max [rad/s],
+    ddq_max [rad/s²], dddq_max (jerk) [rad/s³], and each joint's braking reach up and down [rad]."""
+
+    q_min: FloatArray
+    q_max: FloatArray
+    dq_max: FloatArray
+    ddq_max: FloatArray
+    dddq_max: FloatArray
+    reach_hi: FloatArray
+    reach_lo: FloatArray
+
+
+class SolverParams(NamedTuple):
+    """The solver's parameters (:meth:`mirrorkit.ik.IKParams.kernel_params`).
+
+    Attributes:
+        iterations: Gauss–Newton steps per sample.
+        rotation_weight: Weight of the orientation error [m/rad].
+        damping_max: λ_max [m]; singular_region: ε [m].
+        null_gain, limit_gain: Gains of the null-space pull to home and of the push out of the
+            limit margin [1/s].
+        static_iterations, static_step: Iterations and largest step [rad] of the static solve.
+        tolerance: Error of numerical convergence [m] and [rad].
+        k_p, k_d: The tracking loop's gains [1/s²], [1/s]; loop_a_max: its largest acceleration [m/s²].
+        null_a_max: The largest acceleration of the null-space pull's velocity [rad/s²].
+    """
+
+    iterations: int
+    rotation_weight: float
+    damping_max: float
+    singular_region: float
+    null_gain: float
+    limit_gain: float
+    static_iterations: int
+    static_step: float
+    tolerance: float
+    k_p: float
+    k_d: float
+    loop_a_max: float
+    null_a_max: float
+
+
+class SolverState(NamedTuple):
+    """Where the solve stands, read before the first sample and updated in place after the last.
+
+    Attributes:
+        q, dq, ddq: (n,) configuration [rad], velocity [rad/s] and acceleration [rad/s²] (backward
+            differences); pull: (n,) the null-space pull's velocity [rad/s].
+        task: (2, 6) the pose errors (weighted) at the last sample and the one before.
+        u_min, u_max: (6,) singular-vector estimates; NaN in u_min[0] starts them anew.
+    """
+
+    q: FloatArray
+    dq: FloatArray
+    ddq: FloatArray
+    pull: FloatArray
+    task: FloatArray
+    u_min: FloatArray
+    u_max: FloatArray
+
+
+class Solution(NamedTuple):
+    """The rows :func:`solve_trajectory` writes, one per sample.
+
+    Attributes:
+        q: (M, n) configurations [rad].
+        residual_m, residual_rad: (M,) distance [m] and angle [rad] from the target.
+        condition: (M,) condition numbers of the weighted Jacobian.
+        flags: (M,) int64 flag bits (``FLAG_DAMPED``).
+        bound_by: (M, n) int8 the limit each joint's step ended at (``FREE``, ``BY_*`` codes).
+        demand: (M, n) the joint velocity that the command's twist needs at the reached
+            configuration (damped least squares, minimum norm) [rad/s].
+        pose: (M, 7) the tool pose reached, position [m] and quaternion (w, x, y, z).
+    """
+
+    q: FloatArray
+    residual_m: FloatArray
+    residual_rad: FloatArray
+    condition: FloatArray
+    flags: IntArray
+    bound_by: npt.NDArray[np.int8]
+    demand: FloatArray
+    pose: FloatArray
 
 
 @nb.njit(cache=True, nogil=True)
-def pose_error(p_d, q_d, R, p, qbuf, e):  # type: ignore[no-untyped-def]
+def pose_error(
+    p_d: FloatArray, q_d: FloatArray, R: FloatArray, p: FloatArray, qbuf: FloatArray, e: FloatArray
+) -> tuple[float, float]:
     """6D error e = (p_d − p, log3(R_d Rᵀ)) into e (6,), base frame; returns (|e_p| [m], angle [rad]).
 
     ``log3(R_d Rᵀ)`` is the rotation vector taking the current orientation to the target about
@@ -52,7 +153,7 @@ def pose_error(p_d, q_d, R, p, qbuf, e):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True)
-def _cholesky_solve(A, b, L, y):  # type: ignore[no-untyped-def]
+def _cholesky_solve(A: FloatArray, b: FloatArray, L: FloatArray, y: FloatArray) -> bool:
     """Solve A y = b for symmetric positive definite A (m, m) by Cholesky (L: workspace); False if not SPD."""
     m = A.shape[0]
     for i in range(m):
@@ -80,7 +181,7 @@ def _cholesky_solve(A, b, L, y):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True)
-def _gram(J, free, A):  # type: ignore[no-untyped-def]
+def _gram(J: FloatArray, free: BoolArray, A: FloatArray) -> None:
     """A = J_F J_Fᵀ (6, 6) over the columns where free is True."""
     n = J.shape[1]
     for r in range(6):
@@ -94,7 +195,7 @@ def _gram(J, free, A):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True)
-def _rayleigh(A, u):  # type: ignore[no-untyped-def]
+def _rayleigh(A: FloatArray, u: FloatArray) -> float:
     """uᵀ A u for a unit vector u (6,)."""
     out = 0.0
     for r in range(6):
@@ -104,7 +205,9 @@ def _rayleigh(A, u):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True)
-def track_singular_values(A, u_min, u_max, L, y):  # type: ignore[no-untyped-def]
+def track_singular_values(
+    A: FloatArray, u_min: FloatArray, u_max: FloatArray, L: FloatArray, y: FloatArray
+) -> tuple[float, float]:
     """One warm-started power and inverse iteration on A = J Jᵀ; returns (σ_min, σ_max) of J.
 
     ``u_min`` and ``u_max`` (6,) hold the eigenvector estimates from the previous sample and are updated
@@ -141,13 +244,13 @@ def track_singular_values(A, u_min, u_max, L, y):  # type: ignore[no-untyped-def
 
 
 @nb.njit(cache=True, nogil=True)
-def _singular_values(A, u_min, u_max):  # type: ignore[no-untyped-def]
+def _singular_values(A: FloatArray, u_min: FloatArray, u_max: FloatArray) -> tuple[float, float]:
     """(σ_min, σ_max) of J from the Rayleigh quotients of A = J Jᵀ at the tracked vectors."""
     return math.sqrt(max(_rayleigh(A, u_min), 0.0)), math.sqrt(max(_rayleigh(A, u_max), 0.0))
 
 
 @nb.njit(cache=True, nogil=True)
-def init_singular_vectors(A, u_min, u_max):  # type: ignore[no-untyped-def]
+def init_singular_vectors(A: FloatArray, u_min: FloatArray, u_max: FloatArray) -> None:
     """Start the tracking of :func:`track_singular_values` from an exact eigendecomposition of A."""
     _, vecs = np.linalg.eigh(A)
     u_min[:] = vecs[:, 0]
@@ -155,7 +258,18 @@ def init_singular_vectors(A, u_min, u_max):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True)
-def _solve_free(Jw, e, z, x, free, lam2, A, L, rhs, y):  # type: ignore[no-untyped-def]
+def _solve_free(
+    Jw: FloatArray,
+    e: FloatArray,
+    z: FloatArray,
+    x: FloatArray,
+    free: BoolArray,
+    lam2: float,
+    A: FloatArray,
+    L: FloatArray,
+    rhs: FloatArray,
+    y: FloatArray,
+) -> None:
     """x_F = z_F + Jw_Fᵀ (Jw_F Jw_Fᵀ + λ²I)⁻¹ (e − Jw_F z_F − Jw_B x_B): the damped least-squares
     optimum over the free joints F with the others held at x_B (written into x)."""
     n = Jw.shape[1]
@@ -178,7 +292,21 @@ def _solve_free(Jw, e, z, x, free, lam2, A, L, rhs, y):  # type: ignore[no-untyp
 
 
 @nb.njit(cache=True, nogil=True)
-def damped_step(Jw, e, z, lo, hi, lam2, dq, free, trial, A, L, rhs, y):  # type: ignore[no-untyped-def]
+def damped_step(
+    Jw: FloatArray,
+    e: FloatArray,
+    z: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    lam2: float,
+    dq: FloatArray,
+    free: BoolArray,
+    trial: FloatArray,
+    A: FloatArray,
+    L: FloatArray,
+    rhs: FloatArray,
+    y: FloatArray,
+) -> None:
     """Box-constrained damped least squares, solved exactly: dq (n,) = argmin ‖Jw Δq − e‖² + λ²‖Δq − z‖²
     subject to lo ≤ Δq ≤ hi.
 
@@ -239,7 +367,15 @@ def damped_step(Jw, e, z, lo, hi, lam2, dq, free, trial, A, L, rhs, y):  # type:
 
 
 @nb.njit(cache=True, nogil=True)
-def _null_space_part(Jw, z, free, A, L, rhs, y):  # type: ignore[no-untyped-def]
+def _null_space_part(
+    Jw: FloatArray,
+    z: FloatArray,
+    free: BoolArray,
+    A: FloatArray,
+    L: FloatArray,
+    rhs: FloatArray,
+    y: FloatArray,
+) -> None:
     """z ← (I − Jw⁺Jw) z, its part in the null space of the task (Jw⁺ regularised by 1e-9 m²), so
     that the pull toward home never moves the tool, however strongly the step is damped."""
     n = Jw.shape[1]
@@ -261,7 +397,7 @@ def _null_space_part(Jw, z, free, A, L, rhs, y):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True)
-def _weighted_jacobian(J, rho, Jw):  # type: ignore[no-untyped-def]
+def _weighted_jacobian(J: FloatArray, rho: float, Jw: FloatArray) -> None:
     """Jw = diag(1, 1, 1, ρ, ρ, ρ) J: the orientation rows in metres per radian."""
     for r in range(6):
         w = rho if r >= 3 else 1.0
@@ -270,35 +406,17 @@ def _weighted_jacobian(J, rho, Jw):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True)
-def solve_trajectory(  # type: ignore[no-untyped-def]
-    joint_R,
-    joint_p,
-    axis,
-    prismatic,
-    tool_R,
-    tool_p,
-    t_ns,
-    p_d,
-    q_d,
-    twist_d,
-    state,
-    task,
-    t_prev_ns,
-    u_min,
-    u_max,
-    bounds,
-    q_home,
-    margin,
-    params,
-    out_q,
-    out_res_m,
-    out_res_rad,
-    out_cond,
-    out_flags,
-    out_cause,
-    out_demand,
-    out_pose,
-):
+def solve_trajectory(
+    chain: KinematicChain,
+    targets: Targets,
+    state: SolverState,
+    t_prev_ns: int,
+    bounds: JointBounds,
+    q_home: FloatArray,
+    margin: FloatArray,
+    params: SolverParams,
+    out: Solution,
+) -> None:
     """Damped least-squares IK along a trajectory whose joint motion stays executable.
 
     At each sample the joint step Δq = q_{k+1} − q_k is the exact optimum of the box-constrained
@@ -316,52 +434,43 @@ def solve_trajectory(  # type: ignore[no-untyped-def]
     the overshoot of a dead-beat chase. The loop's acceleration K_p·e + K_d·ė is limited in norm.
 
     Args:
-        t_ns: (M,) sample times [ns]; p_d (M, 3) [m], q_d (M, 4) (w, x, y, z): targets in the base
-            frame; twist_d (M, 6) the command's velocity (linear [m/s], angular [rad/s]), base frame.
-        state: (4, n) configuration [rad], velocity [rad/s] and acceleration [rad/s²] before the
-            first sample (backward differences), and the null-space pull's velocity [rad/s];
-            updated in place to the state after the last.
-        task: (2, 6) the pose errors (weighted) at the last sample and the one before; updated in
-            place.
+        chain: The arm's chain.
+        targets: The command, M samples.
+        state: Where the solve stands before the first sample (backward differences); updated in
+            place to the state after the last.
         t_prev_ns: time of ``state`` [ns], or −1: then sample 0 is solved statically (no motion
-            bound, up to ``params[6]`` iterations of at most ``params[7]`` rad per joint) and the
-            arm starts there at rest.
-        u_min, u_max: (6,) singular-vector estimates, updated in place; NaN in u_min[0] starts them anew.
-        bounds: (7, n) the design limits (rows ``B_*``: q_min, q_max [rad], q̇_max [rad/s],
-            q̈_max [rad/s²], jerk [rad/s³]) and each joint's braking reach up and down [rad].
+            bound, up to ``params.static_iterations`` iterations of at most ``params.static_step``
+            rad per joint) and the arm starts there at rest.
+        bounds: The design limits and braking reaches.
         q_home, margin: (n,) home [rad], limit margin of the push away from the limits [rad].
-        params: (iterations, rotation weight [m/rad], λ_max [m], ε [m], null gain [1/s],
-            limit gain [1/s], static iterations, static step [rad], tolerance [m], the tracking
-            loop's K_p [1/s²], K_d [1/s] and largest acceleration [m/s²], the null-space pull's
-            largest acceleration [rad/s²]).
-        out_*: (M, n) configurations, (M,) residuals [m], [rad], condition numbers, flag bits;
-            (M, n) int8 the limit each joint's step ended at (``FREE``, ``BY_*`` codes);
-            (M, 7) the tool pose reached, position [m] and quaternion (w, x, y, z);
-            (M, n) the joint velocity that the command's twist needs at the reached configuration
-            (damped least squares, minimum norm) [rad/s].
+        params: The solver's parameters.
+        out: The rows written, one per sample.
     """
     n = q_home.shape[0]
+    t_ns, p_d, q_d, twist_d = targets
+    task, u_min, u_max = state.task, state.u_min, state.u_max
+    out_q, out_res_m, out_res_rad, out_cond, out_flags, out_cause, out_demand, out_pose = out
     m = t_ns.shape[0]
-    iterations = int(params[0])
-    rho = params[1]
-    lam_max = params[2]
-    eps_sing = params[3]
-    k_null = params[4]
-    k_limit = params[5]
-    static_iterations = int(params[6])
-    static_step = params[7]
-    tol = params[8]
-    k_p = params[9]
-    k_d = params[10]
-    loop_a_max = params[11]
-    null_a_max = params[12]
-    q_min = bounds[B_Q_MIN]
-    q_max = bounds[B_Q_MAX]
+    iterations = params.iterations
+    rho = params.rotation_weight
+    lam_max = params.damping_max
+    eps_sing = params.singular_region
+    k_null = params.null_gain
+    k_limit = params.limit_gain
+    static_iterations = params.static_iterations
+    static_step = params.static_step
+    tol = params.tolerance
+    k_p = params.k_p
+    k_d = params.k_d
+    loop_a_max = params.loop_a_max
+    null_a_max = params.null_a_max
+    q_min = bounds.q_min
+    q_max = bounds.q_max
 
-    q = state[0].copy()
-    v = state[1].copy()
-    acc = state[2].copy()
-    pull = state[3].copy()  # the null-space pull's velocity, rate-limited [rad/s]
+    q = state.q.copy()
+    v = state.dq.copy()
+    acc = state.ddq.copy()
+    pull = state.pull.copy()  # the null-space pull's velocity, rate-limited [rad/s]
     q_prev = q.copy()
     R = np.empty((3, 3))
     p = np.empty(3)
@@ -387,7 +496,7 @@ def solve_trajectory(  # type: ignore[no-untyped-def]
     y = np.empty(6)
     correction = np.zeros(6)
 
-    fk_jacobian(joint_R, joint_p, axis, prismatic, tool_R, tool_p, q, R, p, J, origins, axes_w)
+    fk_jacobian(chain, q, R, p, J, origins, axes_w)
     _weighted_jacobian(J, rho, Jw)
     free[:] = True
     _gram(Jw, free, A)
@@ -413,12 +522,12 @@ def solve_trajectory(  # type: ignore[no-untyped-def]
                     acc[j],
                     q_min[j],
                     q_max[j],
-                    bounds[B_DQ_MAX, j],
-                    bounds[B_DDQ_MAX, j],
-                    bounds[B_DDDQ_MAX, j],
+                    bounds.dq_max[j],
+                    bounds.ddq_max[j],
+                    bounds.dddq_max[j],
                     h,
-                    bounds[B_REACH_HI, j],
-                    bounds[B_REACH_LO, j],
+                    bounds.reach_hi[j],
+                    bounds.reach_lo[j],
                 )
                 step_lo[j] = h * v[j] + h * h * u_lo
                 step_hi[j] = h * v[j] + h * h * u_hi
@@ -486,7 +595,7 @@ def solve_trajectory(  # type: ignore[no-untyped-def]
             damped_step(Jw, e, z, lo, hi, lam2_it, dq, free, trial, A, L, rhs, y)
             for j in range(n):
                 q[j] = min(max(q[j] + dq[j], q_prev[j] + step_lo[j]), q_prev[j] + step_hi[j])
-            fk_jacobian(joint_R, joint_p, axis, prismatic, tool_R, tool_p, q, R, p, J, origins, axes_w)
+            fk_jacobian(chain, q, R, p, J, origins, axes_w)
             _weighted_jacobian(J, rho, Jw)
         err_p, err_r = pose_error(p_d[k], q_d[k], R, p, qbuf, e)
         for r in range(3):
@@ -535,7 +644,46 @@ def solve_trajectory(  # type: ignore[no-untyped-def]
         out_flags[k] = flags
         t_last = t_ns[k]
     for j in range(n):
-        state[0, j] = q[j]
-        state[1, j] = v[j]
-        state[2, j] = acc[j]
-        state[3, j] = pull[j]
+        state.q[j] = q[j]
+        state.dq[j] = v[j]
+        state.ddq[j] = acc[j]
+        state.pull[j] = pull[j]
+
+
+@nb.njit(cache=True, nogil=True)
+def solve_poses(
+    chain: KinematicChain,
+    p: FloatArray,
+    q_wxyz: FloatArray,
+    q_start: FloatArray,
+    bounds: JointBounds,
+    q_home: FloatArray,
+    margin: FloatArray,
+    params: SolverParams,
+    out: Solution,
+) -> None:
+    """Each of K poses (p (K, 3) [m], q_wxyz (K, 4)) on its own, as the static solve of a first sample
+    (:func:`solve_trajectory` with no time before it), warm-started from the previous pose's
+    solution, the first from q_start (n,) [rad]; row k of ``out`` for pose k. One compiled loop, so
+    that a few poses (placement's preview) do not pay a Python call each."""
+    n = q_home.shape[0]
+    t = np.zeros(1, dtype=np.int64)
+    twist = np.zeros((1, 6))
+    q = q_start.copy()
+    for k in range(p.shape[0]):
+        state = SolverState(
+            q.copy(), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((2, 6)), np.full(6, np.nan), np.zeros(6)
+        )
+        row = Solution(
+            out.q[k : k + 1],
+            out.residual_m[k : k + 1],
+            out.residual_rad[k : k + 1],
+            out.condition[k : k + 1],
+            out.flags[k : k + 1],
+            out.bound_by[k : k + 1],
+            out.demand[k : k + 1],
+            out.pose[k : k + 1],
+        )
+        targets = Targets(t, p[k : k + 1], q_wxyz[k : k + 1], twist)
+        solve_trajectory(chain, targets, state, -1, bounds, q_home, margin, params, row)
+        q[:] = out.q[k]

@@ -57,7 +57,7 @@ _BISECTIONS = 60
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def ramp_sum(u, delta):  # type: ignore[no-untyped-def]
+def ramp_sum(u: float, delta: float) -> float:
     """Σ_{i≥0} max(u − iΔ, 0) for u ≥ 0: the velocity gained, in units of h, while an
     acceleration u is ramped down to zero at Δ per step (u itself included)."""
     if u <= 0.0:
@@ -69,7 +69,7 @@ def ramp_sum(u, delta):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def ramp_inverse(r, delta):  # type: ignore[no-untyped-def]
+def ramp_inverse(r: float, delta: float) -> float:
     """The largest u ≥ 0 with ramp_sum(u, Δ) ≤ r (r ≥ 0).
 
     ramp_sum is (m + 1)u − Δm(m + 1)/2 on [mΔ, (m + 1)Δ] and takes the value Δm(m + 1)/2 at u = mΔ.
@@ -87,7 +87,7 @@ def ramp_inverse(r, delta):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def velocity_bounds(v, vmax, delta, h):  # type: ignore[no-untyped-def]
+def velocity_bounds(v: float, vmax: float, delta: float, h: float) -> tuple[float, float]:
     """(u_lo, u_hi): the next accelerations after which the velocity can still be held within
     ±vmax, braking the acceleration at Δ per step (eq. V of the module docstring)."""
     r_hi = (vmax - v) / h
@@ -98,7 +98,7 @@ def velocity_bounds(v, vmax, delta, h):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def brake_action(v, a, amax, delta, h):  # type: ignore[no-untyped-def]
+def brake_action(v: float, a: float, amax: float, delta: float, h: float) -> float:
     """The brake's next acceleration from velocity v and acceleration a.
 
     Moving up (v > 0, or v = 0 with a > 0): decrease the acceleration as fast as the jerk allows,
@@ -115,7 +115,7 @@ def brake_action(v, a, amax, delta, h):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True)
-def brake_peaks_slow(v, a, amax, delta, h):  # type: ignore[no-untyped-def]
+def brake_peaks_slow(v: float, a: float, amax: float, delta: float, h: float) -> tuple[float, float]:
     """(highest, lowest) displacement [rad] of the brake from (v, a) until it rests: one step at a
     time (the reference for :func:`brake_peaks`). +inf/−inf if it does not come to rest."""
     x = 0.0
@@ -136,7 +136,7 @@ def brake_peaks_slow(v, a, amax, delta, h):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True)
-def brake_peaks(v, a, amax, delta, h):  # type: ignore[no-untyped-def]
+def brake_peaks(v: float, a: float, amax: float, delta: float, h: float) -> tuple[float, float]:
     """(highest, lowest) displacement [rad] of the brake from (v, a) until it rests.
 
     The same steps as :func:`brake_peaks_slow`, but the stretch at full deceleration (acceleration
@@ -174,7 +174,9 @@ def brake_peaks(v, a, amax, delta, h):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _position_room(u, q, v, amax, delta, h, q_min, q_max):  # type: ignore[no-untyped-def]
+def _position_room(
+    u: float, q: float, v: float, amax: float, delta: float, h: float, q_min: float, q_max: float
+) -> float:
     """The room left [rad] after taking acceleration u and then braking: the smaller of q_max − the
     highest point and the lowest point − q_min; ≥ 0 when u is position-viable."""
     v1 = v + h * u
@@ -184,7 +186,19 @@ def _position_room(u, q, v, amax, delta, h, q_min, q_max):  # type: ignore[no-un
 
 
 @nb.njit(cache=True, nogil=True)
-def _last_viable(good, bad, room_bad, tol, q, v, amax, delta, h, q_min, q_max):  # type: ignore[no-untyped-def]
+def _last_viable(
+    good: float,
+    bad: float,
+    room_bad: float,
+    tol: float,
+    q: float,
+    v: float,
+    amax: float,
+    delta: float,
+    h: float,
+    q_min: float,
+    q_max: float,
+) -> float:
     """The viable acceleration nearest ``bad`` between ``good`` (viable) and ``bad`` (not), to
     ``tol``: regula falsi on the room (Illinois variant), always keeping a viable end."""
     room_good = _position_room(good, q, v, amax, delta, h, q_min, q_max)
@@ -213,7 +227,19 @@ def _last_viable(good, bad, room_bad, tol, q, v, amax, delta, h, q_min, q_max): 
 
 
 @nb.njit(cache=True, nogil=True)
-def acceleration_bounds(q, v, a, q_min, q_max, vmax, amax, jmax, h, reach_hi, reach_lo):  # type: ignore[no-untyped-def]
+def acceleration_bounds(
+    q: float,
+    v: float,
+    a: float,
+    q_min: float,
+    q_max: float,
+    vmax: float,
+    amax: float,
+    jmax: float,
+    h: float,
+    reach_hi: float,
+    reach_lo: float,
+) -> tuple[float, float, int, int]:
     """The interval [lo, hi] of next accelerations [rad/s²] that keep one joint viable, and the
     cause code of each side (FREE … BY_JERK).
 
@@ -262,7 +288,7 @@ def acceleration_bounds(q, v, a, q_min, q_max, vmax, amax, jmax, h, reach_hi, re
 
 
 @nb.njit(cache=True, nogil=True)
-def reach(vmax, amax, jmax, h):  # type: ignore[no-untyped-def]
+def reach(vmax: float, amax: float, jmax: float, h: float) -> float:
     """The farthest a joint can travel before it rests, from any state within its limits [rad]
     (the brake from full speed and full acceleration toward the limit, plus one step at full speed)."""
     hi, _ = brake_peaks(vmax, amax, amax, jmax * h, h)

@@ -3,13 +3,8 @@
 Pure math over plain arrays, no Pinocchio inside: a 1 kHz trajectory calls the kinematics millions of
 times, and a Python call per sample costs more than the whole computation. Used by the IK
 (:mod:`mirrorkit._ik_kernel`), by :func:`mirrorkit.robot.forward_kinematics` and by the dynamics
-(:mod:`mirrorkit._dynamics_kernel`). The chain is described by arrays extracted once from the
-Pinocchio model (:func:`mirrorkit.robot.load_robot`):
-
-- ``joint_R`` (n, 3, 3), ``joint_p`` (n, 3): placement of joint j in the frame of joint j-1
-  (Pinocchio's ``model.jointPlacements``), the universe for j = 0;
-- ``axis`` (n, 3): the unit axis of joint j in its own frame; ``prismatic`` (n,) bool, else revolute;
-- ``tool_R`` (3, 3), ``tool_p`` (3,): placement of the tool frame in the frame of the last joint.
+(:mod:`mirrorkit._dynamics_kernel`). The chain is a :class:`KinematicChain` of arrays extracted once
+from the Pinocchio model (:func:`mirrorkit.robot.load_robot`); numba takes it as one argument.
 
 Pinocchio is the slow obvious reference: the tests check these kernels against ``framesForwardKinematics``
 and ``computeFrameJacobian`` on random configurations.
@@ -21,13 +16,48 @@ angular velocity), both in the base frame (Pinocchio's ``LOCAL_WORLD_ALIGNED``).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+
+class KinematicChain(NamedTuple):
+    """The serial chain as arrays for the compiled kernels.
+
+    Attributes:
+        joint_R: (n, 3, 3) rotation of joint j's placement in the frame of joint j − 1 (Pinocchio's
+            ``model.jointPlacements``; the universe for j = 0).
+        joint_p: (n, 3) translation of each joint's placement [m].
+        axis: (n, 3) unit joint axis in the joint's own frame.
+        prismatic: (n,) True for a prismatic joint, False for a revolute one.
+        tool_R: (3, 3) rotation of the tool frame in the last joint's frame.
+        tool_p: (3,) translation of the tool frame [m].
+        inertia6: (n, 6, 6) spatial inertia of each joint's body in its frame, (linear, angular) order
+            ([kg], [kg·m], [kg·m²]).
+        armature: (n,) rotor inertia added on each joint's axis [kg·m²].
+        gravity: (3,) gravity in the base frame [m/s²].
+    """
+
+    joint_R: FloatArray
+    joint_p: FloatArray
+    axis: FloatArray
+    prismatic: BoolArray
+    tool_R: FloatArray
+    tool_p: FloatArray
+    inertia6: FloatArray
+    armature: FloatArray
+    gravity: FloatArray
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def rodrigues(ax, ay, az, angle):  # type: ignore[no-untyped-def]
+def rodrigues(
+    ax: float, ay: float, az: float, angle: float
+) -> tuple[float, float, float, float, float, float, float, float, float]:
     """Entries (row-major) of the rotation by ``angle`` [rad] about the unit axis (ax, ay, az):
     Rodrigues, E = I + sin(angle)·[a]x + (1 − cos(angle))·[a]x²."""
     s = math.sin(angle)
@@ -46,12 +76,22 @@ def rodrigues(ax, ay, az, angle):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True)
-def fk_jacobian(joint_R, joint_p, axis, prismatic, tool_R, tool_p, q, R, p, J, origins, axes_w):  # type: ignore[no-untyped-def]
+def fk_jacobian(
+    chain: KinematicChain,
+    q: FloatArray,
+    R: FloatArray,
+    p: FloatArray,
+    J: FloatArray,
+    origins: FloatArray,
+    axes_w: FloatArray,
+) -> None:
     """Tool pose (R (3,3), p (3,)) and Jacobian J (6, n) at q (n,) [rad or m], written in place.
 
     ``origins`` and ``axes_w`` (n, 3) are workspace: joint origins and axes in the base frame.
     The running transform is kept in scalars (no allocation: this runs millions of times).
     """
+    joint_R, joint_p, axis, prismatic = chain.joint_R, chain.joint_p, chain.axis, chain.prismatic
+    tool_R, tool_p = chain.tool_R, chain.tool_p
     n = q.shape[0]
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
     px, py, pz = 0.0, 0.0, 0.0
@@ -120,7 +160,7 @@ def fk_jacobian(joint_R, joint_p, axis, prismatic, tool_R, tool_p, q, R, p, J, o
 
 
 @nb.njit(cache=True, nogil=True)
-def matrix_to_quat(R, out):  # type: ignore[no-untyped-def]
+def matrix_to_quat(R: FloatArray, out: FloatArray) -> None:
     """Unit quaternion (w, x, y, z) of rotation matrix R (3, 3), w ≥ 0, into out (4,) (Shepperd's method)."""
     tr = R[0, 0] + R[1, 1] + R[2, 2]
     if tr > R[0, 0] and tr > R[1, 1] and tr > R[2, 2]:
@@ -142,7 +182,14 @@ def matrix_to_quat(R, out):  # type: ignore[no-untyped-def]
 
 
 @nb.njit(cache=True, nogil=True)
-def fk_batch(joint_R, joint_p, axis, prismatic, tool_R, tool_p, Q, P_out, Q_out):  # type: ignore[no-untyped-def]
+def matrices_to_quats(R: FloatArray, out: FloatArray) -> None:
+    """Unit quaternions (w, x, y, z), w ≥ 0, of rotation matrices R (N, 3, 3) into out (N, 4)."""
+    for k in range(R.shape[0]):
+        matrix_to_quat(R[k], out[k])
+
+
+@nb.njit(cache=True, nogil=True)
+def fk_batch(chain: KinematicChain, Q: FloatArray, P_out: FloatArray, Q_out: FloatArray) -> None:
     """Tool poses at Q (M, n): positions P_out (M, 3) [m], quaternions Q_out (M, 4) (w, x, y, z)."""
     n = Q.shape[1]
     R = np.empty((3, 3))
@@ -150,5 +197,5 @@ def fk_batch(joint_R, joint_p, axis, prismatic, tool_R, tool_p, Q, P_out, Q_out)
     origins = np.empty((n, 3))
     axes_w = np.empty((n, 3))
     for k in range(Q.shape[0]):
-        fk_jacobian(joint_R, joint_p, axis, prismatic, tool_R, tool_p, Q[k], R, P_out[k], J, origins, axes_w)
+        fk_jacobian(chain, Q[k], R, P_out[k], J, origins, axes_w)
         matrix_to_quat(R, Q_out[k])

@@ -2,9 +2,9 @@
 
 Imported lazily by :mod:`mirrorkit.upsample` (numba loads on first use). The algorithm and the
 velocity-bound argument are in ``docs/algorithm.md``; ``tests/reference_upsample.py`` is the slow
-obvious version this one is checked against. State lives in two flat arrays (float64 and int64) so
-that a log fed in chunks continues exactly where it stopped; the ``F_*``/``I_*`` constants below are
-their layout. Quaternions are (w, x, y, z) and kept in scalars inside the loop (no allocation);
+obvious version this one is checked against. The state of a run is one record (:data:`STATE`), so
+that a log fed in chunks continues exactly where it stopped; the parameters are one of :data:`PARAMS`.
+Quaternions are (w, x, y, z) and kept in scalars inside the loop (no allocation);
 angular velocities are in the world frame, so a rotation by ω·dt acts on the left: q ← exp(ω·dt) ⊗ q.
 """
 
@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -38,57 +39,114 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
 
-# Methods (ip[IP_METHOD]).
+# Methods (PARAMS' method).
 FILTERED_SLERP, SLERP, FILTER = 0, 1, 2
 # Per-input status written to ``status``.
 IGNORED, TARGET, REJECTED, JUMP = 0, 1, 2, 3
 
-# Float parameters fp[...]: dt [s]; limits ω_max, v_max, α_max, a_max; the filter's g2, c1, c2 and
-# lag 1/a_slow (eq. F); the outlier speeds; the settling tolerance.
-FP_DT, FP_WMAX, FP_VMAX, FP_ALPHA, FP_AMAX = range(5)
-FP_G2, FP_C1, FP_C2, FP_LAG, FP_OUT_V, FP_OUT_W, FP_EPS = range(5, 12)
-FP_SIZE = 12
-# Integer parameters ip[...]: output period [ns], method, sync, keep stage 1, alpha set, a_max set.
-IP_PERIOD, IP_METHOD, IP_SYNC, IP_KEEP, IP_HAS_ALPHA, IP_HAS_AMAX = range(6)
-IP_SIZE = 6
 
-# Float state fs[...]: output pose and velocities, the previous inner (first-stage) velocities, the
-# stage-1 piece (start q0, unit axis n and angle θ in the world frame, end q_end, duration T_q;
-# start p0, end p_end, T_p), the last accepted and the last rejected target.
-F_Q = 0  # output q (4)
-F_W = 4  # output ω [rad/s] (3)
-F_W1 = 7  # inner velocity of the rotation filter, last tick (3)
-F_P = 10  # output p [m] (3)
-F_V = 13  # output v [m/s] (3)
-F_V1 = 16  # inner velocity of the position filter, last tick (3)
-F_SQ0 = 19  # stage-1 q0 (4)
-F_SN = 23  # stage-1 unit axis n (3)
-F_STH = 26  # stage-1 angle θ [rad]
-F_SQE = 27  # stage-1 q_end (4)
-F_STQ = 31  # stage-1 T_q [s]
-F_SP0 = 32  # stage-1 p0 (3)
-F_SPE = 35  # stage-1 p_end (3)
-F_STP = 38  # stage-1 T_p [s]
-F_AP = 39  # last accepted target p (3)
-F_AQ = 42  # last accepted target q (4)
-F_RP = 46  # last rejected sample p (3)
-F_RQ = 49  # last rejected sample q (4)
-F_GUARD_MAX = 53  # the largest relative excess a guard removed, |x|/limit − 1
-F_SIZE = 54
-# Integer state is_[...].
-I_K = 0  # index of the next tick
-I_T0 = 1  # t0 [ns]
-I_STL = 2  # start time of the stage-1 piece [ns]
-I_AT = 3  # time of the last accepted target [ns]
-I_RT = 4  # time of the last rejected sample [ns]
-I_HAS_REJ = 5  # a rejected sample waits for confirmation
-I_GUARD = 6  # guard clamps counted
-I_ACCEL = 7  # ticks where the acceleration limiting acted (saturation)
-I_SIZE = 8
+#: The kernel's parameters, fixed for a run: one record (``np.zeros(1, PARAMS)``).
+PARAMS = np.dtype(
+    [
+        ("dt", np.float64),  # the output period [s]
+        ("omega_max", np.float64),  # the velocity limits [rad/s], [m/s]
+        ("v_max", np.float64),
+        ("alpha_max", np.float64),  # the acceleration limits [rad/s²], [m/s²], when has_alpha / has_amax
+        ("a_max", np.float64),
+        ("g2", np.float64),  # the filter's gains (docs/algorithm.md, eq. F)
+        ("c1", np.float64),
+        ("c2", np.float64),
+        ("lag", np.float64),  # the filter's lag 1/a_slow [s]
+        ("outlier_v", np.float64),  # the outlier speeds [m/s], [rad/s]
+        ("outlier_w", np.float64),
+        ("eps", np.float64),  # the settling tolerance (mirrorkit.upsample.SETTLE_EPS)
+        ("period_ns", np.int64),  # the output period [ns]
+        ("method", np.int64),  # FILTERED_SLERP, SLERP or FILTER
+        ("sync", np.bool_),  # position and orientation pieces of stage 1 take the same time
+        ("keep", np.bool_),  # write the stage-1 samples too (Output.p_stage1, q_stage1)
+        ("has_alpha", np.bool_),
+        ("has_amax", np.bool_),
+    ]
+)
+
+
+#: The state of a run, one record (``np.zeros(1, STATE)``), so that a log fed in chunks continues
+#: exactly where it stopped: the output pose and velocities, the inner (first-stage) velocities of
+#: the last tick, the stage-1 piece (start q0, unit axis n and angle θ in the world frame, end q_end,
+#: duration T_q; start p0, end p_end, T_p; its start time), the last accepted and the last rejected
+#: target, the tick counter and the guard's counts.
+STATE = np.dtype(
+    [
+        ("q", np.float64, (4,)),  # output q
+        ("w", np.float64, (3,)),  # output ω [rad/s]
+        ("w_inner", np.float64, (3,)),  # inner velocity of the rotation filter, last tick
+        ("p", np.float64, (3,)),  # output p [m]
+        ("v", np.float64, (3,)),  # output v [m/s]
+        ("v_inner", np.float64, (3,)),  # inner velocity of the position filter, last tick
+        ("s_q0", np.float64, (4,)),  # stage-1 q0
+        ("s_axis", np.float64, (3,)),  # stage-1 unit axis n
+        ("s_angle", np.float64),  # stage-1 angle θ [rad]
+        ("s_q_end", np.float64, (4,)),  # stage-1 q_end
+        ("s_T_q", np.float64),  # stage-1 T_q [s]
+        ("s_p0", np.float64, (3,)),  # stage-1 p0
+        ("s_p_end", np.float64, (3,)),  # stage-1 p_end
+        ("s_T_p", np.float64),  # stage-1 T_p [s]
+        ("accepted_p", np.float64, (3,)),  # last accepted target
+        ("accepted_q", np.float64, (4,)),
+        ("rejected_p", np.float64, (3,)),  # last rejected sample
+        ("rejected_q", np.float64, (4,)),
+        ("guard_max", np.float64),  # the largest relative excess a guard removed, |x|/limit − 1
+        ("k", np.int64),  # index of the next tick
+        ("t0_ns", np.int64),  # t0 [ns]
+        ("s_t_ns", np.int64),  # start time of the stage-1 piece [ns]
+        ("accepted_t_ns", np.int64),  # time of the last accepted target [ns]
+        ("rejected_t_ns", np.int64),  # time of the last rejected sample [ns]
+        ("has_rejected", np.int64),  # a rejected sample waits for confirmation
+        ("guard_clamps", np.int64),  # guard clamps counted
+        ("accel_ticks", np.int64),  # ticks where the acceleration limiting acted (saturation)
+    ]
+)
+
+
+#: A record of :data:`STATE` or :data:`PARAMS` inside the kernels (numba's Record type; for mypy, Any).
+State = Any
+Params = Any
+
+
+class Inputs(NamedTuple):
+    """Input samples (n,) not yet taken, in time order. The kernels take its fields as a plain tuple
+    (``tuple(inputs)``; so :class:`Output`): numba's dispatcher types a plain tuple in C, a NamedTuple
+    in Python, which costs ~2 µs a call (the up-sampler calls per block of ticks).
+
+    Attributes:
+        t_ns: (n,) times [ns]; p: (n, 3) [m]; q: (n, 4) (w, x, y, z).
+        changed: (n,) marks new targets; period: (n,) the observer's T_s after each [s].
+    """
+
+    t_ns: IntArray
+    p: FloatArray
+    q: FloatArray
+    changed: BoolArray
+    period: FloatArray
+
+
+class Output(NamedTuple):
+    """Output rows, written by :func:`advance`: t_ns (m,) [ns], p (m, 3) [m], q (m, 4) (w, x, y, z),
+    v (m, 3) [m/s], w (m, 3) [rad/s] (world frame); p_stage1, q_stage1 the stage-1 samples (only
+    with ``keep``, else 0 rows)."""
+
+    t_ns: IntArray
+    p: FloatArray
+    q: FloatArray
+    v: FloatArray
+    w: FloatArray
+    p_stage1: FloatArray
+    q_stage1: FloatArray
+
 
 #: A guard clamp larger than this (relative, the tolerance of the guarantee) is counted; smaller ones
 #: compensate rounding (e.g. of a position far from the origin plus a small step) and only enter the
-#: largest excess (F_GUARD_MAX).
+#: largest excess (``guard_max``).
 GUARD_COUNT_REL = 1e-6
 
 # Compiled, cached functions; the small helpers are inlined into the loop (numba IR inlining: they
@@ -180,53 +238,46 @@ def _exp(rx: float, ry: float, rz: float) -> tuple[float, float, float, float]:
 
 
 @_inline
-def _stage1_q(fs: FloatArray, t_l: int, t_ns: int) -> tuple[float, float, float, float]:
+def _stage1_q(st: State, t_ns: int) -> tuple[float, float, float, float]:
     """Stage-1 orientation at t_ns: exp(u·θ·n) ⊗ q0 with u = min((t − t_l)/T_q, 1) (paper eqs. 1, 8)."""
-    elapsed = (t_ns - t_l) * 1e-9
-    if elapsed >= fs[F_STQ]:
-        return fs[F_SQE], fs[F_SQE + 1], fs[F_SQE + 2], fs[F_SQE + 3]
-    if fs[F_STH] == 0.0:
-        return fs[F_SQ0], fs[F_SQ0 + 1], fs[F_SQ0 + 2], fs[F_SQ0 + 3]
-    h = 0.5 * (elapsed / fs[F_STQ]) * fs[F_STH]
+    elapsed = (t_ns - st.s_t_ns) * 1e-9
+    if elapsed >= st.s_T_q:
+        return st.s_q_end[0], st.s_q_end[1], st.s_q_end[2], st.s_q_end[3]
+    if st.s_angle == 0.0:
+        return st.s_q0[0], st.s_q0[1], st.s_q0[2], st.s_q0[3]
+    h = 0.5 * (elapsed / st.s_T_q) * st.s_angle
     c = math.cos(h)
     s = math.sin(h)
-    return _qmul(
-        c,
-        s * fs[F_SN],
-        s * fs[F_SN + 1],
-        s * fs[F_SN + 2],
-        fs[F_SQ0],
-        fs[F_SQ0 + 1],
-        fs[F_SQ0 + 2],
-        fs[F_SQ0 + 3],
-    )
+    n, q0 = st.s_axis, st.s_q0
+    return _qmul(c, s * n[0], s * n[1], s * n[2], q0[0], q0[1], q0[2], q0[3])
 
 
 @_inline
-def _stage1_p(fs: FloatArray, t_l: int, t_ns: int) -> tuple[float, float, float]:
+def _stage1_p(st: State, t_ns: int) -> tuple[float, float, float]:
     """Stage-1 position at t_ns: p0 + u·(p_end − p0), u = min((t − t_l)/T_p, 1)."""
-    elapsed = (t_ns - t_l) * 1e-9
-    if elapsed >= fs[F_STP]:
-        return fs[F_SPE], fs[F_SPE + 1], fs[F_SPE + 2]
-    u = elapsed / fs[F_STP]
+    elapsed = (t_ns - st.s_t_ns) * 1e-9
+    p0, pe = st.s_p0, st.s_p_end
+    if elapsed >= st.s_T_p:
+        return pe[0], pe[1], pe[2]
+    u = elapsed / st.s_T_p
     return (
-        fs[F_SP0] + u * (fs[F_SPE] - fs[F_SP0]),
-        fs[F_SP0 + 1] + u * (fs[F_SPE + 1] - fs[F_SP0 + 1]),
-        fs[F_SP0 + 2] + u * (fs[F_SPE + 2] - fs[F_SP0 + 2]),
+        p0[0] + u * (pe[0] - p0[0]),
+        p0[1] + u * (pe[1] - p0[1]),
+        p0[2] + u * (pe[2] - p0[2]),
     )
 
 
 @_inline
 def _shorter_way(
-    qw: float, qx: float, qy: float, qz: float, fs: FloatArray, off: int
+    qw: float, qx: float, qy: float, qz: float, q_from: FloatArray
 ) -> tuple[float, float, float, float, float, float, float, float]:
-    """±q, whichever is the shorter way from the quaternion at fs[off] (paper eq. 2), and the
-    relative rotation q ⊗ q_from* with that sign.
+    """±q, whichever is the shorter way from q_from (4,) (paper eq. 2), and the relative rotation
+    q ⊗ q_from* with that sign.
 
     The relative rotation's w is q_from·q, so its canonical sign is the paper's rule; at exactly 180°
     (w = 0) the vector part's sign decides, so that −q gives the same result, bit for bit.
     """
-    rw, rx, ry, rz = _qmul(qw, qx, qy, qz, fs[off], -fs[off + 1], -fs[off + 2], -fs[off + 3])
+    rw, rx, ry, rz = _qmul(qw, qx, qy, qz, q_from[0], -q_from[1], -q_from[2], -q_from[3])
     if _canon(rw, rx, ry, rz) != (rw, rx, ry, rz):
         return -qw, -qx, -qy, -qz, -rw, -rx, -ry, -rz
     return qw, qx, qy, qz, rw, rx, ry, rz
@@ -234,109 +285,93 @@ def _shorter_way(
 
 @_jit
 def _plausible(
-    fs: FloatArray,
-    off_p: int,
-    off_q: int,
+    p_ref: FloatArray,
+    q_ref: FloatArray,
     t_ref: int,
     t_ns: int,
     p: FloatArray,
     q: FloatArray,
-    fp: FloatArray,
+    par: Params,
 ) -> bool:
-    """Whether (p, q) at t_ns is reachable from the reference sample at t_ref within the outlier speeds."""
+    """Whether (p, q) at t_ns is reachable from the reference sample (p_ref, q_ref) at t_ref within the
+    outlier speeds."""
     span = (t_ns - t_ref) * 1e-9
-    dx = p[0] - fs[off_p]
-    dy = p[1] - fs[off_p + 1]
-    dz = p[2] - fs[off_p + 2]
+    dx = p[0] - p_ref[0]
+    dy = p[1] - p_ref[1]
+    dz = p[2] - p_ref[2]
     dist = math.sqrt(dx * dx + dy * dy + dz * dz)
     # Angle between the two orientations: of q ⊗ q_ref*.
-    rw, rx, ry, rz = _qmul(q[0], q[1], q[2], q[3], fs[off_q], -fs[off_q + 1], -fs[off_q + 2], -fs[off_q + 3])
+    rw, rx, ry, rz = _qmul(q[0], q[1], q[2], q[3], q_ref[0], -q_ref[1], -q_ref[2], -q_ref[3])
     angle = 2.0 * math.atan2(math.sqrt(rx * rx + ry * ry + rz * rz), abs(rw))
-    return dist <= fp[FP_OUT_V] * span and angle <= fp[FP_OUT_W] * span
+    return dist <= par.outlier_v * span and angle <= par.outlier_w * span
 
 
 @_jit
-def _new_target(
-    fs: FloatArray,
-    is_: IntArray,
-    fp: FloatArray,
-    ip: IntArray,
-    t_ns: int,
-    p: FloatArray,
-    q: FloatArray,
-    T_s: float,
-) -> None:
+def _new_target(st: State, par: Params, t_ns: int, p: FloatArray, q: FloatArray, T_s: float) -> None:
     """Start a stage-1 piece at t_ns from the current stage-1 output toward (p, q) (paper eqs. 2, 5–6)."""
     n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     qw, qx, qy, qz = q[0] / n, q[1] / n, q[2] / n, q[3] / n
-    t_l = is_[I_STL]
     # Where stage 1 is now (evaluated before the piece is replaced): the new piece's start.
-    fs[F_SQ0], fs[F_SQ0 + 1], fs[F_SQ0 + 2], fs[F_SQ0 + 3] = _stage1_q(fs, t_l, t_ns)
-    p0x, p0y, p0z = _stage1_p(fs, t_l, t_ns)
-    qw, qx, qy, qz, rw, rx, ry, rz = _shorter_way(qw, qx, qy, qz, fs, F_SQ0)
+    q0 = st.s_q0
+    q0[0], q0[1], q0[2], q0[3] = _stage1_q(st, t_ns)
+    p0x, p0y, p0z = _stage1_p(st, t_ns)
+    qw, qx, qy, qz, rw, rx, ry, rz = _shorter_way(qw, qx, qy, qz, q0)
     nx, ny, nz, theta = _axis_angle(rw, rx, ry, rz)
     dx, dy, dz = p[0] - p0x, p[1] - p0y, p[2] - p0z
     # Paper eqs. (5)–(6) with the rotation angle θ (twice the paper's Θ): T = max(θ/ω_max, T_s).
-    T_q = max(theta / fp[FP_WMAX], T_s)
-    T_p = max(math.sqrt(dx * dx + dy * dy + dz * dz) / fp[FP_VMAX], T_s)
-    if ip[IP_SYNC]:
+    T_q = max(theta / par.omega_max, T_s)
+    T_p = max(math.sqrt(dx * dx + dy * dy + dz * dz) / par.v_max, T_s)
+    if par.sync:
         T_q = T_p = max(T_q, T_p)
-    fs[F_SN], fs[F_SN + 1], fs[F_SN + 2], fs[F_STH] = nx, ny, nz, theta
-    fs[F_SQE], fs[F_SQE + 1], fs[F_SQE + 2], fs[F_SQE + 3] = qw, qx, qy, qz
-    fs[F_STQ] = T_q
-    fs[F_SP0], fs[F_SP0 + 1], fs[F_SP0 + 2] = p0x, p0y, p0z
-    fs[F_SPE], fs[F_SPE + 1], fs[F_SPE + 2] = p[0], p[1], p[2]
-    fs[F_STP] = T_p
-    is_[I_STL] = t_ns
+    axis, q_end, p_start, p_end = st.s_axis, st.s_q_end, st.s_p0, st.s_p_end
+    axis[0], axis[1], axis[2] = nx, ny, nz
+    st.s_angle = theta
+    q_end[0], q_end[1], q_end[2], q_end[3] = qw, qx, qy, qz
+    st.s_T_q = T_q
+    p_start[0], p_start[1], p_start[2] = p0x, p0y, p0z
+    p_end[0], p_end[1], p_end[2] = p[0], p[1], p[2]
+    st.s_T_p = T_p
+    st.s_t_ns = t_ns
 
 
 @_jit
-def _take_input(
-    fs: FloatArray,
-    is_: IntArray,
-    fp: FloatArray,
-    ip: IntArray,
-    t_ns: int,
-    p: FloatArray,
-    q: FloatArray,
-    T_s: float,
-) -> int:
+def _take_input(st: State, par: Params, t_ns: int, p: FloatArray, q: FloatArray, T_s: float) -> int:
     """Gate one new target against the last accepted one (outliers) and follow it; return its status."""
-    if _plausible(fs, F_AP, F_AQ, is_[I_AT], t_ns, p, q, fp):
+    if _plausible(st.accepted_p, st.accepted_q, st.accepted_t_ns, t_ns, p, q, par):
         status = TARGET
-    elif is_[I_HAS_REJ] and _plausible(fs, F_RP, F_RQ, is_[I_RT], t_ns, p, q, fp):
+    elif st.has_rejected and _plausible(st.rejected_p, st.rejected_q, st.rejected_t_ns, t_ns, p, q, par):
         status = JUMP  # the previous sample was no outlier: the target did jump, and stayed
     else:
         for i in range(3):
-            fs[F_RP + i] = p[i]
+            st.rejected_p[i] = p[i]
         for i in range(4):
-            fs[F_RQ + i] = q[i]
-        is_[I_RT] = t_ns
-        is_[I_HAS_REJ] = 1
+            st.rejected_q[i] = q[i]
+        st.rejected_t_ns = t_ns
+        st.has_rejected = 1
         return REJECTED
     for i in range(3):
-        fs[F_AP + i] = p[i]
+        st.accepted_p[i] = p[i]
     for i in range(4):
-        fs[F_AQ + i] = q[i]
-    is_[I_AT] = t_ns
-    is_[I_HAS_REJ] = 0
-    if ip[IP_METHOD] == FILTER:
+        st.accepted_q[i] = q[i]
+    st.accepted_t_ns = t_ns
+    st.has_rejected = 0
+    if par.method == FILTER:
         # The filter follows the raw target (zero-order hold), kept as the end of stage 1 in the
         # hemisphere of the previous one (the same rule as eq. (2), so the sign of q does not matter).
         n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-        qw, qx, qy, qz, _, _, _, _ = _shorter_way(q[0] / n, q[1] / n, q[2] / n, q[3] / n, fs, F_SQE)
-        fs[F_SQE], fs[F_SQE + 1], fs[F_SQE + 2], fs[F_SQE + 3] = qw, qx, qy, qz
+        q_end = st.s_q_end
+        qw, qx, qy, qz, _, _, _, _ = _shorter_way(q[0] / n, q[1] / n, q[2] / n, q[3] / n, q_end)
+        q_end[0], q_end[1], q_end[2], q_end[3] = qw, qx, qy, qz
         for i in range(3):
-            fs[F_SPE + i] = p[i]
+            st.s_p_end[i] = p[i]
     else:
-        _new_target(fs, is_, fp, ip, t_ns, p, q, T_s)
+        _new_target(st, par, t_ns, p, q, T_s)
     return status
 
 
 @_inline
 def _guard(
-    fs: FloatArray,
-    off_prev: int,
+    prev: FloatArray,
     x: float,
     y: float,
     z: float,
@@ -344,12 +379,13 @@ def _guard(
     ey: float,
     ez: float,
     vmax: float,
-    has_amax: int,
+    has_amax: bool,
     amax: float,
     dt: float,
     lag: float,
 ) -> tuple[float, float, float, float, int]:
-    """Limit one channel's inner velocity x (the filter's first stage) before the second stage.
+    """Limit one channel's inner velocity x (the filter's first stage) before the second stage;
+    ``prev`` (3,) is its value at the last tick.
 
     Without an acceleration limit: clamp into |x| ≤ vmax — the linear argument says this acts only
     through the nonlinearity of SO(3) (and rounding); the relative excess removed is returned.
@@ -382,16 +418,16 @@ def _guard(
             limited = 1
         f = cap / size
         x, y, z = x * f, y * f, z * f
-    sx = x - fs[off_prev]
-    sy = y - fs[off_prev + 1]
-    sz = z - fs[off_prev + 2]
+    sx = x - prev[0]
+    sy = y - prev[1]
+    sz = z - prev[2]
     step = math.sqrt(sx * sx + sy * sy + sz * sz)
     if step > amax * dt:
         limited = 1
         f = amax * dt / step
-        x = fs[off_prev] + f * sx
-        y = fs[off_prev + 1] + f * sy
-        z = fs[off_prev + 2] + f * sz
+        x = prev[0] + f * sx
+        y = prev[1] + f * sy
+        z = prev[2] + f * sz
     return x, y, z, 0.0, limited
 
 
@@ -407,80 +443,63 @@ def _clamp_output(x: float, y: float, z: float, vmax: float) -> tuple[float, flo
 
 
 @_jit
-def take_inputs(
-    t_in: IntArray,
-    p_in: FloatArray,
-    q_in: FloatArray,
-    changed: BoolArray,
-    period: FloatArray,
-    fp: FloatArray,
-    ip: IntArray,
-    fs: FloatArray,
-    is_: IntArray,
-    status: IntArray,
-) -> None:
+def take_inputs(inputs: tuple[Any, ...], params: Any, state: Any, status: IntArray) -> None:
     """Take every input now (the caller knows they all belong to the next tick); see :func:`advance`."""
+    t_in, p_in, q_in, changed, period = inputs
+    par, st = params[0], state[0]
     for j in range(t_in.shape[0]):
         if changed[j]:
-            status[j] = _take_input(fs, is_, fp, ip, t_in[j], p_in[j], q_in[j], period[j])
+            status[j] = _take_input(st, par, t_in[j], p_in[j], q_in[j], period[j])
 
 
 @_jit
 def advance(
-    t_in: IntArray,
-    p_in: FloatArray,
-    q_in: FloatArray,
-    changed: BoolArray,
-    period: FloatArray,
+    inputs: tuple[Any, ...],
     n_ticks: int,
     tail: bool,
-    fp: FloatArray,
-    ip: IntArray,
-    fs: FloatArray,
-    is_: IntArray,
-    out_t: IntArray,
-    out_p: FloatArray,
-    out_q: FloatArray,
-    out_v: FloatArray,
-    out_w: FloatArray,
-    out_ps: FloatArray,
-    out_qs: FloatArray,
+    params: Any,
+    state: Any,
+    out: tuple[Any, ...],
     status: IntArray,
 ) -> tuple[int, bool]:
     """Run up to ``n_ticks`` output ticks, taking each input at the first tick at or after its time.
 
     Args:
-        t_in, p_in, q_in, changed, period: Inputs (n,) not yet taken, in time order; ``changed`` marks
-            new targets and ``period`` is the observer's T_s [s] after each. All must have a time at
+        inputs: The fields of :class:`Inputs`, not yet taken, in time order. All must have a time at
             or before the last tick run (the caller splits the stream so).
         n_ticks: Ticks to run (``tail``: at most this many).
         tail: Stop after the first sample that rests on the last target (docs/algorithm.md, tail).
-        fp, ip: Parameters (``FP_*``, ``IP_*``). fs, is_: State (``F_*``, ``I_*``), updated.
-        out_*: Output rows, at least ``n_ticks``; ``out_ps``/``out_qs`` (stage 1) only with ip[IP_KEEP].
+        params: The parameters, a (1,) array of :data:`PARAMS`. state: The run's state, a (1,)
+            array of :data:`STATE`, updated.
+        out: The fields of :class:`Output`: rows, at least ``n_ticks``.
         status: Per input, IGNORED/TARGET/REJECTED/JUMP (written).
 
     Returns:
         The number of ticks run (rows written), and whether the last one rests (``tail`` only).
     """
-    dt = fp[FP_DT]
-    method = ip[IP_METHOD]
-    period_ns = ip[IP_PERIOD]
-    g2, c1, c2, lag = fp[FP_G2], fp[FP_C1], fp[FP_C2], fp[FP_LAG]
-    wmax, vmax = fp[FP_WMAX], fp[FP_VMAX]
-    has_alpha, alpha, has_amax, amax = ip[IP_HAS_ALPHA], fp[FP_ALPHA], ip[IP_HAS_AMAX], fp[FP_AMAX]
+    par, st = params[0], state[0]
+    t_in, p_in, q_in, changed, period = inputs
+    out_t, out_p, out_q, out_v, out_w, out_ps, out_qs = out
+    dt = par.dt
+    method = par.method
+    period_ns = par.period_ns
+    g2, c1, c2, lag = par.g2, par.c1, par.c2, par.lag
+    wmax, vmax = par.omega_max, par.v_max
+    has_alpha, alpha, has_amax, amax = par.has_alpha, par.alpha_max, par.has_amax, par.a_max
     limited = method == FILTERED_SLERP
-    keep = ip[IP_KEEP]
-    eps = fp[FP_EPS]
-    t0 = is_[I_T0]
-    k = is_[I_K]
+    keep = par.keep
+    eps = par.eps
+    t0 = st.t0_ns
+    k = st.k
     # The output state in scalars for the loop; written back at the end.
-    qw, qx, qy, qz = fs[F_Q], fs[F_Q + 1], fs[F_Q + 2], fs[F_Q + 3]
-    wx, wy, wz = fs[F_W], fs[F_W + 1], fs[F_W + 2]
-    px, py, pz = fs[F_P], fs[F_P + 1], fs[F_P + 2]
-    vx, vy, vz = fs[F_V], fs[F_V + 1], fs[F_V + 2]
+    qw, qx, qy, qz = st.q[0], st.q[1], st.q[2], st.q[3]
+    wx, wy, wz = st.w[0], st.w[1], st.w[2]
+    px, py, pz = st.p[0], st.p[1], st.p[2]
+    vx, vy, vz = st.v[0], st.v[1], st.v[2]
+    w_inner, v_inner = st.w_inner, st.v_inner
     n_guard = 0
     n_accel = 0
-    guard_max = fs[F_GUARD_MAX]
+    guard_max = st.guard_max
     n_in = t_in.shape[0]
     j = 0
     n_out = n_ticks
@@ -489,14 +508,14 @@ def advance(
         t_k = t0 + k * period_ns
         while j < n_in and t_in[j] <= t_k:
             if changed[j]:
-                status[j] = _take_input(fs, is_, fp, ip, t_in[j], p_in[j], q_in[j], period[j])
+                status[j] = _take_input(st, par, t_in[j], p_in[j], q_in[j], period[j])
             j += 1
         if method == FILTER:
-            rqw, rqx, rqy, rqz = fs[F_SQE], fs[F_SQE + 1], fs[F_SQE + 2], fs[F_SQE + 3]
-            rpx, rpy, rpz = fs[F_SPE], fs[F_SPE + 1], fs[F_SPE + 2]
+            rqw, rqx, rqy, rqz = st.s_q_end[0], st.s_q_end[1], st.s_q_end[2], st.s_q_end[3]
+            rpx, rpy, rpz = st.s_p_end[0], st.s_p_end[1], st.s_p_end[2]
         else:
-            rqw, rqx, rqy, rqz = _stage1_q(fs, is_[I_STL], t_k)
-            rpx, rpy, rpz = _stage1_p(fs, is_[I_STL], t_k)
+            rqw, rqx, rqy, rqz = _stage1_q(st, t_k)
+            rpx, rpy, rpz = _stage1_p(st, t_k)
         if method == SLERP:
             # The output is stage 1; its velocity the chord from the last tick (backward difference).
             if k > 0:
@@ -527,16 +546,16 @@ def advance(
             jx, jy, jz = c1 * epx - c2 * vx, c1 * epy - c2 * vy, c1 * epz - c2 * vz
             if limited:
                 ix, iy, iz, over_w, lim_w = _guard(
-                    fs, F_W1, ix, iy, iz, ex, ey, ez, wmax, has_alpha, alpha, dt, lag
+                    w_inner, ix, iy, iz, ex, ey, ez, wmax, has_alpha, alpha, dt, lag
                 )
                 jx, jy, jz, over_v, lim_v = _guard(
-                    fs, F_V1, jx, jy, jz, epx, epy, epz, vmax, has_amax, amax, dt, lag
+                    v_inner, jx, jy, jz, epx, epy, epz, vmax, has_amax, amax, dt, lag
                 )
                 n_accel += lim_w | lim_v
                 n_guard += (over_w > GUARD_COUNT_REL) + (over_v > GUARD_COUNT_REL)
                 guard_max = max(guard_max, over_w, over_v)
-            fs[F_W1], fs[F_W1 + 1], fs[F_W1 + 2] = ix, iy, iz
-            fs[F_V1], fs[F_V1 + 1], fs[F_V1 + 2] = jx, jy, jz
+            w_inner[0], w_inner[1], w_inner[2] = ix, iy, iz
+            v_inner[0], v_inner[1], v_inner[2] = jx, jy, jz
             wx, wy, wz = wx + g2 * (ix - wx), wy + g2 * (iy - wy), wz + g2 * (iz - wz)
             vx, vy, vz = vx + g2 * (jx - vx), vy + g2 * (jy - vy), vz + g2 * (jz - vz)
             if limited:
@@ -551,25 +570,24 @@ def advance(
             f = 0.5 * (3.0 - (qw * qw + qx * qx + qy * qy + qz * qz))
             qw, qx, qy, qz = f * qw, f * qx, f * qy, f * qz
             px, py, pz = px + dt * vx, py + dt * vy, pz + dt * vz
-        if tail and _rests(fs, is_, out_p, out_q, out_v, out_w, r, t_k, method, eps):
+        if tail and _rests(st, out_p, out_q, out_v, out_w, r, t_k, method, eps):
             n_out = r + 1
             rested = True
             break
-    fs[F_Q], fs[F_Q + 1], fs[F_Q + 2], fs[F_Q + 3] = qw, qx, qy, qz
-    fs[F_W], fs[F_W + 1], fs[F_W + 2] = wx, wy, wz
-    fs[F_P], fs[F_P + 1], fs[F_P + 2] = px, py, pz
-    fs[F_V], fs[F_V + 1], fs[F_V + 2] = vx, vy, vz
-    is_[I_K] = k
-    is_[I_GUARD] += n_guard
-    fs[F_GUARD_MAX] = guard_max
-    is_[I_ACCEL] += n_accel
+    st.q[0], st.q[1], st.q[2], st.q[3] = qw, qx, qy, qz
+    st.w[0], st.w[1], st.w[2] = wx, wy, wz
+    st.p[0], st.p[1], st.p[2] = px, py, pz
+    st.v[0], st.v[1], st.v[2] = vx, vy, vz
+    st.k = k
+    st.guard_clamps += n_guard
+    st.guard_max = guard_max
+    st.accel_ticks += n_accel
     return n_out, rested
 
 
 @_jit
 def _rests(
-    fs: FloatArray,
-    is_: IntArray,
+    st: State,
     out_p: FloatArray,
     out_q: FloatArray,
     out_v: FloatArray,
@@ -580,23 +598,15 @@ def _rests(
     eps: float,
 ) -> bool:
     """Whether output row r rests on the last target: stage 1 over, |ω|, |v|, angle and distance ≤ eps."""
-    if method != FILTER and (t_k - is_[I_STL]) * 1e-9 < max(fs[F_STQ], fs[F_STP]):
+    if method != FILTER and (t_k - st.s_t_ns) * 1e-9 < max(st.s_T_q, st.s_T_p):
         return False
     w2 = out_w[r, 0] ** 2 + out_w[r, 1] ** 2 + out_w[r, 2] ** 2
     v2 = out_v[r, 0] ** 2 + out_v[r, 1] ** 2 + out_v[r, 2] ** 2
-    dx = out_p[r, 0] - fs[F_SPE]
-    dy = out_p[r, 1] - fs[F_SPE + 1]
-    dz = out_p[r, 2] - fs[F_SPE + 2]
-    rw, rx, ry, rz = _qmul(
-        out_q[r, 0],
-        out_q[r, 1],
-        out_q[r, 2],
-        out_q[r, 3],
-        fs[F_SQE],
-        -fs[F_SQE + 1],
-        -fs[F_SQE + 2],
-        -fs[F_SQE + 3],
-    )
+    pe, qe = st.s_p_end, st.s_q_end
+    dx = out_p[r, 0] - pe[0]
+    dy = out_p[r, 1] - pe[1]
+    dz = out_p[r, 2] - pe[2]
+    rw, rx, ry, rz = _qmul(out_q[r, 0], out_q[r, 1], out_q[r, 2], out_q[r, 3], qe[0], -qe[1], -qe[2], -qe[3])
     angle = 2.0 * math.atan2(math.sqrt(rx * rx + ry * ry + rz * rz), abs(rw))
     e2 = eps * eps
     return w2 <= e2 and v2 <= e2 and dx * dx + dy * dy + dz * dz <= e2 and angle <= eps

@@ -140,8 +140,8 @@ class RolloutState:
 
     Attributes:
         t_ns: Time of the last sample [ns].
-        values: (6, n) the kernel's state (the simulated q, q̇ there, the command held from there,
-            the torque recorded there).
+        values: (6, n) the kernel's state, the rows of ``_dynamics_kernel.LoopState`` (the
+            simulated q, q̇ there, the command held from there, the torque recorded there).
         substeps: Integration substeps per sample.
     """
 
@@ -200,47 +200,32 @@ def rollout(
     K, D, m_eff = _gains(robot, params)
     substeps = state.substeps if state is not None else params.substeps or _substeps(t, K, D, m_eff)
 
-    # cmd[k] = (q_d, q̇_d, τ_d) of sample k; the kernel takes τ_ff = τ_d − g(q_d).
-    cmd = np.zeros((m, 3, n))
-    cmd[:, 0] = Qd
-    cmd[:, 1] = Vd
+    # The kernel takes τ_ff = τ_d − g(q_d).
+    Td = np.zeros((m, n))
     if params.feedforward and m:
         if tau_d is not None:
-            cmd[:, 2] = _joint_array(robot, tau_d, "tau_d")
+            Td = _joint_array(robot, tau_d, "tau_d")
         else:
             if ddq_d is None:
                 dt = np.diff(t).astype(np.float64)[:, None] * 1e-9
                 Ad = np.vstack([np.zeros((1, n)), np.diff(Vd, axis=0) / dt])
             else:
                 Ad = _joint_array(robot, ddq_d, "ddq_d")
-            cmd[:, 2] = inverse_dynamics(robot, Qd, Vd, Ad)
-    gains = np.stack([K, D, robot.limits.tau_max])
+            Td = inverse_dynamics(robot, Qd, Vd, Ad)
+    gains = _dk.Gains(K, D, np.ascontiguousarray(robot.limits.tau_max, dtype=np.float64))
 
-    Q = np.empty((m, n))
-    V = np.empty((m, n))
-    T = np.empty((m, n))
-    saturated = np.zeros(m, dtype=np.bool_)
+    rows = _dk.RolloutRows(np.empty((m, n)), np.empty((m, n)), np.empty((m, n)), np.zeros(m, dtype=np.bool_))
     kernel_state = np.zeros((6, n))
+    at = _dk.LoopState(*kernel_state)  # its rows, by name
     if state is not None:
         kernel_state[:] = state.values
     elif m:
-        kernel_state[_dk.S_Q], kernel_state[_dk.S_V] = Qd[0], Vd[0]  # the arm starts at the command, at rest
+        at.q[:], at.v[:] = Qd[0], Vd[0]  # the arm starts at the command, at rest
     if m:
         stamps = np.concatenate([[state.t_ns if state is not None else t[0]], t])
         h = np.diff(stamps) * 1e-9 / substeps
-        _dk.rollout(
-            *robot.chain.dynamic_arrays(),
-            h,
-            substeps,
-            cmd,
-            params.feedforward,
-            gains,
-            kernel_state,
-            Q,
-            V,
-            T,
-            saturated,
-        )
+        _dk.rollout(robot.chain, h, substeps, _dk.Command(Qd, Vd, Td), params.feedforward, gains, at, rows)
+    Q, V = rows.q, rows.dq
 
     err = Qd - Q
     p_cmd, w_cmd = forward_kinematics(robot, Qd) if pose_d is None else pose_d
@@ -249,8 +234,8 @@ def rollout(
         t_ns=t,
         q=Q,
         dq=V,
-        tau=T,
-        saturated_samples=int(saturated.sum()),
+        tau=rows.tau,
+        saturated_samples=int(rows.saturated.sum()),
         tracking_error_rad=err,
         tracking_error_mm=np.linalg.norm(p_cmd - p_sim, axis=1) * 1e3,
         tracking_error_deg=np.degrees(quat.rotation_angle(w_cmd, w_sim)),

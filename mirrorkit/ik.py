@@ -113,24 +113,22 @@ class IKParams:
             if not getattr(self, name) >= 0.0:
                 raise ConfigError(f"IK parameter {name} must be non-negative, got {getattr(self, name)}")
 
-    def kernel_array(self) -> FloatArray:
-        return np.array(
-            [
-                self.iterations,
-                self.rotation_weight_m_per_rad,
-                self.damping_max_m,
-                self.singular_region_m,
-                self.null_gain_per_s,
-                self.limit_gain_per_s,
-                self.static_iterations,
-                self.static_step_rad,
-                self.tolerance_m,
-                self.tracking_frequency_rad_s**2,
-                2.0 * self.tracking_frequency_rad_s,
-                self.tracking_acceleration_max,
-                self.null_acceleration_rad_s2,
-            ],
-            dtype=np.float64,
+    def kernel_params(self) -> _ik_kernel.SolverParams:
+        """The parameters as the kernel takes them (the tracking loop's gains from its frequency)."""
+        return _ik_kernel.SolverParams(
+            iterations=self.iterations,
+            rotation_weight=self.rotation_weight_m_per_rad,
+            damping_max=self.damping_max_m,
+            singular_region=self.singular_region_m,
+            null_gain=self.null_gain_per_s,
+            limit_gain=self.limit_gain_per_s,
+            static_iterations=self.static_iterations,
+            static_step=self.static_step_rad,
+            tolerance=self.tolerance_m,
+            k_p=self.tracking_frequency_rad_s**2,
+            k_d=2.0 * self.tracking_frequency_rad_s,
+            loop_a_max=self.tracking_acceleration_max,
+            null_a_max=self.null_acceleration_rad_s2,
         )
 
 
@@ -267,13 +265,17 @@ def solve_ik(
 
     n = robot.nq
     bounds = design_bounds(robot, _step_s(t, state), position_margin_rad)
-    kernel_state = np.zeros((4, n))
-    task = np.zeros((2, 6))
     if state is not None:
-        kernel_state[:] = (state.q, state.dq, state.ddq, state.pull)
-        task[:] = state.task
+        start = _ik_kernel.SolverState(
+            q=state.q.copy(),
+            dq=state.dq.copy(),
+            ddq=state.ddq.copy(),
+            pull=state.pull.copy(),
+            task=state.task.copy(),
+            u_min=state.u_min.copy(),
+            u_max=state.u_max.copy(),
+        )
         t_prev = state.t_ns
-        u_min, u_max = state.u_min.copy(), state.u_max.copy()
     else:
         q_start = robot.q_home.copy() if q_init is None else np.array(q_init, dtype=np.float64).reshape(n)
         outside = np.flatnonzero((q_start < robot.limits.q_min) | (q_start > robot.limits.q_max))
@@ -286,15 +288,13 @@ def solve_ik(
                 lower=robot.limits.q_min[j],
                 upper=robot.limits.q_max[j],
             )
-        q_start = np.clip(q_start, bounds[_ik_kernel.B_Q_MIN], bounds[_ik_kernel.B_Q_MAX])
-        kernel_state[0] = q_start
+        start = _start_state(np.clip(q_start, bounds.q_min, bounds.q_max))
         t_prev = -1
-        u_min, u_max = np.full(6, np.nan), np.zeros(6)
     lim = robot.limits
     margin = np.minimum(params.limit_margin_rad, 0.1 * (lim.q_max - lim.q_min))
 
     q, res_m, res_rad, cond, flags, bound_by, demand, pose = _kernel(
-        robot, t, P, W, V, kernel_state, task, t_prev, u_min, u_max, bounds, margin, params
+        robot, _ik_kernel.Targets(t, P, W, V), start, t_prev, bounds, margin, params
     )
 
     dq, ddq, dddq = _differences(t, q, state)
@@ -320,10 +320,10 @@ def solve_ik(
             dq=dq[-1].copy(),
             ddq=ddq[-1].copy(),
             dq_demand=demand[-1].copy(),
-            pull=kernel_state[3].copy(),
-            task=task,
-            u_min=u_min,
-            u_max=u_max,
+            pull=start.pull.copy(),
+            task=start.task,
+            u_min=start.u_min,
+            u_max=start.u_max,
         )
         if m
         else state,
@@ -331,60 +331,46 @@ def solve_ik(
     return replace(jt, findings=IKFindings(robot, params, continued=state is not None).add(jt).findings())
 
 
+def _start_state(q: FloatArray) -> _ik_kernel.SolverState:
+    """The kernel's state of a new trajectory at q (n,) [rad], at rest (singular vectors anew)."""
+    n = q.shape[0]
+    zeros = np.zeros(n)
+    return _ik_kernel.SolverState(
+        q=q, dq=zeros.copy(), ddq=zeros.copy(), pull=zeros.copy(), task=np.zeros((2, 6)),
+        u_min=np.full(6, np.nan), u_max=np.zeros(6),
+    )  # fmt: skip
+
+
+def _solution(m: int, n: int) -> _ik_kernel.Solution:
+    """The kernel's output rows for m samples of n joints."""
+    return _ik_kernel.Solution(
+        q=np.empty((m, n)),
+        residual_m=np.empty(m),
+        residual_rad=np.empty(m),
+        condition=np.empty(m),
+        flags=np.zeros(m, dtype=np.int64),
+        bound_by=np.zeros((m, n), dtype=np.int8),
+        demand=np.empty((m, n)),
+        pose=np.empty((m, 7)),
+    )
+
+
 def _kernel(
     robot: Robot,
-    t: IntArray,
-    P: FloatArray,
-    W: FloatArray,
-    V: FloatArray,
-    kernel_state: FloatArray,
-    task: FloatArray,
+    targets: _ik_kernel.Targets,
+    state: _ik_kernel.SolverState,
     t_prev: int,
-    u_min: FloatArray,
-    u_max: FloatArray,
-    bounds: FloatArray,
+    bounds: _ik_kernel.JointBounds,
     margin: FloatArray,
     params: IKParams,
-) -> tuple[
-    FloatArray, FloatArray, FloatArray, FloatArray, IntArray, npt.NDArray[np.int8], FloatArray, FloatArray
-]:
-    """:func:`mirrorkit._ik_kernel.solve_trajectory` with its outputs allocated: q (M, n),
-    residuals (M,) [m] and [rad], condition numbers (M,), flags (M,), bound_by (M, n), demand (M, n),
-    the tool pose reached (M, 7)."""
-    m, n = t.shape[0], robot.nq
-    q = np.empty((m, n))
-    res_m = np.empty(m)
-    res_rad = np.empty(m)
-    cond = np.empty(m)
-    flags = np.zeros(m, dtype=np.int64)
-    bound_by = np.zeros((m, n), dtype=np.int8)
-    demand = np.empty((m, n))
-    pose = np.empty((m, 7))
+) -> _ik_kernel.Solution:
+    """:func:`mirrorkit._ik_kernel.solve_trajectory` with its outputs allocated (``state`` is
+    updated in place)."""
+    out = _solution(targets.t_ns.shape[0], robot.nq)
     _ik_kernel.solve_trajectory(
-        *robot.chain.arrays(),
-        t,
-        P,
-        W,
-        V,
-        kernel_state,
-        task,
-        t_prev,
-        u_min,
-        u_max,
-        bounds,
-        robot.q_home,
-        margin,
-        params.kernel_array(),
-        q,
-        res_m,
-        res_rad,
-        cond,
-        flags,
-        bound_by,
-        demand,
-        pose,
+        robot.chain, targets, state, t_prev, bounds, robot.q_home, margin, params.kernel_params(), out
     )
-    return q, res_m, res_rad, cond, flags, bound_by, demand, pose
+    return out
 
 
 def solve_poses(
@@ -409,39 +395,19 @@ def solve_poses(
     bounds = design_bounds(robot, 1e-3)
     lim = robot.limits
     margin = np.minimum(params.limit_margin_rad, 0.1 * (lim.q_max - lim.q_min))
-    t = np.zeros(1, dtype=np.int64)
-    twist = np.zeros((1, 6))
-    state = np.zeros((4, n))
-    state[0] = np.clip(robot.q_home, bounds[_ik_kernel.B_Q_MIN], bounds[_ik_kernel.B_Q_MAX])
-    joints, mm, deg, cond = np.empty((k, n)), np.empty(k), np.empty(k), np.empty(k)
-    for i in range(k):
-        state[1:] = 0.0
-        u_min, u_max = np.full(6, np.nan), np.zeros(6)
-        out = _kernel(
-            robot,
-            t,
-            P[i : i + 1],
-            W[i : i + 1],
-            twist,
-            state,
-            np.zeros((2, 6)),
-            -1,
-            u_min,
-            u_max,
-            bounds,
-            margin,
-            params,
-        )
-        joints[i], mm[i], deg[i], cond[i] = out[0][0], out[1][0] * 1e3, np.degrees(out[2][0]), out[3][0]
-        state[0] = joints[i]
+    out = _solution(k, n)
+    q_start = np.clip(robot.q_home, bounds.q_min, bounds.q_max)
+    kernel_params = params.kernel_params()
+    _ik_kernel.solve_poses(robot.chain, P, W, q_start, bounds, robot.q_home, margin, kernel_params, out)
+    joints, mm, deg, cond = out.q, out.residual_m * 1e3, np.degrees(out.residual_rad), out.condition
     return joints, mm, deg, cond
 
 
-def design_bounds(robot: Robot, step_s: float, position_margin_rad: float = 0.0) -> FloatArray:
-    """The limits the joint motion keeps, as the kernel's ``bounds`` (7, n) array: the position
-    limits less the margin (at least ``POSITION_MARGIN``, at most a quarter of the range), the
-    velocity, acceleration and jerk limits times ``DESIGN_FACTOR`` (docs/algorithm.md §7), and each
-    joint's braking reach at this step [s]."""
+def design_bounds(robot: Robot, step_s: float, position_margin_rad: float = 0.0) -> _ik_kernel.JointBounds:
+    """The limits the joint motion keeps, as the kernel takes them: the position limits less the
+    margin (at least ``POSITION_MARGIN``, at most a quarter of the range), the velocity, acceleration
+    and jerk limits times ``DESIGN_FACTOR`` (docs/algorithm.md §7), and each joint's braking reach at
+    this step [s]."""
     lim = robot.limits
     inset = np.clip(position_margin_rad, _jl.POSITION_MARGIN, 0.25 * (lim.q_max - lim.q_min))
     if lim.ddq_max is None or lim.dddq_max is None:
@@ -449,18 +415,14 @@ def design_bounds(robot: Robot, step_s: float, position_margin_rad: float = 0.0)
     f = _jl.DESIGN_FACTOR
     dq_max, ddq_max, dddq_max = lim.dq_max * f, lim.ddq_max * f, lim.dddq_max * f
     reach = np.array([_jl.reach(v, a, j, step_s) for v, a, j in zip(dq_max, ddq_max, dddq_max, strict=True)])
-    return np.ascontiguousarray(
-        np.stack(
-            [
-                lim.q_min + inset,
-                lim.q_max - inset,
-                dq_max,
-                ddq_max,
-                dddq_max,
-                reach,
-                reach,
-            ]
-        )
+    return _ik_kernel.JointBounds(
+        q_min=np.ascontiguousarray(lim.q_min + inset),
+        q_max=np.ascontiguousarray(lim.q_max - inset),
+        dq_max=np.ascontiguousarray(dq_max),
+        ddq_max=np.ascontiguousarray(ddq_max),
+        dddq_max=np.ascontiguousarray(dddq_max),
+        reach_hi=reach,
+        reach_lo=reach.copy(),
     )
 
 

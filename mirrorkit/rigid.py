@@ -1,4 +1,4 @@
-"""Rigid-body pose from three or more tracked markers (Kabsch / orthogonal Procrustes), pure numpy.
+"""Rigid-body pose from three or more tracked markers (Kabsch / orthogonal Procrustes) with numpy.
 
 The body frame is fixed by the markers themselves:
 
@@ -73,10 +73,8 @@ class RigidBodyFit:
 
 
 def matrix_to_quat(rot: npt.ArrayLike) -> FloatArray:
-    """Rotation matrices to unit quaternions (w, x, y, z) with w >= 0.
-
-    Shepperd's method: take the square root of the largest of ``1 + tr``, ``1 + 2 R_ii - tr`` so the
-    division that follows is well conditioned.
+    """Rotation matrices to unit quaternions (w, x, y, z) with w >= 0: the compiled kernel's
+    Shepperd's method (:func:`mirrorkit._kinematics_kernel.matrix_to_quat`), one matrix at a time.
 
     Args:
         rot: Shape (..., 3, 3), proper rotations.
@@ -84,26 +82,13 @@ def matrix_to_quat(rot: npt.ArrayLike) -> FloatArray:
     Returns:
         Shape (..., 4).
     """
-    r = np.asarray(rot, dtype=np.float64)
-    r00, r11, r22 = r[..., 0, 0], r[..., 1, 1], r[..., 2, 2]
-    tr = r00 + r11 + r22
-    cand = np.stack([1.0 + tr, 1.0 + 2.0 * r00 - tr, 1.0 + 2.0 * r11 - tr, 1.0 + 2.0 * r22 - tr], axis=-1)
-    k = np.argmax(cand, axis=-1)
-    s = 2.0 * np.sqrt(np.maximum(np.take_along_axis(cand, k[..., None], axis=-1)[..., 0], 1e-300))
-    d21, d02, d10 = r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]
-    s01, s02, s12 = r[..., 0, 1] + r[..., 1, 0], r[..., 0, 2] + r[..., 2, 0], r[..., 1, 2] + r[..., 2, 1]
-    branch = [k == 0, k == 1, k == 2]
-    q = np.stack(
-        [
-            np.select(branch, [0.25 * s, d21 / s, d02 / s], d10 / s),
-            np.select(branch, [d21 / s, 0.25 * s, s01 / s], s02 / s),
-            np.select(branch, [d02 / s, s01 / s, 0.25 * s], s12 / s),
-            np.select(branch, [d10 / s, s02 / s, s12 / s], 0.25 * s),
-        ],
-        axis=-1,
-    )
-    q *= np.where(q[..., :1] < 0.0, -1.0, 1.0)
-    return q
+    from mirrorkit import _kinematics_kernel  # numba, loaded on first use
+
+    r = np.ascontiguousarray(rot, dtype=np.float64)
+    flat = r.reshape(-1, 3, 3)
+    out = np.empty((flat.shape[0], 4))
+    _kinematics_kernel.matrices_to_quats(flat, out)
+    return out.reshape(*r.shape[:-2], 4)
 
 
 def kabsch(

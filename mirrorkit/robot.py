@@ -22,6 +22,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from mirrorkit import _kinematics_kernel
+from mirrorkit._kinematics_kernel import KinematicChain
 from mirrorkit._stderr import native_stderr
 from mirrorkit.errors import ConfigError, ModelError, NotWithinLimits
 from mirrorkit.limit_profiles import FRANKA_JOINT_LIMITS, JOINT_PROFILES
@@ -193,54 +194,6 @@ class JointLimits:
 
 
 @dataclass(frozen=True, eq=False)
-class KinematicChain:
-    """The serial chain as arrays for the compiled kernels (see :mod:`mirrorkit._kinematics_kernel`).
-
-    Attributes:
-        joint_R: (n, 3, 3) rotation of each joint's placement in its parent's frame.
-        joint_p: (n, 3) translation of each joint's placement [m].
-        axis: (n, 3) unit joint axis in the joint's frame.
-        prismatic: (n,) True for a prismatic joint, False for a revolute one.
-        tool_R: (3, 3) rotation of the tool frame in the last joint's frame.
-        tool_p: (3,) translation of the tool frame [m].
-        inertia6: (n, 6, 6) spatial inertia of each joint's body in its frame, (linear, angular) order
-            ([kg], [kg·m], [kg·m²]).
-        armature: (n,) rotor inertia added on each joint's axis [kg·m²].
-        gravity: (3,) gravity in the base frame [m/s²].
-    """
-
-    joint_R: FloatArray
-    joint_p: FloatArray
-    axis: FloatArray
-    prismatic: npt.NDArray[np.bool_]
-    tool_R: FloatArray
-    tool_p: FloatArray
-    inertia6: FloatArray
-    armature: FloatArray
-    gravity: FloatArray
-
-    def arrays(
-        self,
-    ) -> tuple[FloatArray, FloatArray, FloatArray, npt.NDArray[np.bool_], FloatArray, FloatArray]:
-        """The kinematic arrays in the order the kernels take them."""
-        return (self.joint_R, self.joint_p, self.axis, self.prismatic, self.tool_R, self.tool_p)
-
-    def dynamic_arrays(
-        self,
-    ) -> tuple[FloatArray, FloatArray, FloatArray, npt.NDArray[np.bool_], FloatArray, FloatArray, FloatArray]:
-        """The arrays the dynamics kernels take: the joints, then inertias, armature and gravity."""
-        return (
-            self.joint_R,
-            self.joint_p,
-            self.axis,
-            self.prismatic,
-            self.inertia6,
-            self.armature,
-            self.gravity,
-        )
-
-
-@dataclass(frozen=True, eq=False)
 class Robot:
     """A serial arm ready for kinematics and dynamics.
 
@@ -258,7 +211,7 @@ class Robot:
         source: Where the model comes from, the same on every machine: ``example-robot-data <version>:
             <path in the package>`` for a built-in robot, else the URDF path as given.
         package_dirs: Directories that resolve ``package://`` mesh URIs (for rendering).
-        chain: The chain as arrays for the compiled kernels.
+        chain: The chain as arrays for the compiled kernels (:class:`KinematicChain`).
     """
 
     name: str
@@ -329,7 +282,7 @@ def forward_kinematics(robot: Robot, q: npt.ArrayLike) -> tuple[FloatArray, Floa
     Q = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, robot.nq)
     P = np.empty((Q.shape[0], 3))
     W = np.empty((Q.shape[0], 4))
-    _kinematics_kernel.fk_batch(*robot.chain.arrays(), Q, P, W)
+    _kinematics_kernel.fk_batch(robot.chain, Q, P, W)
     return P, W
 
 

@@ -379,25 +379,29 @@ class Upsampler:
         self._a_slow = par.poles[1]
         self._period_ns = par.period_ns
         self._dt = self._period_ns * 1e-9
-        fp = np.zeros(k.FP_SIZE)
-        fp[k.FP_DT] = self._dt
-        fp[k.FP_WMAX], fp[k.FP_VMAX] = par.omega_max_rad_s, par.v_max_m_s
-        fp[k.FP_ALPHA] = par.alpha_max_rad_s2 or 0.0
-        fp[k.FP_AMAX] = par.a_max_m_s2 or 0.0
-        fp[k.FP_G2], fp[k.FP_C1], fp[k.FP_C2] = g2, c1, c2
-        fp[k.FP_LAG] = 1.0 / self._a_slow
-        fp[k.FP_OUT_V], fp[k.FP_OUT_W] = par.outlier_speed_m_s, par.outlier_rate_rad_s
-        fp[k.FP_EPS] = SETTLE_EPS
-        ip = np.zeros(k.IP_SIZE, dtype=np.int64)
-        ip[k.IP_PERIOD] = self._period_ns
-        ip[k.IP_METHOD] = _METHOD_CODES[par.method]
-        ip[k.IP_SYNC] = int(par.sync)
-        ip[k.IP_KEEP] = int(keep_stage1)
-        ip[k.IP_HAS_ALPHA] = int(par.alpha_max_rad_s2 is not None)
-        ip[k.IP_HAS_AMAX] = int(par.a_max_m_s2 is not None)
-        self._fp, self._ip = fp, ip
-        self._fs = np.zeros(k.F_SIZE)
-        self._is = np.zeros(k.I_SIZE, dtype=np.int64)
+        self._par = np.zeros(1, dtype=k.PARAMS)
+        for name, value in (
+            ("dt", self._dt),
+            ("omega_max", par.omega_max_rad_s),
+            ("v_max", par.v_max_m_s),
+            ("alpha_max", par.alpha_max_rad_s2 or 0.0),
+            ("a_max", par.a_max_m_s2 or 0.0),
+            ("g2", g2),
+            ("c1", c1),
+            ("c2", c2),
+            ("lag", 1.0 / self._a_slow),
+            ("outlier_v", par.outlier_speed_m_s),
+            ("outlier_w", par.outlier_rate_rad_s),
+            ("eps", SETTLE_EPS),
+            ("period_ns", self._period_ns),
+            ("method", _METHOD_CODES[par.method]),
+            ("sync", par.sync),
+            ("keep", keep_stage1),
+            ("has_alpha", par.alpha_max_rad_s2 is not None),
+            ("has_amax", par.a_max_m_s2 is not None),
+        ):
+            self._par[name] = value
+        self._state = np.zeros(1, dtype=k.STATE)
         self._observer = FrequencyObserver(par.initial_period_s)
         self._started = False
         self._finished = False
@@ -438,17 +442,17 @@ class Upsampler:
     @property
     def guard_clamps(self) -> int:
         """Clamps by a velocity guard of more than 1e-6 relative (docs/algorithm.md, the guard)."""
-        return int(self._is[self._k.I_GUARD])
+        return int(self._state["guard_clamps"][0])
 
     @property
     def guard_max_excess(self) -> float:
         """The largest relative excess a velocity guard removed, |x|/limit − 1 (0 if none)."""
-        return float(self._fs[self._k.F_GUARD_MAX])
+        return float(self._state["guard_max"][0])
 
     @property
     def accel_limited_ticks(self) -> int:
         """Ticks where an acceleration limit clamped the filter's first stage."""
-        return int(self._is[self._k.I_ACCEL])
+        return int(self._state["accel_ticks"][0])
 
     def feed(self, chunk: PoseStream) -> Trajectory:
         """Take the next samples and return the output ticks up to the chunk's last time.
@@ -499,27 +503,24 @@ class Upsampler:
         )
         inputs = _Inputs.concat(self._pending, new)
         k = self._k
-        t0 = int(self._is[k.I_T0])
+        t0 = int(self._state["t0_ns"][0])
         last_tick = (self._t_last - t0) // self._period_ns
         cut = int(np.searchsorted(inputs.t_ns, t0 + last_tick * self._period_ns, side="right"))
         now, self._pending = inputs.split(cut)
-        n_ticks = last_tick - int(self._is[k.I_K]) + 1
+        n_ticks = last_tick - int(self._state["k"][0]) + 1
         block = n_ticks if max_ticks is None else max(1, max_ticks)
         done = 0
         while True:
             # Each block takes the inputs up to its last tick (the kernel's contract), so blocks give
             # the same output as one run.
             ticks = min(block, n_ticks - done)
-            tick_last = int(self._is[k.I_K]) + ticks - 1
+            tick_last = int(self._state["k"][0]) + ticks - 1
             split = int(np.searchsorted(now.t_ns, t0 + tick_last * self._period_ns, side="right"))
             part, now = now.split(split) if ticks < n_ticks - done else (now, _Inputs.empty())
             out = self._outputs(ticks)
             status = np.zeros(len(part), dtype=np.int64)
             began = time.perf_counter()
-            k.advance(
-                part.t_ns, part.p, part.q, part.changed, part.period, ticks, False,
-                self._fp, self._ip, self._fs, self._is, *out, status,
-            )  # fmt: skip
+            k.advance(part.kernel_inputs(), ticks, False, self._par, self._state, tuple(out), status)
             self.kernel_s += time.perf_counter() - began
             self._note(part, status)
             yield self._trajectory(out, ticks)
@@ -529,7 +530,7 @@ class Upsampler:
 
     def _check_gaps(self, chunk: PoseStream) -> None:
         """Refuse a gap longer than ``max_gap_s`` before the ticks over it are allocated."""
-        t0 = int(self._is[self._k.I_T0]) if self._started else None
+        t0 = int(self._state["t0_ns"][0]) if self._started else None
         refuse_long_gaps(chunk, self.params, after_t_ns=self._t_valid, t0_ns=t0, first_index=self._seen)
         at = np.flatnonzero(chunk.valid)
         if at.size:
@@ -551,21 +552,17 @@ class Upsampler:
         now, self._pending = self._pending, _Inputs.empty()
         status = np.zeros(len(now), dtype=np.int64)
         # Every input left is later than the last tick run and not later than the next one.
-        k.take_inputs(
-            now.t_ns, now.p, now.q, now.changed, now.period, self._fp, self._ip, self._fs, self._is, status
-        )
+        k.take_inputs(now.kernel_inputs(), self._par, self._state, status)
         self._note(now, status)
-        fs, is_ = self._fs, self._is
         cap_s = self._tail_cap_s()
         cap = math.ceil((cap_s if cap_s <= MAX_TAIL_S else MAX_TAIL_S) / self._dt)
         parts, done, rested = [], 0, False
-        empty = _Inputs.empty()
+        empty = _Inputs.empty().kernel_inputs()
         while done < cap and not rested:
             out = self._outputs(min(_TAIL_BLOCK, cap - done))
             n, rested = k.advance(
-                empty.t_ns, empty.p, empty.q, empty.changed, empty.period, len(out[0]), True,
-                self._fp, self._ip, fs, is_, *out, np.zeros(0, dtype=np.int64),
-            )  # fmt: skip
+                empty, len(out.t_ns), True, self._par, self._state, tuple(out), np.zeros(0, dtype=np.int64)
+            )
             parts.append(self._trajectory(out, n))
             done += n
         tail = Trajectory.concatenate(parts)
@@ -585,13 +582,15 @@ class Upsampler:
         """How long the tail may last [s]: the rest of the stage-1 piece plus :data:`TAIL_TIME_CONSTANTS`
         slow time constants, plus 4·(V/A + √(d/A)) per acceleration-limited channel (d: from the
         output to the target) for an acceleration-limited stop and approach, with margin."""
-        k, fs, is_, par = self._k, self._fs, self._is, self.params
-        t_next = int(is_[k.I_T0]) + int(is_[k.I_K]) * self._period_ns
-        remaining = max(0.0, max(fs[k.F_STQ], fs[k.F_STP]) - (t_next - int(is_[k.I_STL])) * 1e-9)
+        st, par = self._state[0], self.params
+        t_next = int(st["t0_ns"]) + int(st["k"]) * self._period_ns
+        remaining = max(
+            0.0, max(float(st["s_T_q"]), float(st["s_T_p"])) - (t_next - int(st["s_t_ns"])) * 1e-9
+        )
         cap_s = remaining + TAIL_TIME_CONSTANTS / self._a_slow
         if par.method == "filtered-slerp":
-            far_q = float(quat.rotation_angle(fs[k.F_Q : k.F_Q + 4], fs[k.F_SQE : k.F_SQE + 4]))
-            far_p = float(np.linalg.norm(fs[k.F_P : k.F_P + 3] - fs[k.F_SPE : k.F_SPE + 3]))
+            far_q = float(quat.rotation_angle(st["q"], st["s_q_end"]))
+            far_p = float(np.linalg.norm(st["p"] - st["s_p_end"]))
             for limit, A, far in (
                 (par.omega_max_rad_s, par.alpha_max_rad_s2, far_q),
                 (par.v_max_m_s, par.a_max_m_s2, far_p),
@@ -602,21 +601,22 @@ class Upsampler:
 
     def _start(self, t0: int, p: FloatArray, q: FloatArray) -> None:
         """Rest on the first valid sample at t0: the first target, and the start of the grid."""
-        k, fs, is_ = self._k, self._fs, self._is
+        st = self._state
         q0 = quat.canonical(q / np.linalg.norm(q))
-        for off in (k.F_Q, k.F_SQ0, k.F_SQE, k.F_AQ):
-            fs[off : off + 4] = q0
-        for off in (k.F_P, k.F_SP0, k.F_SPE, k.F_AP):
-            fs[off : off + 3] = p
-        fs[k.F_STQ] = fs[k.F_STP] = 0.0  # at rest: a stage-1 piece that is already over
-        is_[k.I_T0] = is_[k.I_STL] = is_[k.I_AT] = t0
+        for name in ("q", "s_q0", "s_q_end", "accepted_q"):
+            st[name] = q0
+        for name in ("p", "s_p0", "s_p_end", "accepted_p"):
+            st[name] = p
+        st["s_T_q"] = st["s_T_p"] = 0.0  # at rest: a stage-1 piece that is already over
+        st["t0_ns"] = st["s_t_ns"] = st["accepted_t_ns"] = t0
         self._started = True
         self._accepted = (t0, np.asarray(p, dtype=np.float64), q0)
         self._target_times.append(np.array([t0], dtype=np.int64))
 
-    def _outputs(self, n: int) -> tuple[np.ndarray, ...]:
+    def _outputs(self, n: int) -> Any:
+        """The kernel's output rows (``_upsample_kernel.Output``) for n ticks."""
         m = n if self.keep_stage1 else 0
-        return (
+        return self._k.Output(
             np.zeros(n, dtype=np.int64),
             np.zeros((n, 3)),
             np.zeros((n, 4)),
@@ -709,6 +709,10 @@ class _Inputs:
                 for f in ("t_ns", "p", "q", "changed", "period", "index")
             )
         )
+
+    def kernel_inputs(self) -> tuple[Any, ...]:
+        """The arrays the kernel takes: the fields of ``_upsample_kernel.Inputs``, a plain tuple."""
+        return tuple(_kernel().Inputs(self.t_ns, self.p, self.q, self.changed, self.period))
 
     def split(self, cut: int) -> tuple[_Inputs, _Inputs]:
         fields = ("t_ns", "p", "q", "changed", "period", "index")

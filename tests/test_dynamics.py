@@ -53,11 +53,9 @@ def test_compiled_aba_and_gravity_match_pinocchio(name: str) -> None:
         q = rng.uniform(robot.limits.q_min, robot.limits.q_max)
         dq = rng.normal(0.0, 1.5, n)
         tau = rng.normal(0.0, 10.0, n)
-        _dynamics_kernel.forward_dynamics(*chain.dynamic_arrays(), q, dq, tau, ddq)
+        _dynamics_kernel.forward_dynamics(chain, q, dq, tau, ddq)
         np.testing.assert_allclose(ddq, pin.aba(robot.model, data, q, dq, tau), rtol=1e-9, atol=1e-9)
-        _dynamics_kernel.generalized_gravity(
-            chain.joint_R, chain.joint_p, chain.axis, chain.prismatic, chain.inertia6, chain.gravity, q, g
-        )
+        _dynamics_kernel.generalized_gravity(chain, q, g)
         np.testing.assert_allclose(g, pin.computeGeneralizedGravity(robot.model, data, q), atol=1e-12)
 
 

@@ -89,7 +89,7 @@ def test_kernel_jacobian_matches_pinocchio(name: str) -> None:
     data = robot.new_data()
     for _ in range(32):
         q = rng.uniform(robot.limits.q_min, robot.limits.q_max)
-        _kinematics_kernel.fk_jacobian(*robot.chain.arrays(), q, R, p, J, origins, axes)
+        _kinematics_kernel.fk_jacobian(robot.chain, q, R, p, J, origins, axes)
         ref = pin.computeFrameJacobian(robot.model, data, q, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
         np.testing.assert_allclose(J, ref, atol=1e-12)
 

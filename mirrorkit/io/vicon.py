@@ -64,6 +64,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mirrorkit import quat
 from mirrorkit.clean import MAX_PLAUSIBLE_M
 from mirrorkit.errors import InputError, SelectionError
 from mirrorkit.io.csvtext import comma_separated
@@ -745,10 +746,8 @@ def _assumed_mm(f: _File, stream: _Stream) -> None:
 
 
 def helical_to_quat(r: FloatArray) -> FloatArray:
-    """Helical (rotation) vectors to quaternions (w, x, y, z).
-
-    ``q = (cos(θ/2), sin(θ/2) · r/θ)`` with ``θ = |r|``; ``sin(θ/2)/θ = sinc(θ/2π)/2`` is exact at
-    θ = 0 too.
+    """Helical (rotation) vectors to quaternions (w, x, y, z): the exponential map,
+    :func:`mirrorkit.quat.from_rotvec`.
 
     Args:
         r: Shape (N, 3) [rad].
@@ -757,9 +756,7 @@ def helical_to_quat(r: FloatArray) -> FloatArray:
         Shape (N, 4), unit.
     """
     with np.errstate(over="ignore", invalid="ignore"):  # 1e200 rad: inf, then NaN, an invalid sample
-        theta = np.linalg.norm(r, axis=1)
-        k = 0.5 * np.sinc(theta / (2.0 * np.pi))
-    return np.column_stack([np.cos(0.5 * theta), r * k[:, None]])
+        return quat.from_rotvec(r)
 
 
 def _finite_rows(a: FloatArray) -> BoolArray:
