@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
-from mirrorkit.errors import Interrupted, MirrorkitError
+from mirrorkit.errors import ConfigError, Interrupted, MirrorkitError
 from mirrorkit.limit_profiles import CARTESIAN_PROFILES, FRANKA_CARTESIAN_LIMITS
 from mirrorkit.signals import stop_on_signals
 
@@ -42,6 +42,22 @@ def _fail(message: str, code: int) -> None:
     sys.exit(code)
 
 
+def _as_option(exc: MirrorkitError) -> MirrorkitError:
+    """A parameter error about a value given as an option names the option (``--scale must be
+    ...``), not the config key behind it (``scale must be ...``)."""
+    from click.core import ParameterSource
+
+    ctx = click.get_current_context(silent=True)
+    if not isinstance(exc, ConfigError) or exc.path is not None or ctx is None:
+        return exc
+    key = exc.where or exc.what.split(" ", 1)[0]
+    for param in ctx.command.params:
+        if param.name == key and param.opts and ctx.get_parameter_source(key) is ParameterSource.COMMANDLINE:
+            what = exc.what[len(key) :] if exc.what.startswith(key + " ") else f" {exc.what}"
+            return ConfigError(param.opts[0] + what, hint=exc.hint)
+    return exc
+
+
 def handle_errors(func: F) -> F:
     """Turn mirrorkit's errors into one line on stderr and their exit code; stop signals into
     128 + signum after clean-up; bugs into exit 4."""
@@ -58,7 +74,7 @@ def handle_errors(func: F) -> F:
         except MirrorkitError as exc:
             if debug:
                 traceback.print_exc()
-            _fail(exc.one_line(), exc.exit_code)
+            _fail(_as_option(exc).one_line(), exc.exit_code)
         except Interrupted as exc:
             _fail(f"interrupted by {exc.name}; no partial output is left", exc.exit_code)
         except KeyboardInterrupt:

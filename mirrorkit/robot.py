@@ -178,7 +178,7 @@ class JointLimits:
             if arr.shape[0] == 1:
                 arr = np.full(n, arr[0])
             if arr.shape[0] != n:
-                raise ConfigError(f"limit {key} needs 1 or {n} values, got {arr.shape[0]}")
+                raise ConfigError(f"[limits] {key} needs 1 or {n} values (one per joint), got {arr.shape[0]}")
             changes[key] = arr
         if not changes:
             return self

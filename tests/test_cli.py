@@ -175,10 +175,11 @@ def test_debug_shows_traceback(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("args", "fragment"),
     [
-        (("--omega-max", "0"), "omega_max_rad_s must be a number from 1e-06 to 1000"),
-        (("--omega-max", "nan"), "omega_max_rad_s must be a number from 1e-06 to 1000"),
-        (("--v-max", "-1"), "v_max_m_s must be a number from 1e-06 to 1000"),
-        (("--rate", "7"), "rate_hz must be a positive integer that divides 1e9"),
+        (("--omega-max", "0"), "error: --omega-max must be a number from 1e-06 to 1000"),
+        (("--omega-max", "nan"), "error: --omega-max must be a number from 1e-06 to 1000"),
+        (("--v-max", "-1"), "error: --v-max must be a number from 1e-06 to 1000"),
+        (("--rate", "7"), "error: --rate must be a positive integer that divides 1e9"),
+        (("--max-duration", "-1"), "error: --max-duration must be"),
     ],
 )
 def test_invalid_upsample_parameters_are_exit_3(tmp_path: Path, args: tuple[str, ...], fragment: str) -> None:

@@ -92,9 +92,13 @@ def wide_head(extra: int) -> str:
         ("--alpha-max=1e-300", "alpha_max_rad_s2"),
     ],
 )
-def test_tiny_limits_are_refused_naming_the_key(tmp_path: Path, option: str, key: str) -> None:
+def test_tiny_limits_are_refused_naming_the_option(tmp_path: Path, option: str, key: str) -> None:
     out = mirrorkit("upsample", NEXUS, "-o", tmp_path / "x.csv", option)
-    out.error(3, f"{key} must be a number from 1e-06")
+    out.error(3, f"{option.split('=')[0]} must be a number from 1e-06")
+    # The same value from a config file names the file and the key.
+    cfg = write(tmp_path / "c.toml", f"[upsample]\n{key} = {option.split('=')[1]}\n")
+    out = mirrorkit("upsample", NEXUS, "-o", tmp_path / "x.csv", "--config", cfg)
+    out.error(3, f"c.toml: [upsample] {key} must be a number from 1e-06")
     assert not (tmp_path / "x.csv").exists() and leftovers(tmp_path) == []
 
 
@@ -109,9 +113,9 @@ def test_the_lowest_limits_end_the_tail_within_its_bound(tmp_path: Path) -> None
 
 
 @pytest.mark.parametrize("rate", ["1000000000", "2000000"])
-def test_huge_rates_are_refused_naming_the_key(tmp_path: Path, rate: str) -> None:
+def test_huge_rates_are_refused_naming_the_option(tmp_path: Path, rate: str) -> None:
     out = mirrorkit("upsample", NEXUS, "-o", tmp_path / "x.csv", "--rate", rate)
-    out.error(3, f"rate_hz must be a whole number from 1 to 100000 [Hz], got {rate}")
+    out.error(3, f"--rate must be a whole number from 1 to 100000 [Hz], got {rate}")
 
 
 def test_huge_grids_are_refused_with_their_size_and_how_to_cap_them(tmp_path: Path) -> None:
@@ -606,7 +610,7 @@ def test_render_refuses_a_3d_rate_of_1e_300(tmp_path: Path) -> None:
     out = mirrorkit(
         "render", tracker_csv(tmp_path / "t.csv"), "-o", tmp_path / "x.rrd", "--3d-rate", "1e-300"
     )
-    out.error(3, "rate_3d_hz must be a number from 0.01 to 1e+06 [Hz], got 1e-300")
+    out.error(3, "--3d-rate must be a number from 0.01 to 1e+06 [Hz], got 1e-300")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv"]
 
 
