@@ -11,29 +11,11 @@ angular velocities are in the world frame, so a rotation by ω·dt acts on the l
 from __future__ import annotations
 
 import math
-import os
-from pathlib import Path
 from typing import Any, NamedTuple
 
+import numba as nb
 import numpy as np
 import numpy.typing as npt
-
-
-def _use_writable_cache_dir() -> None:
-    """Point numba's cache at ``~/.cache/mirrorkit/numba`` when the package directory is read-only.
-
-    numba reads ``NUMBA_CACHE_DIR`` when it is imported, so this runs before ``import numba``; a value
-    the user set is kept.
-    """
-    if "NUMBA_CACHE_DIR" in os.environ or os.access(Path(__file__).parent, os.W_OK):
-        return
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    os.environ["NUMBA_CACHE_DIR"] = str(base / "mirrorkit" / "numba")
-
-
-_use_writable_cache_dir()
-
-import numba as nb  # noqa: E402  (after the cache directory is chosen)
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]

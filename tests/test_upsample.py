@@ -8,7 +8,6 @@ Random-input properties (sign flips, time shifts, the bound over many logs) are 
 from __future__ import annotations
 
 import math
-import os
 import subprocess
 import sys
 
@@ -477,19 +476,6 @@ def test_import_does_not_load_numba_until_first_use() -> None:
         "u.Upsampler(); assert 'numba' in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
-
-
-def test_numba_cache_falls_back_to_a_user_directory(monkeypatch: pytest.MonkeyPatch) -> None:
-    from mirrorkit import _upsample_kernel
-
-    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
-    monkeypatch.setenv("XDG_CACHE_HOME", "/tmp/xdg")
-    monkeypatch.setattr(os, "access", lambda *_: False)
-    _upsample_kernel._use_writable_cache_dir()
-    assert os.environ["NUMBA_CACHE_DIR"] == "/tmp/xdg/mirrorkit/numba"
-    monkeypatch.setenv("NUMBA_CACHE_DIR", "/mine")
-    _upsample_kernel._use_writable_cache_dir()
-    assert os.environ["NUMBA_CACHE_DIR"] == "/mine"
 
 
 # --- What the input asks of the limits (issue 12) -----------------------------------------------
