@@ -1,7 +1,7 @@
 """The ``mirrorkit`` command: parse options, call one pipeline function, print, map errors to exit
 codes. Heavy packages load inside the commands, so ``mirrorkit --help`` is instant.
 
-Exit codes (DESIGN §4): 0 ok · 1 a check failed · 2 usage error · 3 bad input · 4 internal error ·
+Exit codes (docs/cli.md): 0 ok · 1 a check failed · 2 usage error · 3 bad input · 4 internal error ·
 128 + signum when stopped by SIGINT (130), SIGTERM (143) or SIGHUP (129), leaving no partial file.
 """
 
@@ -95,7 +95,7 @@ def handle_errors(func: F) -> F:
 
 
 def select_options(func: F) -> F:
-    """The SELECT options of DESIGN §4, shared by every command that reads a log."""
+    """The SELECT options (docs/cli.md), shared by every command that reads a log."""
     options = [
         click.option("--topic", help="Bag or MCAP topic."),
         click.option("--frame", help="TF child frame (with /tf or /tf_static)."),
@@ -191,7 +191,7 @@ def info(
 
 
 def upsample_options(func: F) -> F:
-    """Options of the up-sampler (DESIGN §4); None means "from the config file or the default"."""
+    """Options of the up-sampler (docs/cli.md); None means "from the config file or the default"."""
     franka = FRANKA_CARTESIAN_LIMITS
     options = [
         click.option("--rate", "rate_hz", type=int, help="Output rate [Hz], must divide 1e9 (default 1000)."),

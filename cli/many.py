@@ -1,6 +1,6 @@
 """Several LOGs, folders of logs, ``--out-dir``, ``--jobs``, ``--scheduler``, ``--skip-existing``: the
-command line of :mod:`mirrorkit.batch` (DESIGN §4, MANY). Options → jobs → one batch call → the
-summary printed and written; the exit code is the worst of the logs."""
+command line of :mod:`mirrorkit.batch` (docs/cli.md, MANY; docs/cluster.md). Options → jobs → one batch
+call → the summary printed and written; the exit code is the worst of the logs."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ def logs_argument(func: F) -> F:
 
 
 def many_options(func: F) -> F:
-    """The MANY options of DESIGN §4."""
+    """The MANY options (docs/cli.md)."""
     options = [
         click.option(
             "--out-dir",

@@ -1,4 +1,4 @@
-"""Many logs at once: one log → one job → its own outputs and one summary row (DESIGN §1).
+"""Many logs at once: one log → one job → its own outputs and one summary row (docs/cluster.md).
 
 - :func:`find_logs` turns the LOG arguments (files and folders) into logs, each with a *key*, the
   predictable base name of its outputs in ``--out-dir``.
@@ -212,7 +212,7 @@ def _keys(found: list[tuple[Path, Path]]) -> list[str]:
 def outputs_for(
     command: str, out_dir: Path, key: str, *, fmt: str = "csv", joints: bool = False
 ) -> dict[str, str]:
-    """The files a job writes in ``out_dir`` (DESIGN §5): ``<key>.<fmt>`` (upsample), ``<key>.rrd``
+    """The files a job writes in ``out_dir`` (docs/cluster.md): ``<key>.<fmt>`` (upsample), ``<key>.rrd``
     (render), ``<key>.report.json`` and ``<key>.report.md`` (+ ``<key>.joints.csv``) (verify-limits),
     ``<key>.info.json`` (info), and always ``<key>.summary.json``, its summary row, written last."""
     base = out_dir / key

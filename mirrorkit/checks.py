@@ -6,7 +6,7 @@ wrist joint at 90 % of its small torque limit outranks a shoulder at 50 % of a l
 without a limit (e.g. joint jerk when the robot profile has none) is reported for information and
 passes.
 
-Check ids (DESIGN §5, the report's ``checks`` list): ``input_coverage``, ``cartesian_angular_velocity``,
+Check ids (docs/cli.md, the report's ``checks`` list): ``input_coverage``, ``cartesian_angular_velocity``,
 ``cartesian_linear_velocity``, ``cartesian_angular_acceleration``, ``cartesian_linear_acceleration``,
 ``joint_position``, ``joint_velocity``, ``joint_acceleration``, ``joint_jerk``, ``joint_torque``,
 ``torque_rate``, ``ik_residual``, ``singularity``, ``tracking_error``.

@@ -59,7 +59,7 @@ def rotation_angle(a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
     """Rotation angle between unit quaternions a and b [rad], in [0, π].
 
     This is the angle of the relative rotation, ``2·arccos(|a·b|)`` — twice the paper's Θ
-    (PAPER §1). Computed with ``atan2`` for accuracy near 0 and π.
+    (docs/algorithm.md §1). Computed with ``atan2`` for accuracy near 0 and π.
     """
     rel = multiply(conjugate(a), b)
     vec = np.linalg.norm(rel[..., 1:], axis=-1)
@@ -120,7 +120,7 @@ def to_rotvec(q: npt.ArrayLike) -> FloatArray:
 
     Takes the shorter way (the result has norm in [0, π]): q and −q give the same vector, except at
     exactly π where the sign follows :func:`canonical`. This is the full rotation angle times the
-    axis — twice the paper's Θ (PAPER §1).
+    axis — twice the paper's Θ (docs/algorithm.md §1).
     """
     c = canonical(q)
     s = np.linalg.norm(c[..., 1:], axis=-1)

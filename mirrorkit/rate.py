@@ -1,7 +1,7 @@
 """How often the tracker really delivered new poses: the paper's frequency observer, and whole-log
 statistics.
 
-The observer (PAPER §3) watches for *changes* of the signal, not for samples: a 1 kHz log that
+The observer (docs/algorithm.md §1) watches for *changes* of the signal, not for samples: a 1 kHz log that
 repeats a 30 Hz signal has a sample time of 1/30 s. It estimates T_s from the last ``window`` (4)
 intervals between changes. We take their median rather than their mean: a single long interval
 (a dropout, an occlusion) then does not stretch T_s, while a real change of rate is followed within

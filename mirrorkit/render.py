@@ -2,7 +2,8 @@
 of it, the arm following it, and the plots of the paper (Figs. 7 and 8), laid out by a blueprint.
 
 Everything lies on one timeline, ``time``: the duration since the first command sample, which is the
-first valid input sample (DESIGN §3). Positions are in the robot's base frame, the URDF's root link.
+first valid input sample (docs/architecture.md, Conventions). Positions are in the robot's base frame,
+the URDF's root link.
 
 Entity paths (``<robot>`` is the URDF's robot name, ``<joint>`` a joint of the arm):
 

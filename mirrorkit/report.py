@@ -1,4 +1,4 @@
-"""The verification report of ``verify-limits``: JSON (DESIGN §5) and Markdown, and the joint CSV.
+"""The verification report of ``verify-limits``: JSON (docs/formats.md) and Markdown, and the joint CSV.
 
 Deterministic: the same input and parameters give the same bytes (keys sorted, numbers rounded to
 9 significant digits, only the input's file name — no absolute paths, no clock).

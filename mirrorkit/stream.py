@@ -1,6 +1,6 @@
 """The data every reader produces: a :class:`PoseStream` of timestamped hand poses.
 
-Conventions (DESIGN §3): time in int64 nanoseconds, positions in metres, quaternions unit and
+Conventions (docs/architecture.md): time in int64 nanoseconds, positions in metres, quaternions unit and
 scalar first ``(w, x, y, z)``.
 """
 

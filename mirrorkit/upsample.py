@@ -1,6 +1,6 @@
 """Up-sampling a low-rate pose stream to a smooth, velocity-limited command: filtered SLERP.
 
-The method of Weitschat, Dietrich and Vogel (PAPER.md), run at the output rate (1 kHz):
+The method of Weitschat, Dietrich and Vogel (docs/algorithm.md), run at the output rate (1 kHz):
 
 1. **Stage 1, velocity-limited SLERP** toward the latest target: at each new target (a sample the
    frequency observer marks as changed) a piece starts from the current stage-1 pose and runs the

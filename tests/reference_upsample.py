@@ -160,7 +160,7 @@ def reference_upsample(stream: PoseStream, params: UpsampleParams) -> ReferenceR
             return
         p0 = seg.p_at(t)
         dot = float(np.dot(q0, q_s))
-        angle = float(quat.rotation_angle(q0, q_s))  # the rotation angle, 2Θ (PAPER §1)
+        angle = float(quat.rotation_angle(q0, q_s))  # the rotation angle, 2Θ (docs/algorithm.md §1)
         T_s = float(period[j])
         T_q = max(angle / params.omega_max_rad_s, T_s)
         T_p = max(_norm(p_s - p0) / params.v_max_m_s, T_s)

@@ -1,4 +1,4 @@
-"""Writers: the file formats of DESIGN §5, atomic replacement, no overwrite without force."""
+"""Writers: the file formats of docs/formats.md, atomic replacement, no overwrite without force."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The frequency observer (PAPER §3) and whole-log timing statistics."""
+"""The frequency observer (docs/algorithm.md §1) and whole-log timing statistics."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Writing results: atomically, all outputs of a run together, never over an existing file without
 ``force``, never over or into an input, never over anything but a regular file (:class:`Outputs`).
 
-Files (DESIGN §5; their bytes are made by :mod:`mirrorkit.io.trajectory_writers`):
+Files (docs/formats.md; their bytes are made by :mod:`mirrorkit.io.trajectory_writers`):
 - CSV: header ``t_ns,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz``, one row per output sample.
 - NPZ: arrays ``t_ns, p, q, v, w`` and ``meta`` (the parameters, as a JSON string).
 - MCAP: ROS 2 ``geometry_msgs/msg/PoseStamped`` (CDR) on ``/mirrorkit/pose``.
@@ -371,7 +371,7 @@ class Outputs:
         self.write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
     def write_trajectory(self, path: str | Path, traj: TrajectoryLike, meta: dict[str, Any]) -> None:
-        """Write an added output as CSV, NPZ or MCAP, chosen by its suffix (DESIGN §5)."""
+        """Write an added output as CSV, NPZ or MCAP, chosen by its suffix (docs/formats.md)."""
         with self.trajectory(path, len(traj.t_ns)) as out:
             out.write(traj)
             out.finish(meta)

@@ -1,4 +1,4 @@
-"""The bytes of an up-sampled trajectory file (DESIGN §5), written chunk by chunk.
+"""The bytes of an up-sampled trajectory file (docs/formats.md), written chunk by chunk.
 
 A writer is opened on a file with the number of samples to come, takes consecutive pieces of the
 trajectory with :meth:`write`, and ends with :meth:`finish`, which is given the parameters and
