@@ -84,9 +84,9 @@ class Check:
         out: dict[str, Any] = {
             "id": self.id,
             "passed": self.passed,
-            "value": _round(self.value),
-            "limit": _round(self.limit),
-            "margin": _round(self.margin),
+            "value": round_for_report(self.value),
+            "limit": round_for_report(self.limit),
+            "margin": round_for_report(self.margin),
             "unit": self.unit,
             "t_ns": self.t_ns,
             "joint": self.joint,
@@ -97,13 +97,15 @@ class Check:
         if self.warn:
             out["warn"] = True
         if self.details:
-            out["details"] = {k: _round(v) if isinstance(v, float) else v for k, v in self.details.items()}
+            out["details"] = {
+                k: round_for_report(v) if isinstance(v, float) else v for k, v in self.details.items()
+            }
         return out
 
 
-def _round(x: float | None) -> float | None:
-    """Round for the report: 9 significant digits keep the bytes stable across platforms."""
-    return None if x is None else float(f"{x:.9g}")
+def round_for_report(x: float | None) -> float | None:
+    """A number as the report writes it: 9 significant digits keep the bytes stable across platforms."""
+    return None if x is None else float(f"{float(x):.9g}")
 
 
 class _Worst:

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mirrorkit import attribution
+from mirrorkit.checks import round_for_report
 from mirrorkit.markdown_html import markdown_html
 
 if TYPE_CHECKING:
@@ -23,28 +24,24 @@ if TYPE_CHECKING:
 SCHEMA = "mirrorkit.report/1"
 
 
-def _r(x: float | None, digits: int = 9) -> float | None:
-    return None if x is None else float(f"{float(x):.{digits}g}")
-
-
 def build_report(run: VerifyRun | VerifySummary, advice: Advice | None = None) -> dict[str, Any]:
     """The report as a JSON-able dict; with the advice of a failing run under ``advice``."""
     ins = run.inspection.to_json()
     span = run.command
     summary: dict[str, Any] = {
         "command_samples": span.samples,
-        "command_duration_s": _r((span.t_end_ns - span.t0_ns) * 1e-9)
+        "command_duration_s": round_for_report((span.t_end_ns - span.t0_ns) * 1e-9)
         if span.t0_ns is not None and span.t_end_ns is not None
         else 0.0,
         "t0_ns": span.t0_ns,
-        "tracking_lag_s": _r(run.lag_s),
+        "tracking_lag_s": round_for_report(run.lag_s),
         "torque_saturated_samples": int(run.torque_saturated_samples),
     }
     if run.upsampled is not None:
         stats = run.upsampled.stats.to_json()
         summary.update(
             {
-                k: (_r(v) if isinstance(v, float) else v)
+                k: (round_for_report(v) if isinstance(v, float) else v)
                 for k, v in stats.items()
                 if not isinstance(v, (list, dict))
             }
@@ -88,7 +85,7 @@ def _rounded(value: Any) -> Any:
     if isinstance(value, list):
         return [_rounded(v) for v in value]
     if isinstance(value, float):
-        return _r(value)
+        return round_for_report(value)
     return value
 
 
