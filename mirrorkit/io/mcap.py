@@ -36,7 +36,7 @@ from mcap.summary import Summary
 from mcap_ros2._vendor.rosidl_adapter.parser import InvalidSpecification
 
 from mirrorkit.errors import InputError
-from mirrorkit.io import rosmsg
+from mirrorkit.io import damage, rosmsg
 from mirrorkit.stream import T_NS_LIMIT, IntArray, LogContents, Selection
 
 FOXGLOVE_KINDS = {
@@ -54,17 +54,7 @@ _MAGIC = b"\x89MCAP0\r\n"
 _MAGIC_BYTES = len(_MAGIC)
 _FOOTER_AND_MAGIC = _RECORD_HEAD + 8 + 8 + 4 + _MAGIC_BYTES  # footer: summary start, offset start, crc
 _MESSAGE_HEAD = _RECORD_HEAD + 2 + 4 + 8 + 8  # + channel_id u16, sequence u32, log_time, publish_time u64
-_DAMAGE: tuple[type[BaseException], ...] = (
-    McapError,
-    struct.error,
-    EOFError,
-    ValueError,
-    KeyError,
-    IndexError,
-    OSError,
-    RuntimeError,  # lz4 on a corrupt frame
-    OverflowError,  # offsets and times beyond int64
-)
+_DAMAGE: tuple[type[BaseException], ...] = (McapError, *damage.DAMAGE)
 try:
     import zstandard
 
@@ -129,7 +119,7 @@ def read(path: Path, selection: Selection) -> LogContents:
             summary = reader.get_summary()
         except _DAMAGE as exc:
             raise InputError(
-                f"no valid MCAP footer at the end, the file is cut short or corrupt ({_text(exc)})",
+                f"no valid MCAP footer at the end, the file is cut short or corrupt ({damage.message(exc)})",
                 path=path,
                 where=f"byte {size - _FOOTER_AND_MAGIC}",
                 hint=_DAMAGE_HINT,
@@ -178,10 +168,6 @@ class _Clamped(io.BufferedIOBase):
         return True
 
 
-def _text(exc: BaseException) -> str:
-    return str(exc).rstrip(".") or type(exc).__name__
-
-
 def _classify(channel: Channel, schema: Schema | None) -> tuple[str, str | None, str]:
     """(type name, kind, note) of a channel."""
     name = schema.name if schema is not None else ""
@@ -227,7 +213,7 @@ class _Log:
                 count += 1
         except _DAMAGE as exc:
             raise InputError(
-                f"cannot read message {count}: {_text(exc)}",
+                f"cannot read message {count}: {damage.message(exc)}",
                 path=self.path,
                 where=f"message {count}",
                 hint=_DAMAGE_HINT,
@@ -309,7 +295,7 @@ class _Log:
                     )
             except _DAMAGE as exc:
                 raise InputError(
-                    f"cannot read chunk: {_text(exc)}",
+                    f"cannot read chunk: {damage.message(exc)}",
                     path=self.path,
                     where=f"byte {chunk_index.chunk_start_offset}",
                     hint=_DAMAGE_HINT,
@@ -393,7 +379,7 @@ class _Log:
         decoders: list[Callable[[bytes], Any]] = []
 
         def fail(where: str, what: str, exc: BaseException, hint: str) -> InputError:
-            return InputError(f"{what}: {_text(exc)}", path=self.path, where=where, hint=hint)
+            return InputError(f"{what}: {damage.message(exc)}", path=self.path, where=where, hint=hint)
 
         def deserialize(i: int, data: bytes) -> object:
             if not decoders:
@@ -535,7 +521,7 @@ def _foxglove_poses(path: Path, topic: rosmsg.Topic, raw: rosmsg.Raw) -> rosmsg.
             rows.extend(_foxglove_rows(topic.type, i, _loads(raw.payload(i))))
         except (ValueError, KeyError, TypeError, AttributeError) as exc:
             raise InputError(
-                f"not a {topic.type} message: {_text(exc)}",
+                f"not a {topic.type} message: {damage.message(exc)}",
                 path=path,
                 where=f"{topic.name} message {i}",
                 hint="the JSON does not follow the Foxglove schema",

@@ -14,7 +14,6 @@ directly is read through its directory when ``metadata.yaml`` is beside it, else
 from __future__ import annotations
 
 import itertools
-import re
 import struct
 import tempfile
 from collections.abc import Callable, Iterator
@@ -34,7 +33,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 
 from mirrorkit.errors import InputError
-from mirrorkit.io import rosmsg
+from mirrorkit.io import damage, rosmsg
 from mirrorkit.stream import IntArray, LogContents, Selection
 
 _ROS1_MAGIC = b"#ROSBAG V"
@@ -46,15 +45,8 @@ _MCAP_MAGIC = b"\x89MCAP0\r\n"
 _DAMAGE = (
     ReaderError1,
     ReaderError2,
-    struct.error,
-    EOFError,
-    ValueError,
-    KeyError,
-    IndexError,
-    OSError,
-    RuntimeError,  # lz4 on a corrupt chunk
+    *damage.DAMAGE,
     TypeError,  # NULL fields of a damaged sqlite3 database
-    OverflowError,
     MemoryError,  # rosbags' mcap storage reads a record by the (damaged) length it claims
     AssertionError,
     apsw.Error,  # sqlite3 storage
@@ -85,7 +77,7 @@ def read(path: Path, selection: Selection) -> LogContents:
             reader.open()
         except _DAMAGE as exc:
             where, what = _ros1_damage(path) if ros1 else (None, None)
-            text = _text(exc).replace(str(target), str(path))  # not the name of a temporary link
+            text = damage.message(exc).replace(str(target), str(path))  # not the name of a temporary link
             raise InputError(
                 what or f"cannot open the {'ROS 1' if ros1 else 'ROS 2'} bag: {text}",
                 path=path,
@@ -169,12 +161,6 @@ def _located(path: Path) -> Iterator[tuple[Path, bool]]:
         yield link, False
 
 
-def _text(exc: BaseException) -> str:
-    """rosbags' message, without the tuple repr it wraps inner messages in."""
-    text = re.sub(r"\('(.*?)\.?',\)", r"\1", str(exc))
-    return text.rstrip(".") or type(exc).__name__
-
-
 def _ros1_damage(path: Path) -> tuple[str | None, str | None]:
     """(where, what) for a ROS 1 bag rosbags cannot open, when its header tells why: cut inside the
     header, no index (the recorder was not closed), an index beyond the end (the file was cut), or
@@ -232,7 +218,7 @@ def _messages(
         raw = rosmsg.Raw.join(raws)
     except _DAMAGE as exc:
         raise InputError(
-            f"cannot read message {len(raws)}: {_text(exc)}",
+            f"cannot read message {len(raws)}: {damage.message(exc)}",
             path=path,
             where=f"{topic.name} message {len(raws)}",
             hint=_HINT_ROS1 if isinstance(reader, Reader1) else _HINT_ROS2,
@@ -310,7 +296,7 @@ def _deserializer(
 
     def fail(where: str, exc: Exception) -> InputError:
         return InputError(
-            f"cannot decode {topic.type}: {_text(exc)}",
+            f"cannot decode {topic.type}: {damage.message(exc)}",
             path=path,
             where=where,
             hint="the message bytes do not match the type's definition; is the bag corrupt?",
