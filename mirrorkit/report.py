@@ -6,6 +6,7 @@ Deterministic: the same input and parameters give the same bytes (keys sorted, n
 
 from __future__ import annotations
 
+import io
 import json
 from collections.abc import Sequence
 from pathlib import Path
@@ -302,11 +303,12 @@ def report_html(report: dict[str, Any], figures: Sequence[tuple[str, str, str]] 
 
 def joints_csv(run: VerifyRun) -> str:
     """``--joints-out`` as CSV text (:mod:`mirrorkit.io.joints_out`) of a whole run."""
-    from mirrorkit.io.csv_format import csv_rows
+    from mirrorkit.io.csv_format import CsvTable
     from mirrorkit.io.joints_out import csv_header
 
-    values = np.hstack([run.joints.q, run.joints.dq, run.tau])
-    return csv_header(run.robot.nq) + csv_rows(run.joints.t_ns, values).decode("ascii")
+    buf = io.BytesIO()
+    CsvTable(buf, csv_header(run.robot.nq)).write(run.joints.t_ns, run.joints.q, run.joints.dq, run.tau)
+    return buf.getvalue().decode("ascii")
 
 
 #: Findings the summary repeats on stderr: they change what the command should be.

@@ -1,4 +1,5 @@
-"""CSV rows as bytes, fast: an int64 time column and float columns printed like Python's ``%.12g``.
+"""CSV rows as bytes, fast: an int64 time column and float columns printed like Python's ``%.12g``;
+:class:`CsvTable` writes them under a header, piece by piece (the trajectory and joints CSV).
 
 The bytes are exactly those of ``f"{t},{x1:.12g},...,{xk:.12g}\\n"`` for every row (the writers
 of mirrorkit have always produced them; ``tests/test_csv_format.py`` checks the two agree). Three
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import math
 from fractions import Fraction
+from typing import BinaryIO
 
 import numba as nb
 import numpy as np
@@ -302,3 +304,26 @@ def _block(t: npt.NDArray[np.int64], v: npt.NDArray[np.float64]) -> bytes:
     buf = np.empty(rows * (_MAX_INT_BYTES + 1 + k * (_MAX_VALUE_BYTES + 1)), dtype=np.uint8)
     used = _render(t, v, n, e, status, buf)
     return buf[:used].tobytes()
+
+
+class CsvTable:
+    """A CSV file of a time column and float columns, written piece by piece: the header line, then
+    the rows of :func:`csv_rows`. The bytes depend on the rows only, not on how they were cut into
+    pieces.
+
+    Args:
+        f: A file open for binary writing.
+        header: The header line, without its newline (ASCII).
+    """
+
+    def __init__(self, f: BinaryIO, header: str) -> None:
+        self._f = f
+        f.write(header.encode("ascii") + b"\n")
+
+    def write(self, t_ns: npt.NDArray[np.int64], *columns: npt.NDArray[np.float64]) -> None:
+        """The rows of the samples ``t_ns`` (M,): the columns (M,) or (M, k) side by side."""
+        if t_ns.shape[0]:
+            self._f.write(csv_rows(t_ns, np.column_stack(columns)))
+
+    def finish(self) -> None:
+        """Nothing more to write: every row is written as it comes."""

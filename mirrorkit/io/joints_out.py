@@ -13,7 +13,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import BinaryIO, Protocol
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -26,43 +26,23 @@ HEADER_PARTS = ("q", "dq", "tau")
 
 
 def csv_header(n: int) -> str:
-    """The CSV header line of n joints, with its newline."""
-    return ",".join(["t_ns"] + [f"{part}{i + 1}" for part in HEADER_PARTS for i in range(n)]) + "\n"
+    """The CSV header line of n joints (without its newline)."""
+    return ",".join(["t_ns"] + [f"{part}{i + 1}" for part in HEADER_PARTS for i in range(n)])
 
 
 class JointsWriter(Protocol):
+    """The joint motion being written: :meth:`write` the pieces in order, then :meth:`finish`."""
+
     def write(
         self,
         t_ns: npt.NDArray[np.int64],
         q: npt.NDArray[np.float64],
         dq: npt.NDArray[np.float64],
         tau: npt.NDArray[np.float64],
+        /,
     ) -> None: ...
 
     def finish(self) -> None: ...
-
-
-class JointsCsvWriter:
-    """The CSV, piece by piece."""
-
-    def __init__(self, f: BinaryIO, n: int) -> None:
-        self._f = f
-        f.write(csv_header(n).encode("ascii"))
-
-    def write(
-        self,
-        t_ns: npt.NDArray[np.int64],
-        q: npt.NDArray[np.float64],
-        dq: npt.NDArray[np.float64],
-        tau: npt.NDArray[np.float64],
-    ) -> None:
-        from mirrorkit.io.csv_format import csv_rows
-
-        if t_ns.shape[0]:
-            self._f.write(csv_rows(t_ns, np.hstack([q, dq, tau])))
-
-    def finish(self) -> None:
-        """Nothing more to write."""
 
 
 @contextlib.contextmanager
@@ -84,6 +64,7 @@ def open_joints(
     Raises:
         OutputError: an unknown suffix, or as :class:`mirrorkit.io.outputs.Outputs`.
     """
+    from mirrorkit.io.csv_format import CsvTable
     from mirrorkit.io.joint_states import JointStatesWriter
 
     suffix = Path(path).suffix.lower()
@@ -96,7 +77,7 @@ def open_joints(
     )
     with temporary as tmp, tmp.open("wb") as f:
         writer: JointsWriter = (
-            JointStatesWriter(f, names) if suffix == ".mcap" else JointsCsvWriter(f, len(names))
+            JointStatesWriter(f, names) if suffix == ".mcap" else CsvTable(f, csv_header(len(names)))
         )
         yield writer
         writer.finish()

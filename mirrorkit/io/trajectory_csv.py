@@ -41,6 +41,17 @@ class TrajectoryTable:
     v: npt.NDArray[np.float64]
     w: npt.NDArray[np.float64]
 
+    @classmethod
+    def from_columns(cls, t_ns: npt.NDArray[np.int64], values: npt.NDArray[np.float64]) -> TrajectoryTable:
+        """The table of the 13 float columns (M, 13) in the order of :data:`CSV_HEADER`."""
+        return cls(
+            t_ns=t_ns,
+            p=np.ascontiguousarray(values[:, 0:3]),
+            q=np.ascontiguousarray(values[:, 3:7]),
+            v=np.ascontiguousarray(values[:, 7:10]),
+            w=np.ascontiguousarray(values[:, 10:13]),
+        )
+
 
 def read_table(path: Path) -> TrajectoryTable:
     """Parse the whole file; every row must have the 14 columns of :data:`CSV_HEADER`.
@@ -73,13 +84,7 @@ def read_table(path: Path) -> TrajectoryTable:
             hint="each row needs 14 numbers: " + CSV_HEADER,
         ) from None
     _check(path, t_ns, values, lambda row: Place(line=row + 2))
-    return TrajectoryTable(
-        t_ns=t_ns,
-        p=np.ascontiguousarray(values[:, 0:3]),
-        q=np.ascontiguousarray(values[:, 3:7]),
-        v=np.ascontiguousarray(values[:, 7:10]),
-        w=np.ascontiguousarray(values[:, 10:13]),
-    )
+    return TrajectoryTable.from_columns(t_ns, values)
 
 
 #: A command's quaternion may differ from unit norm by this much (``upsample`` writes 12 digits; a
@@ -156,14 +161,7 @@ def read_npz_table(path: Path) -> tuple[TrajectoryTable, dict[str, Any]]:
         meta = json.loads(meta_text)
     except json.JSONDecodeError:
         meta = {}
-    table = TrajectoryTable(
-        t_ns=t_ns,
-        p=np.ascontiguousarray(values[:, 0:3]),
-        q=np.ascontiguousarray(values[:, 3:7]),
-        v=np.ascontiguousarray(values[:, 7:10]),
-        w=np.ascontiguousarray(values[:, 10:13]),
-    )
-    return table, meta if isinstance(meta, dict) else {}
+    return TrajectoryTable.from_columns(t_ns, values), meta if isinstance(meta, dict) else {}
 
 
 def _stamps(path: Path, lines: list[str]) -> npt.NDArray[np.int64]:

@@ -117,18 +117,17 @@ class _Counted:
 
 
 class CsvWriter(_Counted):
-    """The trajectory CSV."""
+    """The trajectory CSV (:class:`mirrorkit.io.csv_format.CsvTable`)."""
 
     def __init__(self, f: BinaryIO, samples: int) -> None:
+        from mirrorkit.io.csv_format import CsvTable
+
         super().__init__(samples)
-        self._f = f
-        f.write(CSV_HEADER.encode() + b"\n")
+        self._table = CsvTable(f, CSV_HEADER)
 
     def write(self, piece: TrajectoryLike) -> None:
-        from mirrorkit.io.csv_format import csv_rows
-
         if self._take(piece):
-            self._f.write(csv_rows(piece.t_ns, np.hstack([piece.p, piece.q, piece.v, piece.w])))
+            self._table.write(piece.t_ns, piece.p, piece.q, piece.v, piece.w)
 
     def finish(self, meta: dict[str, Any]) -> None:
         self._check_complete()
