@@ -313,17 +313,83 @@ def load_robot(
             exist), unsupported joint type, home outside the limits.
         ConfigError: Bad limits profile or overrides.
     """
+    where = _locate(name_or_urdf, ee_frame, srdf, home, limits_profile)
+    full = _parse_urdf(where.urdf_path)
+    states = _srdf_states(full, where.srdf_path)
+    name = where.name or full.name
+    ee_id = _tool_frame(full, where.ee_frame, where.urdf_path, name)
+    model, q_home, home_name = _reduce(full, ee_id, states, where)
+    joint_limits = _joint_limits(model, where.profile, limits or {}, where.urdf_path)
+    _check_home(model, q_home, joint_limits, where.urdf_path)
+    ee_frame_id = _frame_id(model, full.frames[ee_id].name, where.urdf_path, name)
+    _check_inertia(model, q_home, where.urdf_path)
+    return Robot(
+        name=name,
+        model=model,
+        ee_frame=where.ee_frame,
+        ee_frame_id=ee_frame_id,
+        joint_names=tuple(model.names[1:]),
+        q_home=q_home,
+        home_name=home_name,
+        limits=joint_limits,
+        urdf_path=where.urdf_path,
+        srdf_path=where.srdf_path,
+        source=where.source,
+        package_dirs=where.package_dirs,
+        chain=_chain(model, ee_frame_id, where.urdf_path),
+    )
+
+
+@dataclass(frozen=True)
+class _Located:
+    """Where an arm's files are and what it defaults to: a built-in robot's, or a URDF file's.
+
+    Attributes:
+        name: The built-in robot's name; empty for a URDF file (its robot name is used).
+        ee_frame: The tool frame asked for, or the built-in robot's; None: not given.
+        home: As :func:`load_robot`'s ``home``, the built-in robot's by default.
+        profile: The limits profile (checked).
+        package_dirs: Where the URDF's ``package://`` mesh URIs resolve.
+        source: Where the model came from, for the report.
+    """
+
+    name: str
+    urdf_path: Path
+    srdf_path: Path | None
+    ee_frame: str | None
+    home: str | Sequence[float] | None
+    profile: str
+    package_dirs: tuple[Path, ...]
+    source: str
+
+
+def _locate(
+    name_or_urdf: str | Path,
+    ee_frame: str | None,
+    srdf: str | Path | None,
+    home: str | Sequence[float] | None,
+    limits_profile: str | None,
+) -> _Located:
+    """The files and defaults of a built-in robot name or a URDF path (the options win).
+
+    Raises:
+        ModelError: neither a built-in robot nor a URDF file.
+        ConfigError: an unknown limits profile.
+    """
     builtin = BUILTIN_ROBOTS.get(str(name_or_urdf)) if isinstance(name_or_urdf, str) else None
     if builtin is not None:
-        name = str(name_or_urdf)
         urdf_path = example_robot_data_file(builtin.urdf)
-        srdf_path = Path(srdf) if srdf is not None else _optional_erd_file(builtin.srdf)
-        ee_frame = builtin.ee_frame if ee_frame is None else ee_frame
-        home = builtin.home if home is None else home
-        limits_profile = builtin.profile if limits_profile is None else limits_profile
-        # .../share resolves the URDF's package://example-robot-data/... mesh URIs.
-        package_dirs: tuple[Path, ...] = (urdf_path.parents[3],)
-        source = f"{ERD_DISTRIBUTION} {importlib.metadata.version(ERD_DISTRIBUTION)}:{builtin.urdf}"
+        where = _Located(
+            name=str(name_or_urdf),
+            urdf_path=urdf_path,
+            srdf_path=Path(srdf) if srdf is not None else _optional_erd_file(builtin.srdf),
+            ee_frame=builtin.ee_frame if ee_frame is None else ee_frame,
+            home=builtin.home if home is None else home,
+            profile=builtin.profile if limits_profile is None else limits_profile,
+            # .../share resolves the URDF's package://example-robot-data/... mesh URIs.
+            package_dirs=(urdf_path.parents[3],),
+            source=f"{ERD_DISTRIBUTION} {importlib.metadata.version(ERD_DISTRIBUTION)}:{builtin.urdf}",
+        )
     else:
         urdf_path = Path(name_or_urdf)
         if not urdf_path.is_file():
@@ -332,19 +398,32 @@ def load_robot(
                 candidates=tuple(BUILTIN_ROBOTS),
                 hint=f"use one of {', '.join(BUILTIN_ROBOTS)} or the path of a .urdf file",
             )
-        name = ""
-        srdf_path = None if srdf is None else Path(srdf)
-        limits_profile = "urdf" if limits_profile is None else limits_profile
-        package_dirs = (urdf_path.parent,)
-        source = str(name_or_urdf)
-    if limits_profile not in JOINT_PROFILES:
-        raise ConfigError(
-            f"unknown limits profile {limits_profile!r}", hint=f"use one of {', '.join(JOINT_PROFILES)}"
+        where = _Located(
+            name="",
+            urdf_path=urdf_path,
+            srdf_path=None if srdf is None else Path(srdf),
+            ee_frame=ee_frame,
+            home=home,
+            profile="urdf" if limits_profile is None else limits_profile,
+            package_dirs=(urdf_path.parent,),
+            source=str(name_or_urdf),
         )
+    if where.profile not in JOINT_PROFILES:
+        raise ConfigError(
+            f"unknown limits profile {where.profile!r}", hint=f"use one of {', '.join(JOINT_PROFILES)}"
+        )
+    return where
 
+
+def _parse_urdf(urdf_path: Path) -> Any:
+    """The full Pinocchio model of a URDF file.
+
+    Raises:
+        ModelError: the URDF does not parse, with what urdfdom printed about it.
+    """
     try:
         with native_stderr() as noise:  # urdfdom prints its complaints before it raises
-            full = pin.buildModelFromUrdf(str(urdf_path))
+            return pin.buildModelFromUrdf(str(urdf_path))
     except (RuntimeError, ValueError) as exc:
         detail = " ".join(line.strip() for line in noise if line.strip())
         raise ModelError(
@@ -352,7 +431,14 @@ def load_robot(
             path=urdf_path,
             hint="check the URDF's XML",
         ) from None
-    name = name or full.name
+
+
+def _srdf_states(full: Any, srdf_path: Path | None) -> dict[str, FloatArray]:
+    """The named configurations of the SRDF (none without one), loaded into ``full``.
+
+    Raises:
+        ModelError: no such SRDF file, or it does not parse.
+    """
     if srdf_path is not None:
         if not srdf_path.is_file():
             raise ModelError("no such SRDF file", path=srdf_path, hint="check the --srdf path")
@@ -363,10 +449,18 @@ def load_robot(
             raise ModelError(
                 f"cannot read the SRDF: {exc}", path=srdf_path, hint="check the SRDF's XML"
             ) from None
-    states = {entry.key(): np.array(entry.data()) for entry in full.referenceConfigurations}
+    return {entry.key(): np.array(entry.data()) for entry in full.referenceConfigurations}
 
-    frames = [f.name for f in full.frames if f.name != "universe"]
+
+def _tool_frame(full: Any, ee_frame: str | None, urdf_path: Path, name: str) -> int:
+    """The id of the tool frame in the full model, which a joint must move. Renames links that
+    clash with a joint's frame (:func:`_unclash`).
+
+    Raises:
+        ModelError: no tool frame given (listing the frames), no such frame, or one fixed to the base.
+    """
     if ee_frame is None:
+        frames = [f.name for f in full.frames if f.name != "universe"]
         raise ModelError(
             "no tool frame given for this URDF",
             candidates=frames,
@@ -375,34 +469,65 @@ def load_robot(
         )
     ee_id = _frame_id(full, ee_frame, urdf_path, name)
     _unclash(full)
-    ee_joint = full.frames[ee_id].parentJoint
-    if ee_joint == 0:
+    if full.frames[ee_id].parentJoint == 0:
         raise ModelError(f"frame {ee_frame!r} is fixed to the base: no joint moves it", path=urdf_path)
+    return ee_id
 
-    # Joints that do not move the tool are locked at the home configuration.
-    arm = set(full.supports[ee_joint]) - {0}
+
+def _reduce(
+    full: Any, ee_id: int, states: dict[str, FloatArray], where: _Located
+) -> tuple[Any, FloatArray, str | None]:
+    """The model of the joints that move the tool (the others locked at home), the home of those
+    joints [rad] and the SRDF state it came from.
+
+    Raises:
+        ModelError: a home that does not fit (as :func:`_home_configuration`), or a moving joint
+            that is not revolute or prismatic.
+    """
+    arm = set(full.supports[full.frames[ee_id].parentJoint]) - {0}
     locked = [j for j in range(1, full.njoints) if j not in arm]
-    home_full, home_name = _home_configuration(full, states, home, sorted(arm), urdf_path, srdf_path)
+    home_full, home_name = _home_configuration(
+        full, states, where.home, sorted(arm), where.urdf_path, where.srdf_path
+    )
     model = pin.buildReducedModel(full, locked, home_full) if locked else full
     for j in range(1, model.njoints):
         if model.joints[j].nq != 1 or model.joints[j].nv != 1:
             raise ModelError(
                 f"joint {model.names[j]!r} ({model.joints[j].shortname()}) is not supported",
-                path=urdf_path,
+                path=where.urdf_path,
                 hint="the arm's joints must be revolute or prismatic (not continuous, spherical or floating)",
             )
     q_home = np.array(home_full[[full.joints[j].idx_q for j in sorted(arm)]], dtype=np.float64)
+    return model, q_home, home_name
 
-    if limits_profile == "franka":
+
+def _joint_limits(
+    model: Any, profile: str, overrides: Mapping[str, float | Sequence[float]], urdf_path: Path
+) -> JointLimits:
+    """The limits of the profile (libfranka's or the URDF's), with the overrides applied.
+
+    Raises:
+        ConfigError: the franka profile for an arm of other than 7 joints, or a bad override.
+        ModelError: a limit the URDF lacks and no override gives (:func:`_urdf_limits`).
+    """
+    if profile == "franka":
         if model.nq != 7:
             raise ConfigError(f"the franka limits profile is for 7 joints, this arm has {model.nq}")
-        joint_limits = JointLimits(
+        limits = JointLimits(
             **{k: np.array(v, dtype=np.float64) for k, v in FRANKA_JOINT_LIMITS.items()}, profile="franka"
         )
     else:
-        joint_limits = _urdf_limits(model, urdf_path, limits or {})
-    joint_limits = joint_limits.with_overrides(limits or {})
-    outside = (q_home < joint_limits.q_min) | (q_home > joint_limits.q_max)
+        limits = _urdf_limits(model, urdf_path, overrides)
+    return limits.with_overrides(overrides)
+
+
+def _check_home(model: Any, q_home: FloatArray, limits: JointLimits, urdf_path: Path) -> None:
+    """Refuse a home outside the joint limits.
+
+    Raises:
+        ModelError: naming the joints outside.
+    """
+    outside = (q_home < limits.q_min) | (q_home > limits.q_max)
     if np.any(outside):
         bad = [model.names[int(j) + 1] for j in np.flatnonzero(outside)]
         j = int(np.flatnonzero(outside)[0])
@@ -410,29 +535,11 @@ def load_robot(
             f"home configuration outside the joint limits at {', '.join(bad)}",
             joint=bad[0],
             value=q_home[j],
-            lower=joint_limits.q_min[j],
-            upper=joint_limits.q_max[j],
+            lower=limits.q_min[j],
+            upper=limits.q_max[j],
             path=urdf_path,
             hint="give a home within q_min..q_max",
         )
-
-    ee_frame_id = _frame_id(model, full.frames[ee_id].name, urdf_path, name)
-    _check_inertia(model, q_home, urdf_path)
-    return Robot(
-        name=name,
-        model=model,
-        ee_frame=ee_frame,
-        ee_frame_id=ee_frame_id,
-        joint_names=tuple(model.names[1:]),
-        q_home=q_home,
-        home_name=home_name,
-        limits=joint_limits,
-        urdf_path=urdf_path,
-        srdf_path=srdf_path,
-        source=source,
-        package_dirs=package_dirs,
-        chain=_chain(model, ee_frame_id, urdf_path),
-    )
 
 
 def require_pose_arm(robot: Robot) -> None:
