@@ -23,12 +23,23 @@ Positions that put the hand kilometres away (millimetres read as metres) are an 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 from mirrorkit import quat
 from mirrorkit.errors import InputError, Place
-from mirrorkit.stream import Finding, PoseStream, StreamInfo, describe_stamp, first_out_of_range
+from mirrorkit.stream import (
+    Finding,
+    FloatArray,
+    IntArray,
+    PoseStream,
+    Source,
+    StreamInfo,
+    describe_stamp,
+    first_out_of_range,
+)
 
 #: A quaternion whose norm is off 1 by more than this is not trusted.
 UNIT_TOLERANCE = 0.1
@@ -50,6 +61,43 @@ def clean(
     Raises:
         InputError: no samples, no valid sample, or implausible units.
     """
+    _check_stamps(stream)
+    s = _Samples(stream.t_ns.copy(), stream.p.copy(), stream.q.copy(), stream.valid.copy())
+    _note_reader_invalid(s)
+    if not orientation:
+        s.q = _positions_only(s.q, s.valid & np.isfinite(s.p).all(axis=1), s.t, s.findings)
+    _mark_non_finite(s)
+    no_orientation = _normalise(s)
+    _sort_by_time(s)
+    _keep_last_of_each_stamp(s)
+    if not s.valid.any():
+        raise _no_valid_sample(stream, streams, s, orientation=orientation, no_orientation=no_orientation)
+    _make_continuous(s)
+    _check_units(s, stream.source)
+    return PoseStream(t_ns=s.t, p=s.p, q=s.q, valid=s.valid, source=stream.source), tuple(s.findings)
+
+
+@dataclass
+class _Samples:
+    """The arrays being cleaned, step by step, and the findings so far."""
+
+    t: IntArray
+    p: FloatArray
+    q: FloatArray
+    valid: npt.NDArray[np.bool_]
+    findings: list[Finding] = field(default_factory=list)
+
+    def keep(self, index: npt.NDArray[np.intp] | npt.NDArray[np.bool_]) -> None:
+        """Keep the samples ``index`` selects (an order or a mask)."""
+        self.t, self.p, self.q, self.valid = self.t[index], self.p[index], self.q[index], self.valid[index]
+
+
+def _check_stamps(stream: PoseStream) -> None:
+    """Refuse a stream without samples, or with a stamp beyond what mirrorkit reads.
+
+    Raises:
+        InputError: naming the stream or the sample.
+    """
     src = stream.source
     if len(stream) == 0:
         raise InputError(
@@ -63,41 +111,53 @@ def clean(
             where=Place(sample=late),
             hint="the stamp is corrupt",
         )
-    findings: list[Finding] = []
-    t, p, q, valid = stream.t_ns.copy(), stream.p.copy(), stream.q.copy(), stream.valid.copy()
 
-    reader_invalid = int(np.count_nonzero(~valid))
+
+def _note_reader_invalid(s: _Samples) -> None:
+    """``invalid_samples``: the samples the reader marked without data."""
+    reader_invalid = int(np.count_nonzero(~s.valid))
     if reader_invalid:
-        first = int(t[np.argmax(~valid)])
-        findings.append(
+        s.findings.append(
             Finding(
                 "invalid_samples",
                 f"{reader_invalid} samples without data (occlusion or tracking loss)",
-                t_ns=first,
+                t_ns=int(s.t[np.argmax(~s.valid)]),
                 count=reader_invalid,
             )
         )
 
-    if not orientation:
-        q = _positions_only(q, valid & np.isfinite(p).all(axis=1), t, findings)
-    finite = np.isfinite(p).all(axis=1) & np.isfinite(q).all(axis=1)
-    bad = valid & ~finite
-    if bad.any():
-        findings.append(_marked("non_finite", "samples with NaN or Inf values marked invalid", t, bad))
-        valid &= finite
-    p[~finite] = 0.0
-    q[~finite] = 0.0
 
+def _mark_non_finite(s: _Samples) -> None:
+    """``non_finite``: samples with NaN or Inf marked invalid (and their values zeroed)."""
+    finite = np.isfinite(s.p).all(axis=1) & np.isfinite(s.q).all(axis=1)
+    bad = s.valid & ~finite
+    if bad.any():
+        s.findings.append(_marked("non_finite", "samples with NaN or Inf values marked invalid", s.t, bad))
+        s.valid &= finite
+    s.p[~finite] = 0.0
+    s.q[~finite] = 0.0
+
+
+def _normalise(s: _Samples) -> bool:
+    """Zero and far from unit quaternions marked invalid, the others normalised, the invalid ones
+    the identity (``zero_quaternion``, ``non_unit_quaternion``, ``renormalized``).
+
+    Returns:
+        Whether every valid sample had a zero quaternion (a positions-only tracker).
+    """
+    valid, t = s.valid, s.t
     with np.errstate(over="ignore"):  # a component of 1e200 overflows the square: inf, not a warning
-        norm = np.linalg.norm(q, axis=1)
+        norm = np.linalg.norm(s.q, axis=1)
     zero = valid & (norm < 1e-6)
     no_orientation = bool(zero.any()) and not (valid & ~zero).any()  # positions only, as some odometry
     if zero.any():
-        findings.append(_marked("zero_quaternion", "samples with a zero quaternion marked invalid", t, zero))
+        s.findings.append(
+            _marked("zero_quaternion", "samples with a zero quaternion marked invalid", t, zero)
+        )
         valid &= ~zero
     far = valid & (np.abs(norm - 1.0) > UNIT_TOLERANCE)
     if far.any():
-        findings.append(
+        s.findings.append(
             _marked(
                 "non_unit_quaternion",
                 f"samples with |q| off 1 by more than {UNIT_TOLERANCE} marked invalid",
@@ -108,84 +168,106 @@ def clean(
         valid &= ~far
     off = valid & (np.abs(norm - 1.0) > 1e-6)
     if off.any():
-        findings.append(_marked("renormalized", "quaternions not of unit norm were normalised", t, off))
-    q[valid] = q[valid] / norm[valid, None]
-    q[~valid] = (1.0, 0.0, 0.0, 0.0)
+        s.findings.append(_marked("renormalized", "quaternions not of unit norm were normalised", t, off))
+    s.q[valid] = s.q[valid] / norm[valid, None]
+    s.q[~valid] = (1.0, 0.0, 0.0, 0.0)
+    return no_orientation
 
-    if np.any(np.diff(t) < 0):
-        backwards = int(np.count_nonzero(np.diff(t) < 0))
-        order = np.argsort(t, kind="stable")
-        findings.append(
+
+def _sort_by_time(s: _Samples) -> None:
+    """``out_of_order``: stamps going backwards, the samples sorted by time (stable)."""
+    step = np.diff(s.t)
+    if np.any(step < 0):
+        backwards = int(np.count_nonzero(step < 0))
+        s.findings.append(
             Finding(
                 "out_of_order",
                 f"stamps went backwards {backwards} times; samples sorted by time",
-                t_ns=int(t[1:][np.diff(t) < 0][0]),
+                t_ns=int(s.t[1:][step < 0][0]),
                 count=backwards,
             )
         )
-        t, p, q, valid = t[order], p[order], q[order], valid[order]
+        s.keep(np.argsort(s.t, kind="stable"))
 
-    # Among equal stamps keep the last sample (the latest word of the tracker on that instant).
-    last_of_stamp = np.ones(t.size, dtype=np.bool_)
-    last_of_stamp[:-1] = t[1:] != t[:-1]
+
+def _keep_last_of_each_stamp(s: _Samples) -> None:
+    """``duplicate_stamp``: among equal stamps the last sample is kept (the tracker's latest word
+    on that instant)."""
+    last_of_stamp = np.ones(s.t.size, dtype=np.bool_)
+    last_of_stamp[:-1] = s.t[1:] != s.t[:-1]
     if not last_of_stamp.all():
-        dropped = ~last_of_stamp
-        findings.append(
+        s.findings.append(
             _marked(
-                "duplicate_stamp", "samples share a stamp with a later one; the last was kept", t, dropped
+                "duplicate_stamp",
+                "samples share a stamp with a later one; the last was kept",
+                s.t,
+                ~last_of_stamp,
             )
         )
-        t, p, q, valid = t[last_of_stamp], p[last_of_stamp], q[last_of_stamp], valid[last_of_stamp]
+        s.keep(last_of_stamp)
 
-    if not valid.any():
-        why = ", ".join(f"{f.count} {f.code.replace('_', ' ')}" for f in findings if f.count) or "none valid"
-        listing = (
-            "; the file's streams: " + ", ".join(f"{s.name} ({s.type}, {s.samples} samples)" for s in streams)
-            if streams
-            else ""
-        )
-        positions_usable = orientation and bool(np.any(stream.valid & np.isfinite(stream.p).all(axis=1)))
-        raise InputError(
-            f"stream {src.name} has no valid sample ({t.size} samples: {why})"
-            + (
-                ": every orientation is (0, 0, 0, 0), the tracker sends positions only"
-                if no_orientation
-                else ""
-            )
-            + listing,
-            path=src.path,
-            hint="read the positions alone with --orientation off"
-            if positions_usable
-            else "check the selection, or the tracker's export",
-        )
 
-    qv = q[valid]
+def _no_valid_sample(
+    stream: PoseStream,
+    streams: Sequence[StreamInfo],
+    s: _Samples,
+    *,
+    orientation: bool,
+    no_orientation: bool,
+) -> InputError:
+    """The error of a stream without a valid sample: why, the file's streams, and what to try."""
+    src = stream.source
+    why = ", ".join(f"{f.count} {f.code.replace('_', ' ')}" for f in s.findings if f.count) or "none valid"
+    listing = (
+        "; the file's streams: " + ", ".join(f"{x.name} ({x.type}, {x.samples} samples)" for x in streams)
+        if streams
+        else ""
+    )
+    positions_usable = orientation and bool(np.any(stream.valid & np.isfinite(stream.p).all(axis=1)))
+    return InputError(
+        f"stream {src.name} has no valid sample ({s.t.size} samples: {why})"
+        + (": every orientation is (0, 0, 0, 0), the tracker sends positions only" if no_orientation else "")
+        + listing,
+        path=src.path,
+        hint="read the positions alone with --orientation off"
+        if positions_usable
+        else "check the selection, or the tracker's export",
+    )
+
+
+def _make_continuous(s: _Samples) -> None:
+    """``hemisphere_flip``: q and −q alternating among the valid samples, signs made continuous."""
+    qv = s.q[s.valid]
     flipped = np.einsum("ij,ij->i", qv[:-1], qv[1:]) < 0.0
     if flipped.any():
-        q[valid], flips = quat.make_continuous(qv)
-        findings.append(
+        s.q[s.valid], flips = quat.make_continuous(qv)
+        s.findings.append(
             Finding(
                 "hemisphere_flip",
                 f"quaternion sign flipped {flips} times (q and -q); made continuous",
-                t_ns=int(t[valid][1:][flipped][0]),
+                t_ns=int(s.t[s.valid][1:][flipped][0]),
                 count=flips,
             )
         )
 
-    far_m = np.max(np.abs(p), axis=1) * valid
+
+def _check_units(s: _Samples, src: Source) -> None:
+    """Refuse positions no tracked hand reaches (millimetres read as metres, or corrupt values).
+
+    Raises:
+        InputError: naming the time of the farthest sample and the likely cause.
+    """
+    far_m = np.max(np.abs(s.p), axis=1) * s.valid
     if float(far_m.max()) > MAX_PLAUSIBLE_M:
         at = int(np.argmax(far_m))
         raise InputError(
             f"positions reach {float(far_m[at]):.4g} m from the origin, implausible for a hand",
             path=src.path,
-            where=f"t = {(int(t[at]) - int(t[valid][0])) * 1e-9:.6g} s",
+            where=f"t = {(int(s.t[at]) - int(s.t[s.valid][0])) * 1e-9:.6g} s",
             hint="the file's positions are probably millimetres read as metres; check its units"
             if far_m[at] < 1e3 * MAX_PLAUSIBLE_M
             else "the value is corrupt; check the file there",
         )
-
-    cleaned = PoseStream(t_ns=t, p=p, q=q, valid=valid, source=src)
-    return cleaned, tuple(findings)
 
 
 def _positions_only(q: np.ndarray, usable: np.ndarray, t: np.ndarray, findings: list[Finding]) -> np.ndarray:
