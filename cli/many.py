@@ -29,7 +29,8 @@ def many_options(func: F) -> F:
         click.option(
             "--out-dir",
             type=click.Path(path_type=Path, file_okay=False),
-            help="Write each log's outputs here, named after the log, and summary.{csv,md,json}.",
+            help="Write each log's outputs here, named after the log, and summary.{csv,md,json,html} "
+            "(+ summary.svg, verify-limits).",
         ),
         click.option(
             "--jobs",
@@ -132,7 +133,7 @@ def run(
     all_rows = [done[i] if i in done else next(rows) for i in range(len(todo))]
     click.echo(batch.summary_markdown(all_rows), nl=False)
     if out_dir is not None:
-        written = batch.write_summary(out_dir, all_rows)
+        written = batch.write_summary(out_dir, all_rows, figure=command == "verify-limits")
         if not quiet:
             skipped = f" ({len(done)} skipped: outputs there)" if done else ""
             click.echo(f"wrote {', '.join(str(p) for p in written)}{skipped}", err=True)

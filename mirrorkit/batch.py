@@ -8,7 +8,9 @@
 - :func:`run_batch` runs the jobs here, in worker processes (``--jobs``) that each load the robot
   model and the compiled kernels once, or on a Dask distributed cluster (``--scheduler``); the rows
   come back in the order of the logs, whatever order the jobs finish in.
-- :func:`write_summary` writes ``summary.csv``, ``summary.md`` and ``summary.json``.
+- :func:`write_summary` writes ``summary.csv``, ``summary.md``, ``summary.json`` and
+  ``summary.html``, and for verify-limits ``summary.svg``: the worst margin per check, one row per
+  log, failing logs first (:func:`mirrorkit.plots.summary_figure`).
 
 The exit code of a batch is the worst of its rows (:func:`exit_code`).
 """
@@ -43,7 +45,11 @@ COLUMNS = (
     "seconds",
     "error",
 )
-SUMMARY_FILES = ("summary.csv", "summary.md", "summary.json")
+SUMMARY_FILES = ("summary.csv", "summary.md", "summary.json", "summary.html", "summary.svg")
+#: The figure of a verify-limits batch, beside the summaries (linked from summary.md, inline in
+#: summary.html), and its caption.
+SUMMARY_FIGURE = "summary.svg"
+FIGURE_CAPTION = "Worst margin per check, one row per log, failing logs first"
 ROW_SUFFIX = ".summary.json"
 EXIT_INTERNAL = 4
 #: How long to wait for a Dask scheduler to answer.
@@ -590,14 +596,68 @@ def check_summary(out_dir: Path, *, force: bool) -> None:
         check_output(out_dir / name, force=force)
 
 
-def write_summary(out_dir: Path, rows: Sequence[Row]) -> list[Path]:
-    """Write ``summary.csv``, ``summary.md`` and ``summary.json`` in ``out_dir`` (replacing them)."""
-    from mirrorkit.io.outputs import write_text
+def summary_reports(out_dir: Path, rows: Sequence[Row]) -> list[dict[str, Any] | None]:
+    """The reports of a verify-limits batch's logs, read back from ``<key>.report.json`` in
+    ``out_dir``, in the order of the rows; None for a log that gave an error (or whose report
+    cannot be read)."""
+    reports: list[dict[str, Any] | None] = []
+    for row in rows:
+        report = None
+        if row.verdict in ("passed", "failed"):
+            try:
+                report = json.loads((out_dir / f"{row.key}.report.json").read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                report = None
+        reports.append(report if isinstance(report, dict) else None)
+    return reports
 
-    paths = []
-    for name, text in zip(
-        SUMMARY_FILES, (summary_csv(rows), summary_markdown(rows), summary_json(rows)), strict=True
-    ):
-        write_text(out_dir / name, text, force=True)
-        paths.append(out_dir / name)
-    return paths
+
+def figure_markdown(drawn: bool) -> str:
+    """The figure's section of ``summary.md``: the link to :data:`SUMMARY_FIGURE` (a path relative
+    to summary.md, beside it), or, when matplotlib is missing, what drawing it needs."""
+    from mirrorkit.plots import PIP_COMMAND
+
+    body = (
+        f"![{FIGURE_CAPTION}]({SUMMARY_FIGURE})"
+        if drawn
+        else f"The figure needs matplotlib, which is not installed: `{PIP_COMMAND}`."
+    )
+    return f"\n## {FIGURE_CAPTION}\n\n{body}\n"
+
+
+def write_summary(out_dir: Path, rows: Sequence[Row], *, figure: bool = False) -> list[Path]:
+    """Write ``summary.csv``, ``summary.md``, ``summary.json`` and ``summary.html`` in ``out_dir``
+    (replacing them), all together or none.
+
+    Args:
+        figure: A verify-limits batch: add the figure of the logs' reports (``<key>.report.json``),
+            ``summary.svg``, linked from summary.md and inline in summary.html; without matplotlib
+            summary.md says what it needs instead.
+
+    Returns:
+        The files written.
+    """
+    from mirrorkit import plots
+    from mirrorkit.io.outputs import Outputs
+    from mirrorkit.markdown_html import markdown_html
+
+    markdown = summary_markdown(rows)
+    svg = None
+    if figure:
+        if plots.available():
+            svg = plots.summary_figure(summary_reports(out_dir, rows), [r.key for r in rows])
+        markdown += figure_markdown(svg is not None)
+    texts = {
+        "summary.csv": summary_csv(rows),
+        "summary.md": markdown,
+        "summary.json": summary_json(rows),
+        "summary.html": markdown_html(
+            markdown, "mirrorkit batch summary", {SUMMARY_FIGURE: svg} if svg is not None else None
+        ),
+    }
+    if svg is not None:
+        texts[SUMMARY_FIGURE] = svg
+    with Outputs(force=True) as outs:
+        for name, text in texts.items():
+            outs.write_text(outs.add(out_dir / name), text)
+    return [out_dir / name for name in texts]

@@ -746,38 +746,57 @@ def _cell_text(c: dict[str, Any]) -> str:
     return f"{100 * margin:.0f} %" if margin >= 0 else f"{1 - margin:.3g}×"
 
 
-def summary_order(reports: Sequence[dict[str, Any]]) -> list[int]:
-    """Indices of the reports, failing logs first, then each group by its worst margin (closest to
-    or furthest beyond a limit first), then by file name."""
+def summary_order(reports: Sequence[dict[str, Any] | None], names: Sequence[str] | None = None) -> list[int]:
+    """Indices of the reports, failing logs first (a log without a report, an error, among them),
+    then each group by its worst margin (closest to or furthest beyond a limit first), then by name
+    (``names``, else the report's file name)."""
+    labels = _names(reports, names)
 
-    def worst(r: dict[str, Any]) -> float:
-        return min((c["margin"] for c in r.get("checks", []) if c.get("margin") is not None), default=np.inf)
+    def worst(r: dict[str, Any] | None) -> float:
+        checks = r.get("checks", []) if r is not None else []
+        return min((c["margin"] for c in checks if c.get("margin") is not None), default=np.inf)
 
     return sorted(
         range(len(reports)),
-        key=lambda i: (bool(reports[i].get("passed")), worst(reports[i]), reports[i]["input"]["file"]),
+        key=lambda i: (bool((reports[i] or {}).get("passed")), worst(reports[i]), labels[i]),
     )
 
 
-def summary_figure(reports: Sequence[dict[str, Any]]) -> str:
+def _names(reports: Sequence[dict[str, Any] | None], names: Sequence[str] | None) -> list[str]:
+    if names is not None:
+        if len(names) != len(reports):
+            raise ValueError(f"{len(names)} names for {len(reports)} reports")
+        return list(names)
+    if any(r is None for r in reports):
+        raise ValueError("a log without a report needs its name in names")
+    return [r["input"]["file"] for r in reports if r is not None]
+
+
+def summary_figure(reports: Sequence[dict[str, Any] | None], names: Sequence[str] | None = None) -> str:
     """A grid of the batch: one row per log (failing first), one column per check, each cell the
     check's worst margin (red beyond the limit, yellow close to it, green far from it).
 
     Args:
-        reports: The logs' reports (``report.build_report``), in any order.
+        reports: The logs' reports (``report.build_report``), in any order; None for a log that
+            gave an error instead (its row is labelled ``error`` and has no cells).
+        names: The row labels, one per report (a batch gives the logs' keys); default the
+            reports' file names.
 
     Returns:
         SVG text.
     """
-    order = summary_order(reports)
-    ids = list(dict.fromkeys(c["id"] for r in reports for c in r.get("checks", [])))
+    order = summary_order(reports, names)
+    labels = _names(reports, names)
+    checks_of = [r.get("checks", []) if r is not None else [] for r in reports]
+    ids = list(dict.fromkeys(c["id"] for checks in checks_of for c in checks))
     with figure_style("summary"):
         from matplotlib.colors import TwoSlopeNorm
         from matplotlib.figure import Figure
 
         n_rows, n_cols = max(len(order), 1), max(len(ids), 1)
         cell_w, cell_h = 0.62, 0.24
-        left, top, bottom = 2.4, 1.7, 0.3
+        longest = max((len(name) for name in labels), default=0) + len("  error")
+        left, top, bottom = max(2.4, 0.3 + 0.055 * longest), 1.7, 0.3  # room for the labels
         width, height = left + n_cols * cell_w + 0.3, top + n_rows * cell_h + bottom
         fig = Figure(figsize=(width, height))
         ax = fig.add_axes((left / width, bottom / height, n_cols * cell_w / width, n_rows * cell_h / height))
@@ -785,7 +804,7 @@ def summary_figure(reports: Sequence[dict[str, Any]]) -> str:
         ax.set_facecolor("#e5e5e5")  # a check without a limit (informational): no colour
         margins = np.full((n_rows, n_cols), np.nan)
         for row, i in enumerate(order):
-            for c in reports[i].get("checks", []):
+            for c in checks_of[i]:
                 if c.get("margin") is not None and c["limit"] is not None:
                     margins[row, ids.index(c["id"])] = np.clip(c["margin"], -1.0, 1.0)
         norm = TwoSlopeNorm(vcenter=0.0, vmin=-1.0, vmax=1.0)
@@ -793,7 +812,7 @@ def summary_figure(reports: Sequence[dict[str, Any]]) -> str:
             np.ma.masked_invalid(margins), cmap="RdYlGn", norm=norm, edgecolors="white", linewidth=0.8
         )
         for row, i in enumerate(order):
-            for c in reports[i].get("checks", []):
+            for c in checks_of[i]:
                 col = ids.index(c["id"])
                 ax.text(
                     col + 0.5,
@@ -809,12 +828,10 @@ def summary_figure(reports: Sequence[dict[str, Any]]) -> str:
         ax.set_ylim(n_rows, 0)
         ax.xaxis.tick_top()
         ax.set_xticks(np.arange(n_cols) + 0.5, ids, rotation=45, ha="left", fontsize=6.5)
-        labels = [
-            f"{reports[i]['input']['file']}  {'pass' if reports[i].get('passed') else 'FAIL'}" for i in order
-        ]
-        ax.set_yticks(np.arange(n_rows) + 0.5, labels or [""], fontsize=6.5)
+        ticks = [f"{labels[i]}  {_verdict(reports[i])}" for i in order]
+        ax.set_yticks(np.arange(n_rows) + 0.5, ticks or [""], fontsize=6.5)
         for tick, i in zip(ax.get_yticklabels(), order, strict=False):
-            if not reports[i].get("passed"):
+            if not (reports[i] or {}).get("passed"):
                 tick.set_color(FAIL_COLOR)
         ax.tick_params(length=0)
         for side in ax.spines.values():
@@ -830,3 +847,9 @@ def summary_figure(reports: Sequence[dict[str, Any]]) -> str:
             fontweight="bold",
         )
         return svg_text(fig)
+
+
+def _verdict(report: dict[str, Any] | None) -> str:
+    if report is None:
+        return "error"
+    return "pass" if report.get("passed") else "FAIL"

@@ -7,16 +7,19 @@ import csv
 import io
 import json
 import shutil
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
 from conftest import FIXTURES, REALDATA
 
-from mirrorkit import batch
+from mirrorkit import batch, plots
 from mirrorkit.cli.main import cli
 
 DEMO = str(FIXTURES / "demo.toml")
+SVG = "{http://www.w3.org/2000/svg}"
+XHTML = "{http://www.w3.org/1999/xhtml}"
 
 
 def run(*args: str) -> tuple[int, str, str]:
@@ -113,6 +116,17 @@ def test_verify_limits_batch_exits_1_when_a_log_fails_and_resumes(tmp_path: Path
     for key in ("hand_tracker", "hand_odom"):
         assert json.loads((out / f"{key}.report.json").read_text())["passed"] is False
         assert (out / f"{key}.report.md").is_file()
+    # The figure: one row per log, labelled with its key, linked from summary.md, inline in the page.
+    svg = (out / "summary.svg").read_text()
+    assert _row_labels(ET.fromstring(svg)) == ["hand_odom  FAIL", "hand_tracker  FAIL"]  # by margin
+    assert (
+        "![Worst margin per check, one row per log, failing logs first](summary.svg)"
+        in (out / "summary.md").read_text().splitlines()
+    )
+    page = ET.fromstring((out / "summary.html").read_text())
+    inline = list(page.iter(f"{SVG}svg"))
+    assert len(inline) == 1 and _row_labels(inline[0]) == _row_labels(ET.fromstring(svg))
+    assert not list(page.iter(f"{XHTML}img"))
     first = (out / "summary.csv").read_text()
     # A second run is refused (the outputs exist) ...
     code, _, err = run("verify-limits", *logs, "--config", str(strict), "--out-dir", str(out), "-q")
@@ -122,6 +136,7 @@ def test_verify_limits_batch_exits_1_when_a_log_fails_and_resumes(tmp_path: Path
         "verify-limits", *logs, "--config", str(strict), "--out-dir", str(out), "-q", "--skip-existing"
     )
     assert code == 1 and (out / "summary.csv").read_text() == first
+    assert (out / "summary.svg").read_text() == svg  # drawn again from the same reports
     # A log whose outputs are gone runs again; the other is passed over.
     (out / "hand_odom.report.md").unlink()
     code, _, _ = run(
@@ -134,6 +149,39 @@ def test_verify_limits_batch_exits_1_when_a_log_fails_and_resumes(tmp_path: Path
         and again[1]["seconds"] != ""
         and again[1]["failing_checks"] == rows[1]["failing_checks"]
     )
+
+
+def _row_labels(svg: ET.Element) -> list[str]:
+    """The labels of the summary figure's rows, top to bottom."""
+    axes = next(g for g in svg.iter(f"{SVG}g") if g.get("id") == "axes-summary")
+    texts = ["".join(x.itertext()) for x in axes.iter(f"{SVG}text")]
+    return [x for x in texts if x.endswith(("  pass", "  FAIL", "  error"))]
+
+
+def test_the_summary_figure_has_a_row_for_a_log_in_error_and_needs_matplotlib(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    rows = [
+        batch.Row("a/broken.mcap", "broken", "error", 3, error="a/broken.mcap: cut short; copy it again"),
+        batch.Row("b.csv", "b", "error", 3, error="b.csv: 2 pose streams; choose one with --subject"),
+    ]
+    written = batch.write_summary(tmp_path, rows, figure=True)
+    assert [p.name for p in written] == [*batch.SUMMARY_FILES[:4], "summary.svg"]
+    assert _row_labels(ET.fromstring((tmp_path / "summary.svg").read_text())) == ["b  error", "broken  error"]
+    # Without matplotlib the summaries are written all the same, and summary.md says what it needs.
+    monkeypatch.setattr(plots, "available", lambda: False)
+    other = tmp_path / "without"
+    other.mkdir()
+    written = batch.write_summary(other, rows, figure=True)
+    assert sorted(p.name for p in other.iterdir()) == sorted(batch.SUMMARY_FILES[:4])
+    text = (other / "summary.md").read_text()
+    assert "The figure needs matplotlib, which is not installed: `pip install 'mirrorkit[plots]'`." in text
+    assert "summary.svg" not in text and "pip install" in (other / "summary.html").read_text()
+    # A batch without checks (upsample, info) has no figure section.
+    third = tmp_path / "upsample"
+    third.mkdir()
+    batch.write_summary(third, [batch.Row("b.csv", "b", "ok", 0)])
+    assert "summary.svg" not in (third / "summary.md").read_text() and not (third / "summary.svg").exists()
 
 
 def test_single_file_options_and_missing_out_dir_are_usage_errors(tmp_path: Path) -> None:
@@ -155,21 +203,24 @@ def _without_timings(text: str) -> str:
 
 
 @pytest.fixture(scope="module")
-def local_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, str]:
-    """``verify-limits`` over every fixture (and shared/realdata when present) with --jobs 2."""
+def local_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, str, bytes]:
+    """``verify-limits`` over every fixture (and shared/realdata when present) with --jobs 2: the
+    exit code, summary.csv and summary.svg."""
     out = tmp_path_factory.mktemp("local")
     code, _, _ = run(
         "verify-limits", *_batch_logs(), "--config", DEMO, "--out-dir", str(out), "-q", "-j", "2"
     )
-    return code, (out / "summary.csv").read_text()
+    return code, (out / "summary.csv").read_text(), (out / "summary.svg").read_bytes()
 
 
 def _batch_logs() -> list[str]:
     return [str(FIXTURES)] + ([str(REALDATA)] if REALDATA.is_dir() else [])
 
 
-def test_worker_processes_give_the_summary_of_one_process(local_run: tuple[int, str], tmp_path: Path) -> None:
-    code, text = local_run
+def test_worker_processes_give_the_summary_of_one_process(
+    local_run: tuple[int, str, bytes], tmp_path: Path
+) -> None:
+    code, text, svg = local_run
     seq_code, _, _ = run(
         "verify-limits", *_batch_logs(), "--config", DEMO, "--out-dir", str(tmp_path), "-q", "-j", "1"
     )
@@ -177,6 +228,12 @@ def test_worker_processes_give_the_summary_of_one_process(local_run: tuple[int, 
         code,
         _without_timings(text),
     )
+    assert (tmp_path / "summary.svg").read_bytes() == svg
+    labels = _row_labels(ET.fromstring(svg))
+    rows = list(csv.DictReader(io.StringIO(text)))
+    assert len(labels) == len(rows)  # one row per log, failing (and errors) first
+    verdicts = [label.rsplit("  ", 1)[1] for label in labels]
+    assert verdicts == sorted(verdicts, key=lambda v: v == "pass") and "error" in verdicts
     assert code == 3  # some logs need a selection: their rows say so
     rows = [r for r in csv.DictReader(io.StringIO(text)) if r["log"].startswith(str(FIXTURES))]
     assert {r["verdict"] for r in rows} == {"passed", "error"}
@@ -185,7 +242,7 @@ def test_worker_processes_give_the_summary_of_one_process(local_run: tuple[int, 
 
 
 def test_a_dask_cluster_gives_the_summary_of_a_local_batch(
-    local_run: tuple[int, str], tmp_path: Path
+    local_run: tuple[int, str, bytes], tmp_path: Path
 ) -> None:
     distributed = pytest.importorskip(
         "distributed", reason="the cluster extra (dask[distributed]) is not installed"
@@ -199,6 +256,7 @@ def test_a_dask_cluster_gives_the_summary_of_a_local_batch(
         )  # fmt: skip
     assert code == local_run[0], err
     assert _without_timings((tmp_path / "summary.csv").read_text()) == _without_timings(local_run[1])
+    assert (tmp_path / "summary.svg").read_bytes() == local_run[2]  # the same figure, byte for byte
 
 
 def test_an_unreachable_scheduler_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
