@@ -317,7 +317,7 @@ def load_robot(
     full = _parse_urdf(where.urdf_path)
     states = _srdf_states(full, where.srdf_path)
     name = where.name or full.name
-    ee_id = _tool_frame(full, where.ee_frame, where.urdf_path, name)
+    ee_id, ee_frame = _tool_frame(full, where.ee_frame, where.urdf_path, name)
     model, q_home, home_name = _reduce(full, ee_id, states, where)
     joint_limits = _joint_limits(model, where.profile, limits or {}, where.urdf_path)
     _check_home(model, q_home, joint_limits, where.urdf_path)
@@ -326,7 +326,7 @@ def load_robot(
     return Robot(
         name=name,
         model=model,
-        ee_frame=where.ee_frame,
+        ee_frame=ee_frame,
         ee_frame_id=ee_frame_id,
         joint_names=tuple(model.names[1:]),
         q_home=q_home,
@@ -452,9 +452,9 @@ def _srdf_states(full: Any, srdf_path: Path | None) -> dict[str, FloatArray]:
     return {entry.key(): np.array(entry.data()) for entry in full.referenceConfigurations}
 
 
-def _tool_frame(full: Any, ee_frame: str | None, urdf_path: Path, name: str) -> int:
-    """The id of the tool frame in the full model, which a joint must move. Renames links that
-    clash with a joint's frame (:func:`_unclash`).
+def _tool_frame(full: Any, ee_frame: str | None, urdf_path: Path, name: str) -> tuple[int, str]:
+    """The id and name of the tool frame in the full model, which a joint must move. Renames links
+    that clash with a joint's frame (:func:`_unclash`).
 
     Raises:
         ModelError: no tool frame given (listing the frames), no such frame, or one fixed to the base.
@@ -471,7 +471,7 @@ def _tool_frame(full: Any, ee_frame: str | None, urdf_path: Path, name: str) -> 
     _unclash(full)
     if full.frames[ee_id].parentJoint == 0:
         raise ModelError(f"frame {ee_frame!r} is fixed to the base: no joint moves it", path=urdf_path)
-    return ee_id
+    return ee_id, ee_frame
 
 
 def _reduce(

@@ -4,13 +4,16 @@ A truncated or corrupt bag or MCAP file does not always raise the library's own 
 read past the end raises ``struct.error`` or ``EOFError``, a corrupt compressed chunk lz4's
 ``RuntimeError``, an offset beyond int64 ``OverflowError``. Each reader catches :data:`DAMAGE` plus
 its library's own errors and turns them into one :class:`~mirrorkit.errors.InputError` line with
-:func:`message`.
+:func:`error` (or :func:`message`).
 """
 
 from __future__ import annotations
 
 import re
 import struct
+from pathlib import Path
+
+from mirrorkit.errors import InputError
 
 #: What every binary reader treats as a damaged file (besides its library's own errors).
 DAMAGE: tuple[type[BaseException], ...] = (
@@ -30,3 +33,8 @@ def message(exc: BaseException) -> str:
     without a final full stop, or the exception's type when it has no message."""
     text = re.sub(r"\('(.*?)\.?',\)", r"\1", str(exc))
     return text.rstrip(".") or type(exc).__name__
+
+
+def error(what: str, exc: BaseException, *, path: str | Path, where: str | None, hint: str) -> InputError:
+    """The one-line error ``<path>:<where>: <what>: <the library's message>; <hint>``."""
+    return InputError(f"{what}: {message(exc)}", path=path, where=where, hint=hint)

@@ -212,8 +212,9 @@ class _Log:
                 data.append(message.data)
                 count += 1
         except _DAMAGE as exc:
-            raise InputError(
-                f"cannot read message {count}: {damage.message(exc)}",
+            raise damage.error(
+                f"cannot read message {count}",
+                exc,
                 path=self.path,
                 where=f"message {count}",
                 hint=_DAMAGE_HINT,
@@ -294,8 +295,9 @@ class _Log:
                         np.column_stack([pairs[:, 0], np.full(pairs.shape[0], len(pieces)), pairs[:, 1]])
                     )
             except _DAMAGE as exc:
-                raise InputError(
-                    f"cannot read chunk: {damage.message(exc)}",
+                raise damage.error(
+                    "cannot read chunk",
+                    exc,
                     path=self.path,
                     where=f"byte {chunk_index.chunk_start_offset}",
                     hint=_DAMAGE_HINT,
@@ -379,7 +381,7 @@ class _Log:
         decoders: list[Callable[[bytes], Any]] = []
 
         def fail(where: str, what: str, exc: BaseException, hint: str) -> InputError:
-            return InputError(f"{what}: {damage.message(exc)}", path=self.path, where=where, hint=hint)
+            return damage.error(what, exc, path=self.path, where=where, hint=hint)
 
         def deserialize(i: int, data: bytes) -> object:
             if not decoders:
@@ -520,8 +522,9 @@ def _foxglove_poses(path: Path, topic: rosmsg.Topic, raw: rosmsg.Raw) -> rosmsg.
         try:
             rows.extend(_foxglove_rows(topic.type, i, _loads(raw.payload(i))))
         except (ValueError, KeyError, TypeError, AttributeError) as exc:
-            raise InputError(
-                f"not a {topic.type} message: {damage.message(exc)}",
+            raise damage.error(
+                f"not a {topic.type} message",
+                exc,
                 path=path,
                 where=f"{topic.name} message {i}",
                 hint="the JSON does not follow the Foxglove schema",

@@ -42,7 +42,7 @@ _ROS1_HEADER_BYTES = len(_ROS1_LINE) + 4096  # the bag header record is padded t
 _SQLITE_MAGIC = b"SQLite format 3\x00"
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
 # What rosbags lets escape from a damaged file besides its ReaderError (seen with truncated bags).
-_DAMAGE = (
+_DAMAGE: tuple[type[BaseException], ...] = (
     ReaderError1,
     ReaderError2,
     *damage.DAMAGE,
@@ -217,8 +217,9 @@ def _messages(
         log_ns = np.array(log, dtype=np.int64)  # a damaged database may hold anything here
         raw = rosmsg.Raw.join(raws)
     except _DAMAGE as exc:
-        raise InputError(
-            f"cannot read message {len(raws)}: {damage.message(exc)}",
+        raise damage.error(
+            f"cannot read message {len(raws)}",
+            exc,
             path=path,
             where=f"{topic.name} message {len(raws)}",
             hint=_HINT_ROS1 if isinstance(reader, Reader1) else _HINT_ROS2,
@@ -295,8 +296,9 @@ def _deserializer(
     """rosbags' deserializer for the connection's type, from the bag's own definition if it has one."""
 
     def fail(where: str, exc: Exception) -> InputError:
-        return InputError(
-            f"cannot decode {topic.type}: {damage.message(exc)}",
+        return damage.error(
+            f"cannot decode {topic.type}",
+            exc,
             path=path,
             where=where,
             hint="the message bytes do not match the type's definition; is the bag corrupt?",
