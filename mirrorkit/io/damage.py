@@ -13,7 +13,7 @@ import re
 import struct
 from pathlib import Path
 
-from mirrorkit.errors import InputError
+from mirrorkit.errors import InputError, Place
 
 #: What every binary reader treats as a damaged file (besides its library's own errors).
 DAMAGE: tuple[type[BaseException], ...] = (
@@ -35,6 +35,8 @@ def message(exc: BaseException) -> str:
     return text.rstrip(".") or type(exc).__name__
 
 
-def error(what: str, exc: BaseException, *, path: str | Path, where: str | None, hint: str) -> InputError:
+def error(
+    what: str, exc: BaseException, *, path: str | Path, where: Place | str | None, hint: str
+) -> InputError:
     """The one-line error ``<path>:<where>: <what>: <the library's message>; <hint>``."""
     return InputError(f"{what}: {message(exc)}", path=path, where=where, hint=hint)
