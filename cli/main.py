@@ -620,7 +620,7 @@ def render(
     from mirrorkit import pipeline
     from mirrorkit.config import load_config, section
     from mirrorkit.io.outputs import Outputs
-    from mirrorkit.render import check_rate_3d, write_recording
+    from mirrorkit.render import check_rate_3d
 
     config = _verify_config(kwargs, config_path)
     selection = make_selection(kwargs)
@@ -641,10 +641,11 @@ def render(
     rate_3d = check_rate_3d(render_config.get("rate_3d_hz"))
     with Outputs(inputs=_inputs(log, config_path, config), force=force) as outs:
         outs.add(output, "-o", suffixes=(".rrd",))
-        with progress_bar(quiet) as bar:
-            run = pipeline.verify(log, selection, config, keep_stage1=True, progress=bar)
-        with outs.writing(output) as tmp:
-            stats = write_recording(run, tmp, rate_3d_hz=rate_3d)
+        # Piece by piece, in bounded memory: each piece of the run is logged as it is computed.
+        with progress_bar(quiet) as bar, outs.writing(output) as tmp:
+            run, stats = pipeline.render_streamed(
+                log, selection, config, tmp, rate_3d_hz=rate_3d, progress=bar
+            )
     if not quiet:
         failing = [c.id for c in run.checks if not c.passed]
         verdict = f"checks failed: {', '.join(failing)}" if failing else "checks passed"

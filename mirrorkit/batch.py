@@ -316,11 +316,13 @@ def _verify(job: Job) -> Row:
 
 def _render(job: Job) -> Row:
     from mirrorkit import pipeline
-    from mirrorkit.render import render_recording
+    from mirrorkit.io.outputs import atomic_output
+    from mirrorkit.render import check_rate_3d
     from mirrorkit.report import build_report
 
-    run = pipeline.verify(job.log, job.selection, job.params, keep_stage1=True)
-    render_recording(run, job.outputs["output"], force=job.force, rate_3d_hz=job.options.get("rate_3d_hz"))
+    rate = check_rate_3d(job.options.get("rate_3d_hz"))
+    with atomic_output(job.outputs["output"], force=job.force, inputs=(job.log,)) as tmp:
+        run, _ = pipeline.render_streamed(job.log, job.selection, job.params, tmp, rate_3d_hz=rate)
     return row_from_report(job.log, job.key, build_report(run))
 
 

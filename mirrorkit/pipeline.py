@@ -28,6 +28,7 @@ if TYPE_CHECKING:
     from mirrorkit.dynamics import Rollout, RolloutState
     from mirrorkit.ik import IKState, JointTrajectory
     from mirrorkit.io.outputs import TrajectoryLike
+    from mirrorkit.render import RecordingInfo
     from mirrorkit.robot import Robot
     from mirrorkit.upsample import UpsampleParams, UpsampleResult, UpsampleSummary
 
@@ -390,16 +391,21 @@ def verify_streamed(
     config: VerifyConfig,
     *,
     joints_out: JointsSink | None = None,
+    recording: PieceSink | None = None,
+    keep_stage1: bool = False,
     chunk_samples: int | None = None,
     progress: Progress | None = None,
 ) -> VerifySummary:
     """:func:`verify`, piece by piece, in memory bounded whatever the log's length: the command is
     up-sampled, followed, simulated and checked a piece at a time, and its joint motion handed to
-    ``joints_out`` as it comes. The checks (and so the report) are the same bits as
-    :func:`verify`'s.
+    ``joints_out`` (and every piece to ``recording``) as it comes. The checks (and so the report)
+    are the same bits as :func:`verify`'s.
 
     Args:
         joints_out: Takes each piece's joint motion: ``write(t_ns, q, dq, tau)``.
+        recording: Told the fitted log before the first piece, then takes every piece of the
+            command with its joint motion and torques (:class:`PieceSink`).
+        keep_stage1: The pieces hold the up-sampler's SLERP stage (as :func:`verify`).
         chunk_samples: Input samples up-sampled at a time (default: 20 s of the log); nothing
             depends on it.
     """
@@ -411,6 +417,8 @@ def verify_streamed(
     inspection = inspect(path, selection, orientation=config.calibration.uses_orientation)
     fitted = fit(inspection, robot, config)
     config = fitted.config
+    if recording is not None:
+        recording.start(inspection, robot, fitted)
     motion = JointMotion(robot, config, fitted.step_s)
     verdict = Verdict(robot, config)
     samples, first, last = 0, None, None
@@ -422,6 +430,8 @@ def verify_streamed(
         verdict.add(piece, joints, tau, sim)
         if joints_out is not None:
             joints_out.write(joints.t_ns, joints.q, joints.dq, tau)
+        if recording is not None:
+            recording.add(piece, joints, tau)
         samples += int(piece.t_ns.size)
         first = int(piece.t_ns[0]) if first is None else first
         last = int(piece.t_ns[-1])
@@ -435,7 +445,16 @@ def verify_streamed(
     def take(piece: TrajectoryLike) -> None:
         for a in range(0, int(piece.t_ns.size), VERIFY_PIECE):
             sl = slice(a, a + VERIFY_PIECE)
-            part = Trajectory(piece.t_ns[sl], piece.p[sl], piece.q[sl], piece.v[sl], piece.w[sl])
+            p_slerp, q_slerp = getattr(piece, "p_slerp", None), getattr(piece, "q_slerp", None)
+            part = Trajectory(
+                piece.t_ns[sl],
+                piece.p[sl],
+                piece.q[sl],
+                piece.v[sl],
+                piece.w[sl],
+                None if p_slerp is None else p_slerp[sl],
+                None if q_slerp is None else q_slerp[sl],
+            )
             joints = motion.solve(part)
             pending.append(pool.submit(finish, part, joints))
             while len(pending) > 1:
@@ -454,7 +473,9 @@ def verify_streamed(
             pool.shutdown()
     else:
         assert fitted.targets is not None
-        streamed = StreamedUpsample(fitted.targets, fitted.upsample, chunk_samples=chunk_samples)
+        streamed = StreamedUpsample(
+            fitted.targets, fitted.upsample, chunk_samples=chunk_samples, keep_stage1=keep_stage1
+        )
         streamed.measure(progress=lambda f: report("upsample", 0.05 * f))
         try:
             upsampled = streamed.run(take, progress=lambda f: report("verify", 0.05 + 0.9 * f))
@@ -485,6 +506,54 @@ class JointsSink(Protocol):
     """Where :func:`verify_streamed` hands the joint motion, piece by piece."""
 
     def write(self, t_ns: IntArray, q: FloatArray, dq: FloatArray, tau: FloatArray) -> None: ...
+
+
+class PieceSink(Protocol):
+    """Where :func:`verify_streamed` hands everything it computes, piece by piece (the recording
+    of :func:`render_streamed`)."""
+
+    def start(self, inspection: Inspection, robot: Robot, fitted: Fitted) -> None:
+        """The log read and fitted to the arm, before the first piece."""
+
+    def add(self, command: TrajectoryLike, joints: JointTrajectory, tau: FloatArray) -> None:
+        """The next piece of the command, its joint motion and its torques (M, n) [N·m]."""
+
+
+def render_streamed(
+    path: str | Path,
+    selection: Selection | None,
+    config: VerifyConfig,
+    output: Path,
+    *,
+    rate_3d_hz: float | None = None,
+    chunk_samples: int | None = None,
+    progress: Progress | None = None,
+) -> tuple[VerifySummary, RecordingInfo]:
+    """:func:`verify_streamed` with the SLERP stage, every piece logged to a rerun recording written
+    to ``output`` as it comes (the caller makes the file atomic): bounded memory whatever the log's
+    length, and the data of :func:`mirrorkit.render.write_recording` of :func:`verify`'s run.
+
+    Returns:
+        What :func:`verify_streamed` found, and what :func:`mirrorkit.render.write_recording` says
+        of the file.
+
+    Raises:
+        ConfigError: ``rate_3d_hz`` out of range (before any work). ModelError, InputError,
+        OSError: as :func:`verify_streamed` and :func:`mirrorkit.render.write_recording`.
+    """
+    from mirrorkit.render import RecordingWriter
+
+    with RecordingWriter(output, rate_3d_hz=rate_3d_hz) as recording:
+        summary = verify_streamed(
+            path,
+            selection,
+            config,
+            recording=recording,
+            keep_stage1=True,
+            chunk_samples=chunk_samples,
+            progress=progress,
+        )
+        return summary, recording.finish(summary.findings, summary.checks)
 
 
 @dataclass(frozen=True)

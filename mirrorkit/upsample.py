@@ -1292,6 +1292,8 @@ class StreamedUpsample:
         chunk_samples: Feed this many input samples at a time; default: :data:`STREAM_CHUNK_S` of
             input time.
         max_ticks: The longest output piece (:data:`STREAM_MAX_TICKS`).
+        keep_stage1: The pieces handed to :meth:`run`'s writer also hold the stage-1 (SLERP)
+            samples (as :class:`Upsampler`).
 
     Raises:
         InputError: the stream has no valid sample, a gap longer than ``max_gap_s``, or more output
@@ -1305,8 +1307,10 @@ class StreamedUpsample:
         *,
         chunk_samples: int | None = None,
         max_ticks: int = STREAM_MAX_TICKS,
+        keep_stage1: bool = False,
     ) -> None:
         self.params = params if params is not None else UpsampleParams()
+        self.keep_stage1 = keep_stage1
         if not np.any(stream.valid):
             raise _no_valid_sample(stream)
         stream, self._cut = first_part(stream, self.params)
@@ -1365,7 +1369,9 @@ class StreamedUpsample:
             best = search.best_coarse(shifts, search.costs(shifts, ref, *coarse.values()))
             shifts, ref = search.fine(best)
             fine = (shifts, ref, _Gather(_at(shifts, ref)))
-        for piece in self._pieces(Upsampler(self.params), _part(progress, 0.3, 1.0)):
+        for piece in self._pieces(
+            Upsampler(self.params, keep_stage1=self.keep_stage1), _part(progress, 0.3, 1.0)
+        ):
             write(piece)
             if fine is not None:
                 fine[2].add(piece)

@@ -486,6 +486,24 @@ def test_verify_limits_interrupted_at_its_last_output_writes_none(tmp_path: Path
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv"]
 
 
+@pytest.mark.parametrize("target", ["RecordingWriter.open", "RecordingWriter.finish"])
+def test_render_interrupted_midway_leaves_no_partial_recording(tmp_path: Path, target: str) -> None:
+    """A stop signal once the first bytes of the recording are in its temporary file, or all of
+    them: exit 143, nothing left."""
+    log = tracker_csv(tmp_path / "t.csv")
+    script = signal_script(f"mirrorkit.render:{target}", "SIGTERM")
+    done = subprocess.run(
+        [sys.executable, "-c", script, "render", str(log), "-o", "x.rrd", "-q"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 143, done.stderr
+    assert done.stderr.strip() == "mirrorkit: error: interrupted by SIGTERM; no partial output is left"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv"]
+
+
 def test_a_real_sigterm_from_outside_cleans_up(tmp_path: Path) -> None:
     log = tracker_csv(tmp_path / "t.csv")
     script = signal_script("mirrorkit.io.trajectory_writers:CsvWriter.finish", None)

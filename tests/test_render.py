@@ -451,6 +451,120 @@ def test_without_the_slerp_stage_or_the_targets(run: pipeline.VerifyRun, tmp_pat
     assert stats.rows > 0
 
 
+# ---------------------------------------------------------------------------------------------
+# Streamed: the log piece by piece, each piece logged as it is computed
+
+
+def _contents(path: Path) -> dict[tuple[str, str, str], Any]:
+    """Every component of a recording as plain values: static ones as logged, temporal ones as
+    (times, values) in time order, whatever the chunks they came in."""
+    back = Recording(path)
+    contents: dict[tuple[str, str, str], Any] = {}
+    for entity, batches in back.static.items():
+        for batch in batches:
+            for name in batch.schema.names:
+                if ":" in name:
+                    contents["static", entity, name] = batch.column(name).to_pylist()
+    for entity, batches in back.temporal.items():
+        for name in {n for b in batches for n in b.schema.names if ":" in n}:
+            t, values = back.rows(entity, name)
+            contents["temporal", entity, name] = (t.tolist(), values.to_pylist())
+    return contents
+
+
+@pytest.fixture(scope="module")
+def whole_contents(rendered: tuple[Path, RecordingInfo]) -> dict[tuple[str, str, str], Any]:
+    return _contents(rendered[0])
+
+
+@pytest.mark.parametrize("chunk", [100, 997, None], ids=["1s", "997", "default"])
+def test_a_log_rendered_piece_by_piece_holds_the_whole_runs_data(
+    run: pipeline.VerifyRun,
+    rendered: tuple[Path, RecordingInfo],
+    whole_contents: dict[tuple[str, str, str], Any],
+    tmp_path: Path,
+    chunk: int | None,
+) -> None:
+    out = tmp_path / "streamed.rrd"
+    summary, stats = pipeline.render_streamed(
+        LOG, Selection(subject="Hand"), _config(), out, chunk_samples=chunk
+    )
+    assert summary.checks == run.checks
+    expected = rendered[1]
+    for key in ("recording_id", "entities", "rows", "rows_3d", "rate_3d_hz"):
+        assert getattr(stats, key) == getattr(expected, key), key
+    contents = _contents(out)
+    assert contents.keys() == whole_contents.keys()
+    for key, value in whole_contents.items():
+        assert contents[key] == value, key
+    assert Recording(out).store.recording_id == expected.recording_id
+
+
+def test_the_bytes_reach_the_file_as_the_pieces_come(
+    monkeypatch: pytest.MonkeyPatch,
+    rendered: tuple[Path, RecordingInfo],
+    whole_contents: dict[tuple[str, str, str], Any],
+    tmp_path: Path,
+) -> None:
+    """The file grows piece by piece (rerun holds no whole recording), and is one RRD stream that
+    rerun's CLI finds sound and equal to the whole run's recording, chunk for chunk."""
+    import mirrorkit.render
+
+    sizes: list[int] = []
+    add = mirrorkit.render.RecordingWriter.add
+
+    def measured(self: mirrorkit.render.RecordingWriter, *args: Any) -> None:
+        add(self, *args)
+        self._rec.flush()
+        sizes.append(self.path.stat().st_size)
+
+    monkeypatch.setattr(mirrorkit.render.RecordingWriter, "add", measured)
+    out = tmp_path / "streamed.rrd"
+    _, stats = pipeline.render_streamed(LOG, Selection(subject="Hand"), _config(), out)
+    assert len(sizes) >= 2 and sizes == sorted(sizes) and sizes[0] < sizes[-1]
+    assert sizes[-1] > 0.8 * stats.size_bytes, "all but the last bits are in the file before the end"
+    assert _contents(out) == whole_contents
+    done = subprocess.run([RERUN, "rrd", "verify", out], capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+
+
+def test_an_upsampled_command_rendered_piece_by_piece(run: pipeline.VerifyRun, tmp_path: Path) -> None:
+    csv = tmp_path / "command.csv"
+    write_trajectory(csv, run.trajectory, {})
+    identity = dataclasses.replace(_config(), calibration=Calibration(mode="absolute"))
+    whole = render_recording(pipeline.verify(csv, None, identity), tmp_path / "whole.rrd")
+    _, stats = pipeline.render_streamed(csv, None, identity, tmp_path / "streamed.rrd")
+    assert stats.recording_id == whole.recording_id and stats.rows == whole.rows
+    assert _contents(tmp_path / "streamed.rrd") == _contents(tmp_path / "whole.rrd")
+
+
+def test_render_on_the_command_line_streams_and_says_what_it_wrote(tmp_path: Path) -> None:
+    from hostile import mirrorkit
+
+    out = tmp_path / "x.rrd"
+    done = mirrorkit("render", LOG, "--subject", "Hand", "--scale", "0.5", "--mirror", "-o", out)
+    assert done.code in (0, 1), done.stderr  # 1: a check failed, the recording is written
+    assert done.stderr.startswith(f"wrote {out} (") and "checks " in done.stderr
+    assert "/arm/joints/panda_joint1" in Recording(out).temporal
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.rrd"]
+    again = mirrorkit("render", LOG, "--subject", "Hand", "-o", out)
+    assert again.code == 3 and "exists" in again.stderr
+
+
+def test_render_of_many_logs_writes_one_recording_each(tmp_path: Path) -> None:
+    from hostile import mirrorkit
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    for name in ("a.csv", "b.csv"):
+        (logs / name).write_bytes(LOG.read_bytes())
+    done = mirrorkit("render", logs, "--subject", "Hand", "--out-dir", tmp_path / "out", "--jobs", "1", "-q")
+    assert done.code in (0, 1), done.stderr
+    for name in ("a", "b"):
+        (recording,) = (tmp_path / "out").glob(f"{name}*.rrd")
+        assert "/plots/joint_torque/tau" in Recording(recording).temporal
+
+
 def test_importing_the_module_does_not_import_rerun() -> None:
     code = "import sys, mirrorkit.render; print('rerun' in sys.modules)"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -1,13 +1,18 @@
 """The recording of a minute of 1 kHz pipeline: seconds to render it (beyond the pipeline itself)
-and megabytes of ``.rrd``, against the targets of 3 s and 40 MB at the default 3D rate."""
+and megabytes of ``.rrd``, against the targets of 3 s and 40 MB at the default 3D rate; and
+``mirrorkit render`` as a whole command on 1, 20 and 120 minutes of a 100 Hz log, streamed: wall
+clock and peak RSS, at most 600 MiB on 2 hours (issue 10)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import numpy as np
+import pytest
 from benchutil import best_of, report
 from motion import occlusions, reach_and_grasp
+from test_bench_pipeline import _long_log
+from test_bench_streaming import DEMO, MIRRORKIT, _run
 from writers_vicon import write_nexus_segments_csv
 
 from mirrorkit import pipeline
@@ -23,6 +28,8 @@ SECONDS = 60.0
 PERIOD_S = 9.0  # the fixtures' reach, grasp and return, repeated: it starts and ends at rest
 BUDGET_S = 3.0
 BUDGET_MB = 40.0
+#: Peak RSS of ``mirrorkit render`` of a 2-hour 100 Hz log (issue 10) [MiB].
+BUDGET_RSS_MIB = 600
 
 
 def minute_log(path: Path) -> Path:
@@ -68,3 +75,25 @@ def test_render_a_minute(tmp_path: Path) -> None:
     assert len(run.trajectory) >= SECONDS * 1000 - 10
     assert seconds <= BUDGET_S
     assert size_mb <= BUDGET_MB
+
+
+@pytest.mark.parametrize("minutes", [1, 20, 120])
+def test_render_streamed_in_bounded_memory(tmp_path: Path, minutes: int) -> None:
+    """``mirrorkit render`` of ``minutes`` of a 100 Hz Nexus log (fresh process, start-up included,
+    numba's cache warm): the peak RSS does not grow with the log (the reader's transient aside)."""
+    log = _long_log(tmp_path / f"log_{minutes}.csv", float(minutes))
+    out = tmp_path / "long.rrd"
+    args = [MIRRORKIT, "render", str(log), "--config", DEMO, "-o", str(out), "--force", "--quiet"]
+    wall, rss = _run(args, ok=(0, 1))  # 1: a check failed, the recording is written
+    size_mb = out.stat().st_size / 1e6
+    out.unlink()
+    _, info_rss = _run([MIRRORKIT, "info", str(log)])
+    report(
+        f"render {minutes} min",
+        wall_s=wall,
+        realtime_factor=60.0 * minutes / wall,
+        peak_rss_mib=float(rss),
+        info_peak_rss_mib=float(info_rss),
+        size_mb=size_mb,
+    )
+    assert rss <= BUDGET_RSS_MIB
