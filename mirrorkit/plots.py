@@ -797,7 +797,9 @@ def summary_figure(reports: Sequence[dict[str, Any] | None], names: Sequence[str
         cell_w, cell_h = 0.62, 0.24
         longest = max((len(name) for name in labels), default=0) + len("  error")
         left, top, bottom = max(2.4, 0.3 + 0.055 * longest), 1.7, 0.3  # room for the labels
-        width, height = left + n_cols * cell_w + 0.3, top + n_rows * cell_h + bottom
+        # The check ids run up to the right at 45° from their column's middle: room for the last.
+        right = max(0.3, 0.065 * 0.71 * len(ids[-1] if ids else "") - cell_w / 2 + 0.15)
+        width, height = left + n_cols * cell_w + right, top + n_rows * cell_h + bottom
         fig = Figure(figsize=(width, height))
         ax = fig.add_axes((left / width, bottom / height, n_cols * cell_w / width, n_rows * cell_h / height))
         ax.set_gid("axes-summary")

@@ -20,24 +20,15 @@ import numpy as np
 import numpy.typing as npt
 
 from mirrorkit.errors import OutputError
+from mirrorkit.io.mcap_write import HEADER_DEFINITIONS
 from mirrorkit.io.outputs import atomic_output
 
 TOPIC = "/joint_states"
 SCHEMA_NAME = "sensor_msgs/msg/JointState"
-SCHEMA = """std_msgs/Header header
-string[] name
-float64[] position
-float64[] velocity
-float64[] effort
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-"""
+SCHEMA = (
+    "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n"
+    + HEADER_DEFINITIONS
+)
 
 
 def _align(n: int, size: int) -> int:

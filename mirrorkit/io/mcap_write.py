@@ -19,6 +19,18 @@ from typing import BinaryIO
 import numpy as np
 import numpy.typing as npt
 
+#: ``std_msgs/Header`` and ``builtin_interfaces/Time`` as a ``ros2msg`` schema appends them to a
+#: message with a header (``geometry_msgs/msg/PoseStamped``, ``sensor_msgs/msg/JointState``).
+HEADER_DEFINITIONS = """================================================================================
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+================================================================================
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+"""
+
 #: ROS 2 ``builtin_interfaces/Time.sec`` is int32 and MCAP log times are unsigned: a ROS 2 message
 #: holds a time in [0, 2^31 s) [ns].
 ROS_TIME_LIMIT_NS = 2**31 * 1_000_000_000

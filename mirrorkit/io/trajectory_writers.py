@@ -26,21 +26,16 @@ from typing import Any, BinaryIO, Protocol
 import numpy as np
 import numpy.typing as npt
 
+from mirrorkit.io.mcap_write import HEADER_DEFINITIONS
+
 CSV_HEADER = "t_ns,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz"
 MCAP_TOPIC = "/mirrorkit/pose"
 MCAP_FRAME = "base"
 
-_POSE_STAMPED_SCHEMA = """std_msgs/Header header
-geometry_msgs/Pose pose
-================================================================================
-MSG: std_msgs/Header
-builtin_interfaces/Time stamp
-string frame_id
-================================================================================
-MSG: builtin_interfaces/Time
-int32 sec
-uint32 nanosec
-================================================================================
+_POSE_STAMPED_SCHEMA = (
+    "std_msgs/Header header\ngeometry_msgs/Pose pose\n"
+    + HEADER_DEFINITIONS
+    + """================================================================================
 MSG: geometry_msgs/Pose
 Point position
 Quaternion orientation
@@ -56,6 +51,7 @@ float64 y
 float64 z
 float64 w
 """
+)
 
 
 class TrajectoryLike(Protocol):
