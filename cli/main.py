@@ -54,6 +54,7 @@ def _as_option(exc: MirrorkitError) -> MirrorkitError:
     for param in ctx.command.params:
         if param.name == key and param.opts and ctx.get_parameter_source(key) is ParameterSource.COMMANDLINE:
             what = exc.what[len(key) :] if exc.what.startswith(key + " ") else f" {exc.what}"
+            what = " " + what[3:] if what.startswith(" = ") else what  # --rotation-scale 0.5 needs ...
             return ConfigError(param.opts[0] + what, hint=exc.hint)
     return exc
 

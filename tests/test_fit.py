@@ -140,7 +140,7 @@ def test_rotation_scale_alone_implies_the_scaled_orientation(tmp_path: Path) -> 
     cal = _report(tmp_path / "r.json")["config"]["retarget"]
     assert cal["orientation"] == "scaled" and cal["rotation_scale"] == 0.5
     code, err = _run(*args, "--orientation", "full", "--rotation-scale", "0.5")
-    assert code == 3 and "--rotation-scale = 0.5 needs orientation" in err  # named as given
+    assert code == 3 and "--rotation-scale 0.5 needs orientation" in err  # named as given
 
 
 def _reach(distance_m: float) -> PoseStream:
