@@ -90,7 +90,29 @@ STATE = np.dtype(
 )
 
 
-#: A record of :data:`STATE` or :data:`PARAMS` inside the kernels (numba's Record type; for mypy, Any).
+def _scalar_fields(nested: np.dtype[Any]) -> np.dtype[Any]:
+    """``nested`` with each vector field NAME split into scalar fields NAME_0, NAME_1, … at the same
+    offsets (the same bytes)."""
+    names: list[str] = []
+    formats: list[np.dtype[Any]] = []
+    offsets: list[int] = []
+    fields: Any = nested.fields
+    for name in nested.names or ():
+        field, offset = fields[name][:2]
+        count = field.shape[0] if field.shape else 0
+        for i in range(max(count, 1)):
+            names.append(f"{name}_{i}" if count else name)
+            formats.append(field.base)
+            offsets.append(offset + i * field.base.itemsize)
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": nested.itemsize})
+
+
+#: :data:`STATE` with its vectors as scalar fields (``q_0`` … ``q_3`` for ``q``): the record the
+#: kernels take, as numba types a record array of scalar fields in C and one of vector fields in
+#: Python (~6 µs a call). ``state.view(STATE)`` reads the same bytes by vector.
+STATE_FIELDS = _scalar_fields(STATE)
+
+#: A record of :data:`STATE_FIELDS` or :data:`PARAMS` inside the kernels (numba's Record type; for mypy, Any).
 State = Any
 Params = Any
 
@@ -224,42 +246,42 @@ def _stage1_q(st: State, t_ns: int) -> tuple[float, float, float, float]:
     """Stage-1 orientation at t_ns: exp(u·θ·n) ⊗ q0 with u = min((t − t_l)/T_q, 1) (paper eqs. 1, 8)."""
     elapsed = (t_ns - st.s_t_ns) * 1e-9
     if elapsed >= st.s_T_q:
-        return st.s_q_end[0], st.s_q_end[1], st.s_q_end[2], st.s_q_end[3]
+        return st.s_q_end_0, st.s_q_end_1, st.s_q_end_2, st.s_q_end_3
     if st.s_angle == 0.0:
-        return st.s_q0[0], st.s_q0[1], st.s_q0[2], st.s_q0[3]
+        return st.s_q0_0, st.s_q0_1, st.s_q0_2, st.s_q0_3
     h = 0.5 * (elapsed / st.s_T_q) * st.s_angle
     c = math.cos(h)
     s = math.sin(h)
-    n, q0 = st.s_axis, st.s_q0
-    return _qmul(c, s * n[0], s * n[1], s * n[2], q0[0], q0[1], q0[2], q0[3])
+    return _qmul(
+        c, s * st.s_axis_0, s * st.s_axis_1, s * st.s_axis_2, st.s_q0_0, st.s_q0_1, st.s_q0_2, st.s_q0_3
+    )
 
 
 @_inline
 def _stage1_p(st: State, t_ns: int) -> tuple[float, float, float]:
     """Stage-1 position at t_ns: p0 + u·(p_end − p0), u = min((t − t_l)/T_p, 1)."""
     elapsed = (t_ns - st.s_t_ns) * 1e-9
-    p0, pe = st.s_p0, st.s_p_end
     if elapsed >= st.s_T_p:
-        return pe[0], pe[1], pe[2]
+        return st.s_p_end_0, st.s_p_end_1, st.s_p_end_2
     u = elapsed / st.s_T_p
     return (
-        p0[0] + u * (pe[0] - p0[0]),
-        p0[1] + u * (pe[1] - p0[1]),
-        p0[2] + u * (pe[2] - p0[2]),
+        st.s_p0_0 + u * (st.s_p_end_0 - st.s_p0_0),
+        st.s_p0_1 + u * (st.s_p_end_1 - st.s_p0_1),
+        st.s_p0_2 + u * (st.s_p_end_2 - st.s_p0_2),
     )
 
 
 @_inline
 def _shorter_way(
-    qw: float, qx: float, qy: float, qz: float, q_from: FloatArray
+    qw: float, qx: float, qy: float, qz: float, fw: float, fx: float, fy: float, fz: float
 ) -> tuple[float, float, float, float, float, float, float, float]:
-    """±q, whichever is the shorter way from q_from (4,) (paper eq. 2), and the relative rotation
-    q ⊗ q_from* with that sign.
+    """±q, whichever is the shorter way from q_from = (fw, fx, fy, fz) (paper eq. 2), and the relative
+    rotation q ⊗ q_from* with that sign.
 
     The relative rotation's w is q_from·q, so its canonical sign is the paper's rule; at exactly 180°
     (w = 0) the vector part's sign decides, so that −q gives the same result, bit for bit.
     """
-    rw, rx, ry, rz = _qmul(qw, qx, qy, qz, q_from[0], -q_from[1], -q_from[2], -q_from[3])
+    rw, rx, ry, rz = _qmul(qw, qx, qy, qz, fw, -fx, -fy, -fz)
     if _canon(rw, rx, ry, rz) != (rw, rx, ry, rz):
         return -qw, -qx, -qy, -qz, -rw, -rx, -ry, -rz
     return qw, qx, qy, qz, rw, rx, ry, rz
@@ -267,23 +289,28 @@ def _shorter_way(
 
 @_jit
 def _plausible(
-    p_ref: FloatArray,
-    q_ref: FloatArray,
+    rpx: float,
+    rpy: float,
+    rpz: float,
+    rqw: float,
+    rqx: float,
+    rqy: float,
+    rqz: float,
     t_ref: int,
     t_ns: int,
     p: FloatArray,
     q: FloatArray,
     par: Params,
 ) -> bool:
-    """Whether (p, q) at t_ns is reachable from the reference sample (p_ref, q_ref) at t_ref within the
+    """Whether (p, q) at t_ns is reachable from the reference sample (rp, rq) at t_ref within the
     outlier speeds."""
     span = (t_ns - t_ref) * 1e-9
-    dx = p[0] - p_ref[0]
-    dy = p[1] - p_ref[1]
-    dz = p[2] - p_ref[2]
+    dx = p[0] - rpx
+    dy = p[1] - rpy
+    dz = p[2] - rpz
     dist = math.sqrt(dx * dx + dy * dy + dz * dz)
     # Angle between the two orientations: of q ⊗ q_ref*.
-    rw, rx, ry, rz = _qmul(q[0], q[1], q[2], q[3], q_ref[0], -q_ref[1], -q_ref[2], -q_ref[3])
+    rw, rx, ry, rz = _qmul(q[0], q[1], q[2], q[3], rqw, -rqx, -rqy, -rqz)
     angle = 2.0 * math.atan2(math.sqrt(rx * rx + ry * ry + rz * rz), abs(rw))
     return dist <= par.outlier_v * span and angle <= par.outlier_w * span
 
@@ -294,10 +321,9 @@ def _new_target(st: State, par: Params, t_ns: int, p: FloatArray, q: FloatArray,
     n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     qw, qx, qy, qz = q[0] / n, q[1] / n, q[2] / n, q[3] / n
     # Where stage 1 is now (evaluated before the piece is replaced): the new piece's start.
-    q0 = st.s_q0
-    q0[0], q0[1], q0[2], q0[3] = _stage1_q(st, t_ns)
+    st.s_q0_0, st.s_q0_1, st.s_q0_2, st.s_q0_3 = _stage1_q(st, t_ns)
     p0x, p0y, p0z = _stage1_p(st, t_ns)
-    qw, qx, qy, qz, rw, rx, ry, rz = _shorter_way(qw, qx, qy, qz, q0)
+    qw, qx, qy, qz, rw, rx, ry, rz = _shorter_way(qw, qx, qy, qz, st.s_q0_0, st.s_q0_1, st.s_q0_2, st.s_q0_3)
     nx, ny, nz, theta = _axis_angle(rw, rx, ry, rz)
     dx, dy, dz = p[0] - p0x, p[1] - p0y, p[2] - p0z
     # Paper eqs. (5)–(6) with the rotation angle θ (twice the paper's Θ): T = max(θ/ω_max, T_s).
@@ -305,13 +331,12 @@ def _new_target(st: State, par: Params, t_ns: int, p: FloatArray, q: FloatArray,
     T_p = max(math.sqrt(dx * dx + dy * dy + dz * dz) / par.v_max, T_s)
     if par.sync:
         T_q = T_p = max(T_q, T_p)
-    axis, q_end, p_start, p_end = st.s_axis, st.s_q_end, st.s_p0, st.s_p_end
-    axis[0], axis[1], axis[2] = nx, ny, nz
+    st.s_axis_0, st.s_axis_1, st.s_axis_2 = nx, ny, nz
     st.s_angle = theta
-    q_end[0], q_end[1], q_end[2], q_end[3] = qw, qx, qy, qz
+    st.s_q_end_0, st.s_q_end_1, st.s_q_end_2, st.s_q_end_3 = qw, qx, qy, qz
     st.s_T_q = T_q
-    p_start[0], p_start[1], p_start[2] = p0x, p0y, p0z
-    p_end[0], p_end[1], p_end[2] = p[0], p[1], p[2]
+    st.s_p0_0, st.s_p0_1, st.s_p0_2 = p0x, p0y, p0z
+    st.s_p_end_0, st.s_p_end_1, st.s_p_end_2 = p[0], p[1], p[2]
     st.s_T_p = T_p
     st.s_t_ns = t_ns
 
@@ -319,33 +344,37 @@ def _new_target(st: State, par: Params, t_ns: int, p: FloatArray, q: FloatArray,
 @_jit
 def _take_input(st: State, par: Params, t_ns: int, p: FloatArray, q: FloatArray, T_s: float) -> int:
     """Gate one new target against the last accepted one (outliers) and follow it; return its status."""
-    if _plausible(st.accepted_p, st.accepted_q, st.accepted_t_ns, t_ns, p, q, par):
+    if _plausible(
+        st.accepted_p_0, st.accepted_p_1, st.accepted_p_2,
+        st.accepted_q_0, st.accepted_q_1, st.accepted_q_2, st.accepted_q_3,
+        st.accepted_t_ns, t_ns, p, q, par,
+    ):  # fmt: skip
         status = TARGET
-    elif st.has_rejected and _plausible(st.rejected_p, st.rejected_q, st.rejected_t_ns, t_ns, p, q, par):
+    elif st.has_rejected and _plausible(
+        st.rejected_p_0, st.rejected_p_1, st.rejected_p_2,
+        st.rejected_q_0, st.rejected_q_1, st.rejected_q_2, st.rejected_q_3,
+        st.rejected_t_ns, t_ns, p, q, par,
+    ):  # fmt: skip
         status = JUMP  # the previous sample was no outlier: the target did jump, and stayed
     else:
-        for i in range(3):
-            st.rejected_p[i] = p[i]
-        for i in range(4):
-            st.rejected_q[i] = q[i]
+        st.rejected_p_0, st.rejected_p_1, st.rejected_p_2 = p[0], p[1], p[2]
+        st.rejected_q_0, st.rejected_q_1, st.rejected_q_2, st.rejected_q_3 = q[0], q[1], q[2], q[3]
         st.rejected_t_ns = t_ns
         st.has_rejected = 1
         return REJECTED
-    for i in range(3):
-        st.accepted_p[i] = p[i]
-    for i in range(4):
-        st.accepted_q[i] = q[i]
+    st.accepted_p_0, st.accepted_p_1, st.accepted_p_2 = p[0], p[1], p[2]
+    st.accepted_q_0, st.accepted_q_1, st.accepted_q_2, st.accepted_q_3 = q[0], q[1], q[2], q[3]
     st.accepted_t_ns = t_ns
     st.has_rejected = 0
     if par.method == FILTER:
         # The filter follows the raw target (zero-order hold), kept as the end of stage 1 in the
         # hemisphere of the previous one (the same rule as eq. (2), so the sign of q does not matter).
         n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-        q_end = st.s_q_end
-        qw, qx, qy, qz, _, _, _, _ = _shorter_way(q[0] / n, q[1] / n, q[2] / n, q[3] / n, q_end)
-        q_end[0], q_end[1], q_end[2], q_end[3] = qw, qx, qy, qz
-        for i in range(3):
-            st.s_p_end[i] = p[i]
+        qw, qx, qy, qz, _, _, _, _ = _shorter_way(
+            q[0] / n, q[1] / n, q[2] / n, q[3] / n, st.s_q_end_0, st.s_q_end_1, st.s_q_end_2, st.s_q_end_3
+        )
+        st.s_q_end_0, st.s_q_end_1, st.s_q_end_2, st.s_q_end_3 = qw, qx, qy, qz
+        st.s_p_end_0, st.s_p_end_1, st.s_p_end_2 = p[0], p[1], p[2]
     else:
         _new_target(st, par, t_ns, p, q, T_s)
     return status
@@ -353,7 +382,9 @@ def _take_input(st: State, par: Params, t_ns: int, p: FloatArray, q: FloatArray,
 
 @_inline
 def _guard(
-    prev: FloatArray,
+    prev_x: float,
+    prev_y: float,
+    prev_z: float,
     x: float,
     y: float,
     z: float,
@@ -367,7 +398,7 @@ def _guard(
     lag: float,
 ) -> tuple[float, float, float, float, int]:
     """Limit one channel's inner velocity x (the filter's first stage) before the second stage;
-    ``prev`` (3,) is its value at the last tick.
+    ``prev`` is its value at the last tick.
 
     Without an acceleration limit: clamp into |x| ≤ vmax — the linear argument says this acts only
     through the nonlinearity of SO(3) (and rounding); the relative excess removed is returned.
@@ -400,16 +431,16 @@ def _guard(
             limited = 1
         f = cap / size
         x, y, z = x * f, y * f, z * f
-    sx = x - prev[0]
-    sy = y - prev[1]
-    sz = z - prev[2]
+    sx = x - prev_x
+    sy = y - prev_y
+    sz = z - prev_z
     step = math.sqrt(sx * sx + sy * sy + sz * sz)
     if step > amax * dt:
         limited = 1
         f = amax * dt / step
-        x = prev[0] + f * sx
-        y = prev[1] + f * sy
-        z = prev[2] + f * sz
+        x = prev_x + f * sx
+        y = prev_y + f * sy
+        z = prev_z + f * sz
     return x, y, z, 0.0, limited
 
 
@@ -452,7 +483,7 @@ def advance(
         n_ticks: Ticks to run (``tail``: at most this many).
         tail: Stop after the first sample that rests on the last target (docs/algorithm.md, tail).
         params: The parameters, a (1,) array of :data:`PARAMS`. state: The run's state, a (1,)
-            array of :data:`STATE`, updated.
+            array of :data:`STATE_FIELDS`, updated.
         out: The fields of :class:`Output`: rows, at least ``n_ticks``.
         status: Per input, IGNORED/TARGET/REJECTED/JUMP (written).
 
@@ -474,11 +505,10 @@ def advance(
     t0 = st.t0_ns
     k = st.k
     # The output state in scalars for the loop; written back at the end.
-    qw, qx, qy, qz = st.q[0], st.q[1], st.q[2], st.q[3]
-    wx, wy, wz = st.w[0], st.w[1], st.w[2]
-    px, py, pz = st.p[0], st.p[1], st.p[2]
-    vx, vy, vz = st.v[0], st.v[1], st.v[2]
-    w_inner, v_inner = st.w_inner, st.v_inner
+    qw, qx, qy, qz = st.q_0, st.q_1, st.q_2, st.q_3
+    wx, wy, wz = st.w_0, st.w_1, st.w_2
+    px, py, pz = st.p_0, st.p_1, st.p_2
+    vx, vy, vz = st.v_0, st.v_1, st.v_2
     n_guard = 0
     n_accel = 0
     guard_max = st.guard_max
@@ -493,8 +523,8 @@ def advance(
                 status[j] = _take_input(st, par, t_in[j], p_in[j], q_in[j], period[j])
             j += 1
         if method == FILTER:
-            rqw, rqx, rqy, rqz = st.s_q_end[0], st.s_q_end[1], st.s_q_end[2], st.s_q_end[3]
-            rpx, rpy, rpz = st.s_p_end[0], st.s_p_end[1], st.s_p_end[2]
+            rqw, rqx, rqy, rqz = st.s_q_end_0, st.s_q_end_1, st.s_q_end_2, st.s_q_end_3
+            rpx, rpy, rpz = st.s_p_end_0, st.s_p_end_1, st.s_p_end_2
         else:
             rqw, rqx, rqy, rqz = _stage1_q(st, t_k)
             rpx, rpy, rpz = _stage1_p(st, t_k)
@@ -528,16 +558,18 @@ def advance(
             jx, jy, jz = c1 * epx - c2 * vx, c1 * epy - c2 * vy, c1 * epz - c2 * vz
             if limited:
                 ix, iy, iz, over_w, lim_w = _guard(
-                    w_inner, ix, iy, iz, ex, ey, ez, wmax, has_alpha, alpha, dt, lag
-                )
+                    st.w_inner_0, st.w_inner_1, st.w_inner_2, ix, iy, iz, ex, ey, ez,
+                    wmax, has_alpha, alpha, dt, lag,
+                )  # fmt: skip
                 jx, jy, jz, over_v, lim_v = _guard(
-                    v_inner, jx, jy, jz, epx, epy, epz, vmax, has_amax, amax, dt, lag
-                )
+                    st.v_inner_0, st.v_inner_1, st.v_inner_2, jx, jy, jz, epx, epy, epz,
+                    vmax, has_amax, amax, dt, lag,
+                )  # fmt: skip
                 n_accel += lim_w | lim_v
                 n_guard += (over_w > GUARD_COUNT_REL) + (over_v > GUARD_COUNT_REL)
                 guard_max = max(guard_max, over_w, over_v)
-            w_inner[0], w_inner[1], w_inner[2] = ix, iy, iz
-            v_inner[0], v_inner[1], v_inner[2] = jx, jy, jz
+            st.w_inner_0, st.w_inner_1, st.w_inner_2 = ix, iy, iz
+            st.v_inner_0, st.v_inner_1, st.v_inner_2 = jx, jy, jz
             wx, wy, wz = wx + g2 * (ix - wx), wy + g2 * (iy - wy), wz + g2 * (iz - wz)
             vx, vy, vz = vx + g2 * (jx - vx), vy + g2 * (jy - vy), vz + g2 * (jz - vz)
             if limited:
@@ -556,10 +588,10 @@ def advance(
             n_out = r + 1
             rested = True
             break
-    st.q[0], st.q[1], st.q[2], st.q[3] = qw, qx, qy, qz
-    st.w[0], st.w[1], st.w[2] = wx, wy, wz
-    st.p[0], st.p[1], st.p[2] = px, py, pz
-    st.v[0], st.v[1], st.v[2] = vx, vy, vz
+    st.q_0, st.q_1, st.q_2, st.q_3 = qw, qx, qy, qz
+    st.w_0, st.w_1, st.w_2 = wx, wy, wz
+    st.p_0, st.p_1, st.p_2 = px, py, pz
+    st.v_0, st.v_1, st.v_2 = vx, vy, vz
     st.k = k
     st.guard_clamps += n_guard
     st.guard_max = guard_max
@@ -584,11 +616,13 @@ def _rests(
         return False
     w2 = out_w[r, 0] ** 2 + out_w[r, 1] ** 2 + out_w[r, 2] ** 2
     v2 = out_v[r, 0] ** 2 + out_v[r, 1] ** 2 + out_v[r, 2] ** 2
-    pe, qe = st.s_p_end, st.s_q_end
-    dx = out_p[r, 0] - pe[0]
-    dy = out_p[r, 1] - pe[1]
-    dz = out_p[r, 2] - pe[2]
-    rw, rx, ry, rz = _qmul(out_q[r, 0], out_q[r, 1], out_q[r, 2], out_q[r, 3], qe[0], -qe[1], -qe[2], -qe[3])
+    dx = out_p[r, 0] - st.s_p_end_0
+    dy = out_p[r, 1] - st.s_p_end_1
+    dz = out_p[r, 2] - st.s_p_end_2
+    rw, rx, ry, rz = _qmul(
+        out_q[r, 0], out_q[r, 1], out_q[r, 2], out_q[r, 3],
+        st.s_q_end_0, -st.s_q_end_1, -st.s_q_end_2, -st.s_q_end_3,
+    )  # fmt: skip
     angle = 2.0 * math.atan2(math.sqrt(rx * rx + ry * ry + rz * rz), abs(rw))
     e2 = eps * eps
     return w2 <= e2 and v2 <= e2 and dx * dx + dy * dy + dz * dz <= e2 and angle <= eps

@@ -401,7 +401,8 @@ class Upsampler:
             ("has_amax", par.a_max_m_s2 is not None),
         ):
             self._par[name] = value
-        self._state = np.zeros(1, dtype=k.STATE)
+        self._state = np.zeros(1, dtype=k.STATE_FIELDS)  # the kernel's; by vector: self._vectors
+        self._vectors = self._state.view(k.STATE)
         self._observer = FrequencyObserver(par.initial_period_s)
         self._started = False
         self._finished = False
@@ -582,7 +583,7 @@ class Upsampler:
         """How long the tail may last [s]: the rest of the stage-1 piece plus :data:`TAIL_TIME_CONSTANTS`
         slow time constants, plus 4·(V/A + √(d/A)) per acceleration-limited channel (d: from the
         output to the target) for an acceleration-limited stop and approach, with margin."""
-        st, par = self._state[0], self.params
+        st, par = self._vectors[0], self.params
         t_next = int(st["t0_ns"]) + int(st["k"]) * self._period_ns
         remaining = max(
             0.0, max(float(st["s_T_q"]), float(st["s_T_p"])) - (t_next - int(st["s_t_ns"])) * 1e-9
@@ -601,7 +602,7 @@ class Upsampler:
 
     def _start(self, t0: int, p: FloatArray, q: FloatArray) -> None:
         """Rest on the first valid sample at t0: the first target, and the start of the grid."""
-        st = self._state
+        st = self._vectors
         q0 = quat.canonical(q / np.linalg.norm(q))
         for name in ("q", "s_q0", "s_q_end", "accepted_q"):
             st[name] = q0

@@ -1,5 +1,6 @@
-"""Reading never limits the pipeline: ≥ 200,000 pose samples/s from a large VICON CSV and a bag,
-side by side with a plain csv-module / straightforward rosbags baseline in the same run."""
+"""Reading never limits the pipeline: ≥ 200,000 pose samples/s from a large VICON CSV, a bag and an
+MCAP file, side by side with a plain csv-module / straightforward rosbags / the ``mcap`` package's
+own reader baseline in the same run."""
 
 from __future__ import annotations
 
@@ -56,6 +57,24 @@ def _baseline_bag(path: Path) -> np.ndarray:
     return np.array(out)
 
 
+def _baseline_mcap(path: Path, decode: bool = True) -> np.ndarray:
+    """The ``mcap`` package's own reader: every message in log-time order, decoded by mcap_ros2
+    (``decode``), or only cut out of the chunks (``iter_messages``: the raw bytes, the floor of
+    any reader that goes through it)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    out = []
+    with path.open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        if not decode:
+            return np.array([m.log_time for _, _, m in reader.iter_messages(topics=["/hand"])])
+        for _, _, message, m in reader.iter_decoded_messages(topics=["/hand"]):
+            pos, o = m.pose.position, m.pose.orientation
+            out.append((message.log_time, pos.x, pos.y, pos.z, o.x, o.y, o.z, o.w))
+    return np.array(out)
+
+
 @pytest.fixture(scope="module")
 def nexus_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     import writers_vicon
@@ -72,6 +91,17 @@ def ros1_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     t, p, q = _motion(N)
     path = tmp_path_factory.mktemp("bench") / "big.bag"
     return writers_ros.write_ros1_bag(path, "/hand", "PoseStamped", t, p, q)
+
+
+@pytest.fixture(scope="module", params=["none", "zstd"])
+def mcap_file(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    import writers_ros
+
+    t, p, q = _motion(N)
+    path = tmp_path_factory.mktemp("bench") / f"big_{request.param}.mcap"
+    return writers_ros.write_mcap_ros2(
+        path, "/hand", "PoseStamped", t, p, q, tf_distractor=False, compression=request.param
+    )
 
 
 @pytest.fixture(scope="module")
@@ -114,3 +144,27 @@ def test_bench_bag(which: str, ros1_bag: Path, ros2_bag: Path) -> None:
         speedup=t_base / t_ours,
     )
     assert rate >= 200_000
+
+
+def test_bench_mcap(mcap_file: Path) -> None:
+    """The chunk reader of mirrorkit/io/mcap.py (message indexes + numpy) against mcap's iterators."""
+    ours = read_log(mcap_file, Selection())
+    base = _baseline_mcap(mcap_file)
+    assert len(ours.stream) == base.shape[0] == N
+    np.testing.assert_array_equal(ours.stream.p, base[:, 1:4])  # the same messages, the same order
+    t_ours = best_of(lambda: read_log(mcap_file, Selection()))
+    t_raw = best_of(lambda: _baseline_mcap(mcap_file, decode=False), repeat=1)
+    t_base = best_of(lambda: _baseline_mcap(mcap_file), repeat=1)
+    rate = N / t_ours
+    report(
+        f"read mcap ({mcap_file.stem.removeprefix('big_')}) PoseStamped",
+        samples=N,
+        mirrorkit_s=t_ours,
+        baseline_mcap_iter_messages_s=t_raw,
+        baseline_mcap_ros2_decoded_s=t_base,
+        samples_per_s=rate,
+        speedup_vs_decoded=t_base / t_ours,
+        speedup_vs_raw=t_raw / t_ours,
+    )
+    assert rate >= 200_000
+    assert t_ours < t_base
