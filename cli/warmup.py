@@ -4,9 +4,10 @@ The set-up step of ``make demo`` and ``make test`` runs this once, so that a new
 loads the kernels (about a second) instead of compiling them (half a minute on two cores). It runs
 the real commands in this process on a small generated log, so every kernel is compiled for exactly
 the argument types the commands use: ``upsample`` to CSV, NPZ and MCAP, and ``verify-limits`` with
-the joints CSV. The cache lands where numba keeps it: beside the modules, in ``NUMBA_CACHE_DIR`` if
-set, or in numba's user-wide cache (``$XDG_CACHE_HOME/numba``, ``~/.cache/numba`` by default) when
-the package folder is read-only (docs/performance.md).
+the joints CSV and ``--place auto`` (its preview solves its poses in a kernel of its own). The cache
+lands where numba keeps it: beside the modules, in ``NUMBA_CACHE_DIR`` if set, or in numba's
+user-wide cache (``$XDG_CACHE_HOME/numba``, ``~/.cache/numba`` by default) when the package folder
+is read-only (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -58,6 +59,8 @@ def main() -> None:
                 str(d / "r.json"),
                 "--joints-out",
                 str(d / "j.csv"),
+                "--place",
+                "auto",
             ]
         )
         for args in commands:
