@@ -14,7 +14,7 @@ from reference_upsample import SOURCE, assert_guarantees, random_log
 
 from mirrorkit import quat
 from mirrorkit.stream import PoseStream
-from mirrorkit.upsample import Trajectory, UpsampleParams, Upsampler
+from mirrorkit.upsample import MAX_TAIL_S, Trajectory, UpsampleParams, Upsampler
 
 FIELDS = ("p", "q", "v", "w", "p_slerp", "q_slerp")
 SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -54,7 +54,23 @@ def test_the_guarantee_holds_on_random_logs(seed: int, params: UpsampleParams) -
     if s.valid.any():
         assert traj.t_ns[0] == s.t_ns[np.argmax(s.valid)]
         assert traj.t_ns[-1] >= s.t_ns[-1] - params.period_ns
-        assert ups.settled
+        # It comes to rest, unless the rest is beyond the tail's bound (MAX_TAIL_S: a far last
+        # target at low limits, e.g. metres at 0.1 m/s); then the tail runs the whole bound and
+        # a finding says so.
+        if not ups.settled:
+            assert any(f.code == "tail_not_settled" for f in ups.findings)
+            assert traj.t_ns[-1] - s.t_ns[-1] >= (MAX_TAIL_S - 0.01) * 1e9
+
+
+def test_a_rest_beyond_the_tail_bound_runs_the_whole_bound_and_says_so() -> None:
+    """Seed 1439 at 0.3 rad/s, 0.1 m/s and an over-damped filter (K 100, D 120): the last target
+    is too far to reach within MAX_TAIL_S (found by hypothesis); the limits hold all the same."""
+    s = log_from_seed(1439)
+    params = UpsampleParams(omega_max_rad_s=0.3, v_max_m_s=0.1, K=100.0, D=120.0)
+    traj, ups = run(s, params)
+    assert_guarantees(traj, params)
+    assert not ups.settled and any(f.code == "tail_not_settled" for f in ups.findings)
+    assert (MAX_TAIL_S - 0.01) * 1e9 <= traj.t_ns[-1] - s.t_ns[-1] <= MAX_TAIL_S * 1e9
 
 
 def test_the_guarantee_holds_on_a_seeded_sweep() -> None:
