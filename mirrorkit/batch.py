@@ -17,6 +17,7 @@ The exit code of a batch is the worst of its rows (:func:`exit_code`).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -298,19 +299,31 @@ def _upsample(job: Job) -> Row:
 
 
 def _verify(job: Job) -> Row:
+    """verify-limits of one log, streamed as ``mirrorkit verify-limits`` without figures runs it
+    (:func:`mirrorkit.pipeline.verify_streamed`): memory bounded whatever the log's length, the
+    joint motion written as it comes, every output of the log placed together at the end."""
     from mirrorkit import pipeline
-    from mirrorkit.io.outputs import write_text
-    from mirrorkit.report import build_report, joints_csv, report_json, report_markdown
+    from mirrorkit.io.outputs import Outputs
+    from mirrorkit.report import build_report, report_json, report_markdown
 
-    run = pipeline.verify(job.log, job.selection, job.params)
-    report = build_report(run)
     out = job.outputs
-    if "report" in out:
-        write_text(out["report"], report_json(report), force=job.force)
-    if "markdown" in out:
-        write_text(out["markdown"], report_markdown(report), force=job.force)
-    if "joints" in out:
-        write_text(out["joints"], joints_csv(run), force=job.force)
+    with Outputs(inputs=(job.log,), force=job.force) as outs:
+        for role, option in (("report", "--report"), ("markdown", "--markdown"), ("joints", "--joints")):
+            if role in out:
+                outs.add(out[role], option)
+        with contextlib.ExitStack() as stack:
+            joints = None
+            if "joints" in out:
+                from mirrorkit.io.joints_out import open_joints
+
+                names = pipeline.load_arm(job.params).joint_names
+                joints = stack.enter_context(open_joints(out["joints"], names, outputs=outs))
+            run = pipeline.verify_streamed(job.log, job.selection, job.params, joints_out=joints)
+        report = build_report(run)
+        if "report" in out:
+            outs.write_text(out["report"], report_json(report))
+        if "markdown" in out:
+            outs.write_text(out["markdown"], report_markdown(report))
     return row_from_report(job.log, job.key, report)
 
 

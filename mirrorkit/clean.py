@@ -169,7 +169,7 @@ def _normalise(s: _Samples) -> bool:
     off = valid & (np.abs(norm - 1.0) > 1e-6)
     if off.any():
         s.findings.append(_marked("renormalized", "quaternions not of unit norm were normalised", t, off))
-    s.q[valid] = s.q[valid] / norm[valid, None]
+    np.divide(s.q, norm[:, None], out=s.q, where=valid[:, None])
     s.q[~valid] = (1.0, 0.0, 0.0, 0.0)
     return no_orientation
 

@@ -22,7 +22,6 @@ from mirrorkit.errors import ConfigError
 from mirrorkit.io import read_log
 from mirrorkit.rate import RateEstimate, estimate_rate, timing_findings
 from mirrorkit.stream import Finding, FloatArray, IntArray, LogContents, PoseStream, Selection
-from mirrorkit.verdict import Verdict
 
 if TYPE_CHECKING:
     from mirrorkit.dynamics import Rollout, RolloutState
@@ -53,16 +52,19 @@ class Inspection:
     """A log read, cleaned and timed: what ``mirrorkit info`` shows.
 
     Attributes:
-        contents: What the reader found (format, streams, the raw selected stream).
+        contents: What the reader found (format, streams, findings); its ``stream`` is the cleaned
+            one, as the raw samples are not kept (on a long log they are a copy of it in memory).
         stream: The selected stream after cleaning.
         rate: Timing statistics of the cleaned stream.
         findings: Reader and cleaning findings, in that order.
+        samples_read: How many samples the reader gave (before cleaning).
     """
 
     contents: LogContents
     stream: PoseStream
     rate: RateEstimate
     findings: tuple[Finding, ...]
+    samples_read: int
 
     def to_json(self) -> dict[str, Any]:
         """The object ``mirrorkit info --json`` prints."""
@@ -76,7 +78,7 @@ class Inspection:
             "streams": [info.to_json() for info in self.contents.streams],
             "selected": s.source.name,
             "frame": s.source.frame,
-            "samples": len(self.contents.stream),
+            "samples": self.samples_read,
             "valid_samples": int(s.valid.sum()),
             "duration_s": round(duration, 6),
             "rate_hz": None if r.rate_hz is None else round(r.rate_hz, 4),
@@ -99,9 +101,11 @@ def inspect(path: str | Path, selection: Selection | None = None, *, orientation
     """
     contents = read_log(path, selection)
     stream, cleaning = clean(contents.stream, contents.streams, orientation=orientation)
+    samples_read = len(contents.stream)
+    contents = dataclasses.replace(contents, stream=stream)  # the raw samples are let go
     rate = estimate_rate(stream)
     timing = timing_findings(rate, stream.source, int(np.count_nonzero(stream.valid)))
-    return Inspection(contents, stream, rate, contents.findings + cleaning + timing)
+    return Inspection(contents, stream, rate, contents.findings + cleaning + timing, samples_read)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -341,6 +345,7 @@ def verify_inspection(
     """:func:`verify` of a log already read and cleaned, on a loaded arm (the advice search runs
     it again and again with other settings)."""
     from mirrorkit.upsample import upsample
+    from mirrorkit.verdict import Verdict
 
     report = progress or _no_progress
     fitted = fit(inspection, robot, config)
@@ -410,6 +415,7 @@ def verify_streamed(
             depends on it.
     """
     from mirrorkit.upsample import STREAM_MAX_TICKS, StreamedUpsample, Trajectory
+    from mirrorkit.verdict import Verdict
 
     report = progress or _no_progress
     report("read", 0.0)

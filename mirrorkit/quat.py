@@ -79,11 +79,13 @@ def make_continuous(q: npt.ArrayLike, reference: npt.ArrayLike | None = None) ->
     a = np.array(q, dtype=np.float64).reshape(-1, 4)
     if a.shape[0] == 0:
         return a, 0
-    prev = np.vstack([a[:1] if reference is None else np.asarray(reference, dtype=np.float64)[None], a[:-1]])
-    neg = np.einsum("ij,ij->i", prev, a) < 0.0
+    neg = np.empty(a.shape[0], dtype=np.bool_)
+    first = a[:1] if reference is None else np.asarray(reference, dtype=np.float64).reshape(1, 4)
+    np.less(np.einsum("ij,ij->i", first, a[:1]), 0.0, out=neg[:1])
+    np.less(np.einsum("ij,ij->i", a[:-1], a[1:]), 0.0, out=neg[1:])
     # A flip between k-1 and k propagates to every later sample: parity of the cumulative count.
     flip = np.cumsum(neg) % 2 == 1
-    a[flip] *= -1.0
+    np.negative(a, out=a, where=flip[:, None])
     return a, int(np.count_nonzero(neg))
 
 

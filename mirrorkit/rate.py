@@ -26,6 +26,10 @@ CHANGE_EPS_RAD = 1e-9
 GAP_FACTOR = 3.0
 
 
+#: :func:`changed_mask` compares this many valid samples at a time.
+CHANGE_BLOCK = 65_536
+
+
 def changed_mask(
     p: FloatArray, q: FloatArray, valid: BoolArray, prev: tuple[FloatArray, FloatArray] | None = None
 ) -> BoolArray:
@@ -44,21 +48,24 @@ def changed_mask(
     n = p.shape[0]
     out = np.zeros(n, dtype=np.bool_)
     idx = np.flatnonzero(valid)
-    if idx.size == 0:
-        return out
-    pv, qv = p[idx], q[idx]
-    if prev is None:
-        p_before = np.vstack([np.full((1, 3), np.inf), pv[:-1]])
-        q_before = np.vstack([np.zeros((1, 4)), qv[:-1]])
-    else:
-        p_before = np.vstack([prev[0][None], pv[:-1]])
-        q_before = np.vstack([prev[1][None], qv[:-1]])
-    moved = np.max(np.abs(pv - p_before), axis=1) > CHANGE_EPS_M
-    # The vector part of q_before* ⊗ q is sin(angle/2)·axis: exactly zero for a repeated sample (unlike
-    # 1 − |q·q_before|, which rounding leaves at ~1e-16, far above CHANGE_EPS_RAD² / 8).
-    rel = quat.multiply(quat.conjugate(q_before), qv)
-    turned = np.linalg.norm(rel[:, 1:], axis=1) > 0.5 * CHANGE_EPS_RAD
-    out[idx] = moved | turned
+    # Element by element in blocks of CHANGE_BLOCK valid samples, so that a long log makes no large
+    # temporaries (the same booleans as in one piece).
+    for a in range(0, idx.size, CHANGE_BLOCK):
+        block = idx[a : a + CHANGE_BLOCK]
+        pv, qv = p[block], q[block]
+        if prev is None:
+            p_before = np.vstack([np.full((1, 3), np.inf), pv[:-1]])
+            q_before = np.vstack([np.zeros((1, 4)), qv[:-1]])
+        else:
+            p_before = np.vstack([prev[0][None], pv[:-1]])
+            q_before = np.vstack([prev[1][None], qv[:-1]])
+        moved = np.max(np.abs(pv - p_before), axis=1) > CHANGE_EPS_M
+        # The vector part of q_before* ⊗ q is sin(angle/2)·axis: exactly zero for a repeated sample
+        # (unlike 1 − |q·q_before|, which rounding leaves at ~1e-16, far above CHANGE_EPS_RAD² / 8).
+        rel = quat.multiply(quat.conjugate(q_before), qv)
+        turned = np.linalg.norm(rel[:, 1:], axis=1) > 0.5 * CHANGE_EPS_RAD
+        out[block] = moved | turned
+        prev = (pv[-1], qv[-1])
     return out
 
 

@@ -1,4 +1,4 @@
-"""The verification report of ``verify-limits``: JSON (docs/formats.md) and Markdown, and the joint CSV.
+"""The verification report of ``verify-limits``: JSON (docs/formats.md) and Markdown, and the summary text.
 
 Deterministic: the same input and parameters give the same bytes (keys sorted, numbers rounded to
 9 significant digits, only the input's file name — no absolute paths, no clock).
@@ -6,7 +6,6 @@ Deterministic: the same input and parameters give the same bytes (keys sorted, n
 
 from __future__ import annotations
 
-import io
 import json
 from collections.abc import Sequence
 from pathlib import Path
@@ -299,16 +298,6 @@ def report_html(report: dict[str, Any], figures: Sequence[tuple[str, str, str]] 
         f"mirrorkit verify-limits: {'PASSED' if report['passed'] else 'FAILED'} ({report['input']['file']})"
     )
     return markdown_html(text, title, {name: svg for name, _, svg in figures})
-
-
-def joints_csv(run: VerifyRun) -> str:
-    """``--joints-out`` as CSV text (:mod:`mirrorkit.io.joints_out`) of a whole run."""
-    from mirrorkit.io.csv_format import CsvTable
-    from mirrorkit.io.joints_out import csv_header
-
-    buf = io.BytesIO()
-    CsvTable(buf, csv_header(run.robot.nq)).write(run.joints.t_ns, run.joints.q, run.joints.dq, run.tau)
-    return buf.getvalue().decode("ascii")
 
 
 #: Findings the summary repeats on stderr: they change what the command should be.

@@ -299,6 +299,10 @@ def _map_increment(delta: FloatArray, calibration: Calibration) -> FloatArray:
     return np.column_stack([np.cos(half), np.sin(half)[:, None] * axis])
 
 
+#: :func:`retarget` maps this many samples at a time.
+RETARGET_BLOCK = 65_536
+
+
 def retarget(
     stream: PoseStream,
     calibration: Calibration,
@@ -317,7 +321,17 @@ def retarget(
     """
     if calibration.mode == "relative" and reference is None:
         reference = reference_pose(stream, calibration)
-    p, q = retarget_arrays(stream.p, stream.q, calibration, home_p=home_p, home_q=home_q, reference=reference)
+    n = len(stream)
+    p, q = np.empty((n, 3)), np.empty((n, 4))
+    # Sample by sample, so a block at a time gives the same numbers in bounded temporaries; never
+    # a block of one row when there are more, as numpy multiplies a lone row by another route.
+    starts = list(range(0, n, RETARGET_BLOCK))
+    if len(starts) > 1 and n - starts[-1] == 1:
+        starts.pop()
+    for a, b in zip(starts, [*starts[1:], n], strict=True):
+        p[a:b], q[a:b] = retarget_arrays(
+            stream.p[a:b], stream.q[a:b], calibration, home_p=home_p, home_q=home_q, reference=reference
+        )
     return replace(stream, t_ns=stretch_time(stream.t_ns, calibration.time_scale), p=p, q=q)
 
 

@@ -1032,16 +1032,8 @@ def input_speeds(stream: PoseStream, accepted: BoolArray | None = None) -> Input
     valid_t = stream.t_ns[stream.valid]
     total_s = (int(valid_t[-1]) - int(valid_t[0])) * 1e-9 if valid_t.size else 0.0
     use = stream.valid if accepted is None else stream.valid & accepted
-    idx = np.flatnonzero(use)
+    idx = np.flatnonzero(changed_mask(stream.p, stream.q, use))
     # Element-wise work in blocks, so that a long log makes no large temporaries (same numbers).
-    changed = np.empty(idx.size, dtype=np.bool_)
-    prev = None
-    for a in range(0, idx.size, _SPEED_BLOCK):
-        block = idx[a : a + _SPEED_BLOCK]
-        p_b, q_b = stream.p[block], stream.q[block]
-        changed[a : a + block.size] = changed_mask(p_b, q_b, np.ones(block.size, dtype=np.bool_), prev)
-        prev = (p_b[-1], q_b[-1])
-    idx = idx[changed]
     if idx.size < 2:
         z = np.zeros(0)
         return InputSpeeds(z, z, z, total_s)
@@ -1117,7 +1109,12 @@ _Reference = tuple[IntArray, FloatArray, FloatArray]
 class _DelaySearch:
     """The problem of :func:`delay_s` for an output of ``samples`` ticks from ``t0``: the input
     reference, and which output samples each stage compares with it (so that a streamed output can
-    hand over just those)."""
+    hand over just those).
+
+    It keeps the times of the input samples it compares with (``t_in``) and their indices in the
+    stream, not copies of their poses: the reference needs only the samples on either side of its
+    few thousand times (:meth:`_reference`).
+    """
 
     t0: int
     period: int
@@ -1127,8 +1124,9 @@ class _DelaySearch:
     step: int
     max_points: int
     t_in: IntArray
-    p_in: FloatArray
-    q_in: FloatArray
+    index: IntArray
+    p: FloatArray
+    q: FloatArray
     v2: float
     w2: float
 
@@ -1149,14 +1147,23 @@ class _DelaySearch:
         """
         use = stream.valid if targets is None else stream.valid & np.isin(stream.t_ns, targets)
         valid = np.flatnonzero(use)
+        del use
         if valid.size < 2 or samples < 3:
             return None
         t_in = stream.t_ns[valid]
-        p_in = stream.p[valid]
-        q_in, _ = quat.make_continuous(quat.normalize(stream.q[valid]))
         dt_in = np.diff(t_in) * 1e-9
-        v2 = float(np.mean(np.sum(np.diff(p_in, axis=0) ** 2, axis=1) / dt_in**2))
-        w2 = float(np.mean((quat.rotation_angle(q_in[:-1], q_in[1:]) / dt_in) ** 2))
+        # The mean squared speeds between consecutive samples, element by element in blocks (the
+        # same numbers as from whole arrays, without copies of the input's poses). The rotation
+        # angle is the same for q and −q, so the signs need not be made continuous here.
+        v2_each, w2_each = np.empty(dt_in.size), np.empty(dt_in.size)
+        for a in range(0, dt_in.size, _SPEED_BLOCK):
+            pair = valid[a : a + _SPEED_BLOCK + 1]
+            p, q = stream.p[pair], quat.normalize(stream.q[pair])
+            dt = dt_in[a : a + pair.size - 1]
+            v2_each[a : a + dt.size] = np.sum(np.diff(p, axis=0) ** 2, axis=1) / dt**2
+            w2_each[a : a + dt.size] = (quat.rotation_angle(q[:-1], q[1:]) / dt) ** 2
+        v2, w2 = float(np.mean(v2_each)), float(np.mean(w2_each))
+        del v2_each, w2_each, dt_in
         if v2 == 0.0 and w2 == 0.0:
             return None
         max_shift = min(int(DELAY_SEARCH_S / (period * 1e-9)), samples // 2)
@@ -1164,15 +1171,29 @@ class _DelaySearch:
         if last < 1 or max_shift < 2:
             return None
         step = max(1, round(DELAY_COARSE_S / (period * 1e-9)))
-        return cls(t0, period, samples, max_shift, last, step, max_points, t_in, p_in, q_in, v2, w2)
+        return cls(
+            t0, period, samples, max_shift, last, step, max_points, t_in, valid, stream.p, stream.q, v2, w2
+        )
 
     def _reference(self, n: int) -> _Reference:
+        """The input at ``n`` grid times: positions linearly interpolated, quaternions by normalised
+        linear interpolation of sign-continuous neighbours.
+
+        Only the samples on either side of each time are taken; np.interp finds the same interval
+        among them and computes the same value as among all the samples. Their signs are made
+        continuous among themselves: each interval's two ends get the relative sign they have in
+        the whole sequence, and a sign common to both changes only the sign of the interpolated
+        quaternion, which the costs square away (negation is exact).
+        """
         ticks = np.unique(np.linspace(0, self.last, min(n, self.last + 1)).round().astype(np.int64))
         t_eval = self.t0 + ticks * self.period
-        p_ref = np.column_stack([np.interp(t_eval, self.t_in, self.p_in[:, i]) for i in range(3)])
-        q_ref = quat.normalize(
-            np.column_stack([np.interp(t_eval, self.t_in, self.q_in[:, i]) for i in range(4)])
-        )
+        before = np.searchsorted(self.t_in, t_eval, side="right") - 1
+        near = np.unique(np.clip(np.concatenate([before, before + 1]), 0, self.t_in.size - 1))
+        t_near, rows = self.t_in[near], self.index[near]
+        p_near = self.p[rows]
+        q_near, _ = quat.make_continuous(quat.normalize(self.q[rows]))
+        p_ref = np.column_stack([np.interp(t_eval, t_near, p_near[:, i]) for i in range(3)])
+        q_ref = quat.normalize(np.column_stack([np.interp(t_eval, t_near, q_near[:, i]) for i in range(4)]))
         return ticks, p_ref, q_ref
 
     def coarse(self) -> tuple[IntArray, _Reference]:
@@ -1380,7 +1401,7 @@ class StreamedUpsample:
         if search is not None and fine is not None:
             shifts, ref, gather = fine
             delay = search.result(shifts, search.costs(shifts, ref, *gather.values()))
-        del search, fine  # the input's copies it holds: before the statistics make their own
+        del search, fine  # its times and indices of the input: before the statistics make their own
         accepted = np.isin(stream.t_ns, targets)
         stats = _stats(stream, out, targets, accepted, ups, self.params, delay)
         return UpsampleSummary(

@@ -184,6 +184,27 @@ def test_the_summary_figure_has_a_row_for_a_log_in_error_and_needs_matplotlib(
     assert "summary.svg" not in (third / "summary.md").read_text() and not (third / "summary.svg").exists()
 
 
+@pytest.mark.parametrize("strict", [False, True], ids=["passes", "fails"])
+def test_a_log_of_a_batch_gets_the_bytes_of_a_single_run(tmp_path: Path, strict: bool) -> None:
+    """A batch runs verify-limits streamed, as the single command does: the same report, Markdown
+    and joint motion, byte for byte."""
+    config = tmp_path / "config.toml"
+    config.write_text(Path(DEMO).read_text() + ("\n[checks]\ntracking_error_mm = 1e-6\n" if strict else ""))
+    log = str(FIXTURES / "hand_tracker.csv")
+    one = {name: tmp_path / f"one.{name}" for name in ("report.json", "report.md", "joints.csv")}
+    code, _, err = run(
+        "verify-limits", log, "--config", str(config), "--report", str(one["report.json"]),
+        "--markdown", str(one["report.md"]), "--joints-out", str(one["joints.csv"]), "--no-advice", "-q",
+    )  # fmt: skip
+    assert code == (1 if strict else 0), err
+    out = tmp_path / "out"
+    out.mkdir()
+    code, _, err = run("verify-limits", log, "--config", str(config), "--out-dir", str(out), "--joints", "-q")
+    assert code == (1 if strict else 0), err
+    for name, path in one.items():
+        assert (out / f"hand_tracker.{name}").read_bytes() == path.read_bytes(), name
+
+
 def test_single_file_options_and_missing_out_dir_are_usage_errors(tmp_path: Path) -> None:
     two = [str(FIXTURES / "hand_tracker.csv"), str(FIXTURES / "hand_odom.mcap")]
     code, _, err = run("upsample", *two, "-o", str(tmp_path / "a.csv"))

@@ -248,3 +248,36 @@ def test_ladder_every_truncation_is_read_or_refused(tmp_path: Path) -> None:
             np.testing.assert_allclose(contents.stream.p[:n], p[:n], atol=1e-6)
             outcomes["read"] += 1
     assert outcomes["read"] > 0 and outcomes["refused"] > 0
+
+
+@pytest.mark.parametrize("cells", [1, 100], ids=["row by row", "a few rows"])
+def test_rows_parsed_in_chunks_give_the_whole_table(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, cells: int
+) -> None:
+    import mirrorkit.io.csvtext as csvtext
+
+    text = _text(tmp_path)
+    lines = text.split("\n")
+    cells_30 = lines[7 + 30].split(",")
+    cells_30[2:9] = [""] * 7  # an occlusion: empty cells, one sample invalid
+    holes = "\n".join([*lines[: 7 + 30], ",".join(cells_30), *lines[7 + 31 :]])
+    cases = {"good": text, "holes": holes} | {case: bad for case, bad, _, _ in _ladder(text)}
+
+    paths = {name: tmp_path / f"case{i}.csv" for i, name in enumerate(cases)}
+    for name, path in paths.items():
+        path.write_text(cases[name])
+
+    def outcome(path: Path) -> object:
+        try:
+            contents = read_log(path, Selection(subject="Hand"))
+        except InputError as exc:
+            return exc.one_line()
+        s = contents.stream
+        return tuple(a.tobytes() for a in (s.t_ns, s.p, s.q, s.valid)), contents.findings, contents.streams
+
+    whole = {name: outcome(path) for name, path in paths.items()}
+    assert isinstance(whole["good"], tuple) and isinstance(whole["holes"], tuple)
+    assert whole["good"][0] != whole["holes"][0]
+    monkeypatch.setattr(csvtext, "CHUNK_CELLS", cells)
+    for name, path in paths.items():
+        assert outcome(path) == whole[name], name

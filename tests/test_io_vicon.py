@@ -561,3 +561,86 @@ def test_ladder_any_flipped_byte_is_read_or_refused(tmp_path: Path, position: in
         read_log(path)
     except InputError as exc:
         assert exc.path == str(path)
+
+
+# --- rows parsed in chunks: the table, findings and errors of the whole block ----------------------
+
+
+def _outcome(path: Path, selection: Selection | None = None) -> object:
+    """Everything a read gives (the stream's bytes, findings, listing), or its error line."""
+    try:
+        contents = read_log(path, selection)
+    except InputError as exc:
+        return exc.one_line()
+    s = contents.stream
+    arrays = tuple(a.tobytes() for a in (s.t_ns, s.p, s.q, s.valid))
+    return arrays, contents.findings, contents.streams
+
+
+def _long_block(tmp_path: Path) -> dict[str, Path]:
+    """A 1,000-frame Segments export, and copies with trouble deep inside it: NaN and empty cells,
+    short and padded rows, a bad cell, a value beyond the labels."""
+    p, q, valid = _poses(1000, seed=3)
+    good = write_nexus_segments_csv(
+        tmp_path / "good.csv", None, p, q, valid, with_devices_block=False, crlf=False
+    )
+    lines = good.read_text().split("\n")
+    first = next(i for i, line in enumerate(lines) if line.startswith("1,"))
+
+    def edited(name: str, edits: dict[int, str]) -> Path:
+        out = list(lines)
+        for k, row in edits.items():
+            out[first + k] = row
+        path = tmp_path / f"{name}.csv"
+        path.write_text("\n".join(out))
+        return path
+
+    return {
+        "good": good,
+        "holes": edited(
+            "holes",
+            {
+                600: "601,0,0,0,NaN,1,2,3",
+                601: "602,0,0,0,1,,2,3",
+                777: "778,0,0,0,1,inf,2,3",
+                800: "801,0,1,2",
+                900: "901,0,0,0,1,1,2,3,,,,",
+            },
+        ),
+        "bad cell": edited("bad", {100: "101,0,0,0,1,1,2,3", 850: "851,0,0,0,1,2O1,2,3"}),
+        "beyond the labels": edited("beyond", {700: "701,0,0,0,1,1,2,3,,9"}),
+        "tabs": _write(tmp_path / "tabs.csv", (SEGMENTS_HEAD + ROWS * 40).replace(",", "\t")),
+    }
+
+
+@pytest.mark.parametrize("cells", [1, 20, 8 * 97], ids=["row by row", "2 rows", "97 rows"])
+def test_rows_parsed_in_chunks_give_the_whole_block(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, cells: int
+) -> None:
+    import mirrorkit.io.vicon as vicon
+
+    cases = {name: (path, None) for name, path in _long_block(tmp_path).items()}
+    for case, text, selection, _, _ in LADDER:
+        cases[f"ladder {case}"] = (_write(tmp_path / f"{len(cases)}.csv", text or MARKERS_TEXT), selection)
+    whole = {name: _outcome(path, sel) for name, (path, sel) in cases.items()}
+    assert isinstance(whole["good"], tuple)
+    bad = cases["bad cell"][0]
+    assert whole["bad cell"] == (
+        f"{bad}:line 856, column 6 (Hand:Hand TX): not a number: '2O1'; data cells hold numbers or nothing "
+        "(an occlusion gap)"
+    )
+    codes = {f.code: f for f in whole["holes"][1]}  # type: ignore[index]
+    assert codes["non_finite_cells"].count == 2 and codes["short_rows"].count == 1
+    monkeypatch.setattr(vicon, "CHUNK_CELLS", cells)
+    for name, (path, selection) in cases.items():
+        assert _outcome(path, selection) == whole[name], name
+
+
+def test_real_pyomeca_rows_parsed_in_chunks(monkeypatch: pytest.MonkeyPatch) -> None:
+    import mirrorkit.io.vicon as vicon
+
+    path, selection = realdata("pyomeca_markers.csv"), Selection(markers=HAND_MARKERS)
+    whole = _outcome(path, selection)
+    assert isinstance(whole, tuple)
+    monkeypatch.setattr(vicon, "CHUNK_CELLS", 1000)  # 6 rows of 155 cells at a time
+    assert _outcome(path, selection) == whole

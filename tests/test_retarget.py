@@ -346,3 +346,33 @@ def test_new_calibration_keys_are_checked_with_their_ranges() -> None:
     ):
         with pytest.raises(ConfigError, match=match):
             Calibration(**kwargs)  # type: ignore[arg-type]
+
+
+CALIBRATIONS = [
+    Calibration(scale=0.4, mirror=True, q_base_tracker=(0.0, 0.0, 0.0, 1.0)),
+    Calibration(mode="absolute", scale=0.9, mirror=True, p_hand_tool=(0.0, 0.0, 0.1)),
+    Calibration(orientation="scaled", rotation_scale=0.5, anchor="center", up="y"),
+    Calibration(orientation="yaw", rotation_scale=0.7, mirror=True),
+    Calibration(orientation="off", time_scale=2.0),
+]
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 8, 15, 16, 1000])
+@pytest.mark.parametrize("calibration", CALIBRATIONS, ids=range(len(CALIBRATIONS)))
+def test_a_stream_mapped_in_blocks_is_the_stream_mapped_whole(
+    monkeypatch: pytest.MonkeyPatch, n: int, calibration: Calibration
+) -> None:
+    import mirrorkit.retarget as retarget_module
+
+    rng = np.random.default_rng(n)
+    p = rng.normal(0.0, 0.3, (n, 3))
+    q = Rotation.random(n, random_state=n).as_quat()[:, [3, 0, 1, 2]]
+    valid = rng.random(n) > 0.2
+    valid[0] = True
+    source = Source(path="hand.csv", format="test", name="Hand")
+    s = PoseStream.from_arrays(np.arange(n) * 10_000_000, p, q, source, valid=valid)
+    monkeypatch.setattr(retarget_module, "RETARGET_BLOCK", 7)
+    mapped = retarget(s, calibration, home_p=HOME_P, home_q=HOME_Q)
+    reference = retarget_module.reference_pose(s, calibration)
+    p_whole, q_whole = retarget_arrays(p, q, calibration, home_p=HOME_P, home_q=HOME_Q, reference=reference)
+    assert mapped.p.tobytes() == p_whole.tobytes() and mapped.q.tobytes() == q_whole.tobytes()

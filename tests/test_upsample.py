@@ -487,6 +487,39 @@ def _line(speed_m_s: float, seconds: float, rate_hz: int = 50) -> PoseStream:
     return stream(t, np.column_stack([x, 0 * x, 0 * x]), np.tile([1.0, 0.0, 0.0, 0.0], (t.size, 1)))
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_delay_search_takes_the_whole_input_s_numbers_without_copying_it(seed: int) -> None:
+    """The delay search keeps no copy of the input's poses: its mean squared speeds (blocks) and
+    its reference (interpolated among the samples either side of each time) are those of the
+    obvious whole-array computation, bit for bit (the reference up to the sign of a quaternion,
+    which the costs square away). Logs longer than a block, with sign flips and invalid samples."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 3 * up._SPEED_BLOCK))
+    t = np.cumsum(rng.integers(5_000_000, 15_000_000, n))
+    p = np.cumsum(rng.normal(0.0, 0.003, (n, 3)), axis=0)
+    q = quat.normalize(np.cumsum(rng.normal(0.0, 0.05, (n, 4)), axis=0) + np.array([1.0, 0.0, 0.0, 0.0]))
+    q *= np.where(rng.random(n) < 0.3, -1.0, 1.0)[:, None]
+    s = stream(t, p, q, valid=rng.random(n) > 0.1)
+    samples, period = 15 * n, 1_000_000
+    t0 = int(s.t_ns[np.flatnonzero(s.valid)[0]])
+    targets = None if seed % 2 else s.t_ns[s.valid][:: 1 + seed]
+    search = up._DelaySearch.plan(s, targets, t0, period, samples)
+    assert search is not None
+    use = s.valid if targets is None else s.valid & np.isin(s.t_ns, targets)
+    t_in, p_in = s.t_ns[use], s.p[use]
+    q_in, _ = quat.make_continuous(quat.normalize(s.q[use]))
+    dt = np.diff(t_in) * 1e-9
+    assert search.v2 == float(np.mean(np.sum(np.diff(p_in, axis=0) ** 2, axis=1) / dt**2))
+    assert search.w2 == float(np.mean((quat.rotation_angle(q_in[:-1], q_in[1:]) / dt) ** 2))
+    for n in (5, 400, 2000):
+        ticks, p_ref, q_ref = search._reference(n)
+        t_eval = t0 + ticks * period
+        assert np.array_equal(p_ref, np.column_stack([np.interp(t_eval, t_in, p_in[:, i]) for i in range(3)]))
+        whole = quat.normalize(np.column_stack([np.interp(t_eval, t_in, q_in[:, i]) for i in range(4)]))
+        assert np.array_equal(np.abs(q_ref), np.abs(whole))
+        assert np.all((q_ref == whole).all(axis=1) | (q_ref == -whole).all(axis=1))
+
+
 def test_a_delay_at_the_end_of_the_search_is_a_lower_bound_with_its_reason() -> None:
     res = upsample(_line(1.5, 10.0), UpsampleParams())
     assert res.stats.delay_s == pytest.approx(up.DELAY_SEARCH_S)

@@ -19,6 +19,8 @@ from mirrorkit.stream import Finding, FloatArray
 
 #: How many non-blank lines the delimiter is judged on.
 PROBE_LINES = 8
+#: :func:`parse_numbers` parses about this many cells at a time (bounded buffers) [cells].
+CHUNK_CELLS = 1 << 19
 
 _NAMES = {",": "commas", "\t": "tabs", ";": "semicolons"}
 
@@ -37,7 +39,8 @@ def sniff_delimiter(lines: Sequence[str]) -> str:
 
 
 def comma_separated(lines: list[str], path: str | Path) -> tuple[list[str], Finding | None]:
-    """The lines with their cells separated by commas, and a finding when they were not.
+    """The lines with their cells separated by commas (``lines`` itself, changed in place), and a
+    finding when they were not.
 
     Raises:
         InputError: the cells are separated by semicolons.
@@ -52,25 +55,31 @@ def comma_separated(lines: list[str], path: str | Path) -> tuple[list[str], Find
             where=Place(line=1),
             hint="export the file again with commas as the delimiter and points as decimal marks",
         )
-    return [line.replace("\t", ",") for line in lines], Finding(
-        "tab_delimited", "the cells are separated by tabs, not commas; read as such"
-    )
+    for i, line in enumerate(lines):  # in place: one copy of the text at a time
+        lines[i] = line.replace("\t", ",")
+    return lines, Finding("tab_delimited", "the cells are separated by tabs, not commas; read as such")
 
 
 def parse_numbers(rows: Sequence[str], width: int) -> FloatArray | None:
-    """Comma-separated rows of numbers (empty cells are NaN), shape (len(rows), width), in one numpy
-    call; None when a row has another number of cells or a cell is not a number (the caller then
-    walks the rows to name the bad cell).
+    """Comma-separated rows of numbers (empty cells are NaN), shape (len(rows), width), parsed by
+    numpy :data:`CHUNK_CELLS` cells at a time (the text is never copied whole); None when a row has
+    another number of cells or a cell is not a number (the caller then walks the rows to name the
+    bad cell).
     """
     if not rows or any(r.count(",") != width - 1 for r in rows):
         return None
-    # Empty cells become "nan": sentinel commas make leading and trailing empty cells ",," too; two
-    # passes, as str.replace does not overlap matches (",,," -> ",nan,,").
-    body = ("," + ",".join(rows) + ",").replace(",,", ",nan,").replace(",,", ",nan,")
-    try:
-        values = np.fromstring(body[1:-1], sep=",")
-    except ValueError:
-        return None
-    if values.size != len(rows) * width:
-        return None
-    return values.reshape(len(rows), width)
+    table = np.empty((len(rows), width))
+    step = max(1, CHUNK_CELLS // width)
+    for a in range(0, len(rows), step):
+        chunk = rows[a : a + step]
+        # Empty cells become "nan": sentinel commas make leading and trailing empty cells ",," too;
+        # two passes, as str.replace does not overlap matches (",,," -> ",nan,,").
+        body = ("," + ",".join(chunk) + ",").replace(",,", ",nan,").replace(",,", ",nan,")
+        try:
+            values = np.fromstring(body[1:-1], sep=",")
+        except ValueError:
+            return None
+        if values.size != len(chunk) * width:
+            return None
+        table[a : a + len(chunk)] = values.reshape(len(chunk), width)
+    return table

@@ -121,6 +121,7 @@ def read(path: Path, selection: Selection) -> LogContents:
             )
     f = _scan(path)
     table = _table(f)
+    f.lines = []  # the text is not needed once its numbers are parsed: most of the memory of a long take
     streams = tuple(StreamInfo(a.name, f"optitrack/{a.kind}", table.shape[0]) for a in f.assets)
     if selection.markers:
         name, p, q, valid = _fit_markers(f, table, selection)

@@ -270,7 +270,7 @@ class Outputs:
             outs.add(joints, "--joints-out")
             run = pipeline.verify(...)              # the work
             outs.write_text(report, report_json(...))
-            outs.write_text(joints, joints_csv(...))
+            outs.write(joints, lambda tmp: write_joints(tmp, ...))
         # here both files exist, or (on any exception or stop signal) neither, and no temporary file
 
     Rules: an output is never an input nor inside an input folder (a ROS 2 bag; a file of a bag

@@ -13,9 +13,10 @@ Each block is::
 Rows may be padded with commas; CR LF line ends and a UTF-8 byte-order mark are accepted, and a
 file that is not UTF-8 is read as Latin-1 (reported as a finding), and a tab-separated one as if
 its tabs were commas (:mod:`mirrorkit.io.csvtext`, a finding too). The numbers of a block are
-parsed in one numpy call; only when that fails is the block parsed cell by cell, to name the first
-bad cell. Columns are found by their labels inside each group, never by position, and every column that is
-used must carry a known unit (lengths ``mm``, ``cm``, ``m``; angles ``deg``, ``rad``; an empty
+parsed by numpy a chunk of rows at a time (bounded buffers, whatever the file's length); only a
+chunk where that fails is parsed cell by cell, to name the first bad cell. Columns are found by
+their labels inside each group, never by position, and every column that is used must carry a
+known unit (lengths ``mm``, ``cm``, ``m``; angles ``deg``, ``rad``; an empty
 length unit is taken as VICON's default ``mm`` and reported as a finding).
 
 What each block yields:
@@ -67,7 +68,7 @@ import numpy as np
 from mirrorkit import quat
 from mirrorkit.clean import MAX_PLAUSIBLE_M
 from mirrorkit.errors import InputError, SelectionError
-from mirrorkit.io.csvtext import comma_separated
+from mirrorkit.io.csvtext import CHUNK_CELLS, comma_separated
 from mirrorkit.io.selection import choose, part_matcher, split_name
 from mirrorkit.rigid import RigidFitError, fit_findings, fit_rigid_body
 from mirrorkit.stream import (
@@ -175,6 +176,7 @@ def read(path: Path, selection: Selection) -> LogContents:
     lines, latin1 = _decode(path)
     lines, tabs = comma_separated(lines, path)
     f = _File(path, lines)
+    del lines  # f holds them, and lets them go once the numbers are parsed (_table)
     if latin1:
         f.findings.append(Finding("encoding", "the file is not UTF-8 text; it was read as Latin-1"))
     if tabs is not None:
@@ -208,8 +210,11 @@ def _decode(path: Path) -> tuple[list[str], bool]:
         # Nexus on Windows may write names in the local code page; Latin-1 decodes any byte, and
         # garbage still fails below at the line where it stands.
         text, latin1 = data.decode("latin-1"), True
-    text = text.replace("\r\n", "\n")
-    return (text.replace("\r", "\n") if "\r" in text else text).split("\n"), latin1
+    del data  # one copy of the file at a time: bytes, text, then lines
+    if "\r" in text:
+        text = text.replace("\r\n", "\n")
+        text = text.replace("\r", "\n")
+    return text.split("\n"), latin1
 
 
 def _blank(line: str) -> bool:
@@ -523,48 +528,61 @@ def _resolve_markers(f: _File, streams: Sequence[_Stream], selection: Selection)
 
 
 def _table(f: _File, block: _Block) -> FloatArray:
-    """The block's data rows as floats, shape (N, n_cols); empty cells are NaN. Parsed once."""
+    """The block's data rows as floats, shape (N, n_cols); empty cells are NaN. Parsed once.
+
+    A read takes the numbers of one block (the columns of a stream, or of the markers fitted
+    together, are in one block), so the file's lines are let go once they are parsed: on a long
+    export they are most of the reader's memory.
+    """
     if block.line not in f.tables:
+        if f.tables:
+            raise RuntimeError("a VICON read takes the numbers of one block only")
         f.tables[block.line] = _parse_table(f, block)
+        f.lines = []
     return f.tables[block.line]
 
 
 def _parse_table(f: _File, block: _Block) -> FloatArray:
-    rows = f.lines[block.start : block.stop]
-    n_cols = block.n_cols
-    if not rows:
+    n_cols = width = block.n_cols
+    start, stop = block.start, block.stop
+    if start == stop:
         raise InputError(
             f"the {block.name} block has a header but no data rows",
             path=f.path,
-            where=f"line {block.start + 1}",
+            where=f"line {start + 1}",
             hint="export a trial with at least one frame",
         )
+    # The rows are read CHUNK_CELLS cells at a time, twice: once for their shape, once for their
+    # numbers, so that the text is never copied whole (a 2-hour export is 55 MB of text).
+    step = max(1, CHUNK_CELLS // max(width, 1))
+    chunks = [(a, min(a + step, stop)) for a in range(start, stop, step)]
     # Padding of empty cells at the end of a row means nothing (and a row padded with millions of
     # commas must not widen the table): strip it, then a row still longer than the labels has a value
     # in a column without a label.
-    short = sum(1 for r in rows if r.count(",") + 1 < n_cols)
-    rows = [r.rstrip(" \t,") for r in rows]
-    counts = [r.count(",") for r in rows]
-    long = next((k for k, c in enumerate(counts) if c + 1 > n_cols), None)
-    if long is not None:
-        raise InputError(
-            "a value stands in a column without a label",
-            path=f.path,
-            where=f"line {block.start + long + 1}, column {counts[long] + 1}",
-            hint=f"the label row (line {block.line + 3}) names {n_cols} columns",
-        )
-    width = n_cols
-    cells, size = len(rows) * width, sum(map(len, rows))
+    short = size = 0
+    for a, b in chunks:
+        rows = f.lines[a:b]
+        short += sum(1 for r in rows if r.count(",") + 1 < n_cols)
+        rows = [r.rstrip(" \t,") for r in rows]
+        long = next((k for k, r in enumerate(rows) if r.count(",") + 1 > n_cols), None)
+        if long is not None:
+            raise InputError(
+                "a value stands in a column without a label",
+                path=f.path,
+                where=f"line {a + long + 1}, column {rows[long].count(',') + 1}",
+                hint=f"the label row (line {block.line + 3}) names {n_cols} columns",
+            )
+        size += sum(map(len, rows))
+    n_rows = stop - start
+    cells = n_rows * width
     if cells > 2 * size + MAX_PADDED_CELLS:
         raise InputError(
-            f"the {block.name} block's {len(rows)} rows hold {size:,} bytes, far too few for the {width:,} "
+            f"the {block.name} block's {n_rows} rows hold {size:,} bytes, far too few for the {width:,} "
             "columns its label row names",
             path=f.path,
             where=f"line {block.line + 3}",
             hint="the label row is damaged, or the rows are cut short",
         )
-    if min(counts) + 1 < width:
-        rows = [r + "," * (width - 1 - c) if c + 1 < width else r for r, c in zip(rows, counts, strict=True)]
     if short:
         f.findings.append(
             Finding(
@@ -574,25 +592,46 @@ def _parse_table(f: _File, block: _Block) -> FloatArray:
                 count=short,
             )
         )
-    # Empty cells become "nan": wrap in sentinel commas so that leading and trailing empty cells
-    # are ",," too; two passes because str.replace does not overlap matches (",,," -> ",nan,,").
-    body = "," + ",".join(rows) + ","
-    literal = "n" in body or "N" in body
-    body = body.replace(",,", ",nan,").replace(",,", ",nan,")
-    try:
-        values = np.fromstring(body[1:-1], sep=",")
-    except ValueError:
-        values = np.empty(0)
-    if values.size != len(rows) * width:
-        values = _table_slowly(f, block, rows, width)
-    table = values.reshape(len(rows), width)
-    if literal:
-        _report_non_finite(f, block, rows, n_cols)
+    table = np.empty((n_rows, width))
+    non_finite: list[int] = []
+    for a, b in chunks:
+        rows = [r.rstrip(" \t,") for r in f.lines[a:b]]
+        counts = [r.count(",") for r in rows]
+        if min(counts) + 1 < width:
+            rows = [
+                r + "," * (width - 1 - c) if c + 1 < width else r for r, c in zip(rows, counts, strict=True)
+            ]
+        # Empty cells become "nan": wrap in sentinel commas so that leading and trailing empty
+        # cells are ",," too; two passes because str.replace does not overlap matches (",,," ->
+        # ",nan,,").
+        body = "," + ",".join(rows) + ","
+        literal = "n" in body or "N" in body
+        body = body.replace(",,", ",nan,").replace(",,", ",nan,")
+        try:
+            values = np.fromstring(body[1:-1], sep=",")
+        except ValueError:
+            values = np.empty(0)
+        del body
+        if values.size != len(rows) * width:
+            values = _table_slowly(f, block, a, rows, width)
+        table[a - start : b - start] = values.reshape(len(rows), width)
+        if literal:
+            non_finite += _non_finite_rows(a, rows, n_cols)
+    if non_finite:
+        f.findings.append(
+            Finding(
+                "non_finite_cells",
+                f"NaN or infinite values in {_count(len(non_finite), 'row')} of the {block.name} block "
+                f"(first at line {non_finite[0] + 1}); those samples are invalid",
+                count=len(non_finite),
+            )
+        )
     return table
 
 
-def _table_slowly(f: _File, block: _Block, rows: list[str], width: int) -> FloatArray:
-    """Parse cell by cell, to name the first bad one (or accept what the fast path did not)."""
+def _table_slowly(f: _File, block: _Block, first: int, rows: list[str], width: int) -> FloatArray:
+    """Parse cell by cell the rows from line index ``first``, to name the first bad cell (or accept
+    what the fast path did not)."""
     out = np.full((len(rows), width), np.nan)
     for k, row in enumerate(rows):
         for c, cell in enumerate(row.split(",")):
@@ -607,7 +646,7 @@ def _table_slowly(f: _File, block: _Block, rows: list[str], width: int) -> Float
                 raise InputError(
                     f"not a number: {_show(text)}",
                     path=f.path,
-                    where=f"line {block.start + k + 1}, column {c + 1} ({_column_name(block, c)})",
+                    where=f"line {first + k + 1}, column {c + 1} ({_column_name(block, c)})",
                     hint="data cells hold numbers or nothing (an occlusion gap)",
                 ) from None
     return out.reshape(-1)
@@ -620,21 +659,13 @@ def _column_name(block: _Block, col: int) -> str:
     return f"{group} {label}" if group and col >= 2 else label
 
 
-def _report_non_finite(f: _File, block: _Block, rows: list[str], n_cols: int) -> None:
-    hits = [
-        k
+def _non_finite_rows(first: int, rows: list[str], n_cols: int) -> list[int]:
+    """The line indices of the rows (from line index ``first``) that hold a NaN or infinite cell."""
+    return [
+        first + k
         for k, row in enumerate(rows)
         if any(c.strip().lower() in _NON_FINITE for c in row.split(",")[:n_cols])
     ]
-    if hits:
-        f.findings.append(
-            Finding(
-                "non_finite_cells",
-                f"NaN or infinite values in {_count(len(hits), 'row')} of the {block.name} block (first "
-                f"at line {block.start + hits[0] + 1}); those samples are invalid",
-                count=len(hits),
-            )
-        )
 
 
 def _frames(f: _File, block: _Block, table: FloatArray) -> IntArray:
