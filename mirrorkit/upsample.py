@@ -767,11 +767,21 @@ def upsample(
     out = _OutputStats(par.period_ns * 1e-9)
     out.add(traj)
     targets = np.concatenate(ups._target_times)
-    accepted = np.isin(stream.t_ns, targets)
+    accepted = _among(stream.t_ns, targets)
     stats = _stats(stream, out, targets, accepted, ups, par, _delay(stream.take(accepted), traj))
     return UpsampleResult(
         trajectory=traj, findings=_findings(ups, stats, par, cut), stats=stats, rejected_t_ns=_rejected(ups)
     )
+
+
+def _among(t_ns: IntArray, times: IntArray) -> BoolArray:
+    """Which of the strictly increasing times ``t_ns`` are in ``times``: ``np.isin``'s answer by
+    binary search, without its sort of both arrays (a long log's largest transient)."""
+    out = np.zeros(t_ns.size, dtype=np.bool_)
+    if t_ns.size and times.size:
+        at = np.minimum(np.searchsorted(t_ns, times), t_ns.size - 1)
+        out[at[t_ns[at] == times]] = True
+    return out
 
 
 def _rejected(ups: Upsampler) -> IntArray:
@@ -1145,7 +1155,7 @@ class _DelaySearch:
         Args:
             targets: Compare with the valid samples at these times only (None: every valid sample).
         """
-        use = stream.valid if targets is None else stream.valid & np.isin(stream.t_ns, targets)
+        use = stream.valid if targets is None else stream.valid & _among(stream.t_ns, targets)
         valid = np.flatnonzero(use)
         del use
         if valid.size < 2 or samples < 3:
@@ -1402,7 +1412,7 @@ class StreamedUpsample:
             shifts, ref, gather = fine
             delay = search.result(shifts, search.costs(shifts, ref, *gather.values()))
         del search, fine  # its times and indices of the input: before the statistics make their own
-        accepted = np.isin(stream.t_ns, targets)
+        accepted = _among(stream.t_ns, targets)
         stats = _stats(stream, out, targets, accepted, ups, self.params, delay)
         return UpsampleSummary(
             findings=_findings(ups, stats, self.params, self._cut),

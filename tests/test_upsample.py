@@ -487,6 +487,14 @@ def _line(speed_m_s: float, seconds: float, rate_hz: int = 50) -> PoseStream:
     return stream(t, np.column_stack([x, 0 * x, 0 * x]), np.tile([1.0, 0.0, 0.0, 0.0], (t.size, 1)))
 
 
+def test_among_is_isin_for_increasing_times() -> None:
+    rng = np.random.default_rng(5)
+    for n in (0, 1, 2, 50, 5000):
+        t = np.cumsum(rng.integers(1, 9, n)).astype(np.int64)
+        for times in (t[rng.random(n) < 0.6], rng.integers(-5, 9 * n + 5, n), t[:0], t[-1:] + 1 if n else t):
+            assert np.array_equal(up._among(t, times), np.isin(t, times))
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_delay_search_takes_the_whole_input_s_numbers_without_copying_it(seed: int) -> None:
     """The delay search keeps no copy of the input's poses: its mean squared speeds (blocks) and
