@@ -705,4 +705,7 @@ def _token(value: Any) -> str:
 
 def main() -> None:
     """Console-script entry point."""
+    from mirrorkit._memory import map_large_blocks
+
+    map_large_blocks()
     cli(prog_name="mirrorkit")

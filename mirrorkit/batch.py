@@ -244,6 +244,9 @@ def run_job(job: Job) -> Row:
 
     Runs anywhere: here, in a worker process, or on a Dask worker (it needs only the paths).
     """
+    from mirrorkit._memory import map_large_blocks
+
+    map_large_blocks()  # in whatever process the job lands (docs/performance.md)
     from mirrorkit.io import selection_for
 
     began = time.perf_counter()

@@ -1041,23 +1041,31 @@ def input_speeds(stream: PoseStream, accepted: BoolArray | None = None) -> Input
     """
     valid_t = stream.t_ns[stream.valid]
     total_s = (int(valid_t[-1]) - int(valid_t[0])) * 1e-9 if valid_t.size else 0.0
+    del valid_t
     use = stream.valid if accepted is None else stream.valid & accepted
     idx = np.flatnonzero(changed_mask(stream.p, stream.q, use))
-    # Element-wise work in blocks, so that a long log makes no large temporaries (same numbers).
+    del use
     if idx.size < 2:
         z = np.zeros(0)
         return InputSpeeds(z, z, z, total_s)
-    dt = np.diff(stream.t_ns[idx]) * 1e-9
-    keep = (np.diff(np.cumsum(~stream.valid)[idx]) == 0) & (dt <= GAP_FACTOR * float(np.median(dt)))
-    dist = np.empty(idx.size - 1)
-    angle = np.empty(idx.size - 1)
+    dt_all = np.diff(stream.t_ns[idx]) * 1e-9
+    longest = GAP_FACTOR * float(np.median(dt_all))
+    invalid_before = np.cumsum(~stream.valid)
+    # Element-wise work in blocks, so that a long log makes no large temporaries (same numbers).
+    dt_s, v_m_s, omega_rad_s = np.empty(dt_all.size), np.empty(dt_all.size), np.empty(dt_all.size)
+    kept = 0
     for a in range(0, idx.size - 1, _SPEED_BLOCK):
         pair = idx[a : a + _SPEED_BLOCK + 1]
+        dt = dt_all[a : a + pair.size - 1]
+        keep = (np.diff(invalid_before[pair]) == 0) & (dt <= longest)
         p, q = stream.p[pair], stream.q[pair]
-        dist[a : a + pair.size - 1] = np.linalg.norm(np.diff(p, axis=0), axis=1)
-        angle[a : a + pair.size - 1] = quat.rotation_angle(q[:-1], q[1:])
-    dt, dist, angle = dt[keep], dist[keep], angle[keep]
-    return InputSpeeds(dt, dist / dt, angle / dt, total_s)
+        dt = dt[keep]
+        b = kept + dt.size
+        dt_s[kept:b] = dt
+        v_m_s[kept:b] = np.linalg.norm(np.diff(p, axis=0), axis=1)[keep] / dt
+        omega_rad_s[kept:b] = quat.rotation_angle(q[:-1], q[1:])[keep] / dt
+        kept = b
+    return InputSpeeds(dt_s[:kept], v_m_s[:kept], omega_rad_s[:kept], total_s)
 
 
 #: The command is reported as catching up when its peak speed is above the input's by this factor.
