@@ -484,6 +484,24 @@ def test_damaged_files_raise_only_mirrorkit_errors(
             assert str(exc).startswith(str(damaged))
 
 
+def test_a_zstd_frame_claiming_exabytes_is_refused_not_allocated(tmp_path: Path) -> None:
+    """A damaged zstd frame header (8-byte content size) claims far more than its chunk record:
+    zstandard would allocate it (MemoryError, found by the test above); it is refused first."""
+    n = 30
+    t = 1_700_000_001_000_000_000 + np.arange(n, dtype=np.int64) * 10_000_000
+    path = writers_ros.write_mcap_ros2(
+        tmp_path / "a.mcap", "/tf", "TFMessage", t, np.zeros((n, 3)), np.tile([1.0, 0, 0, 0], (n, 1)),
+        tf_static=True, compression="zstd",
+    )  # fmt: skip
+    raw = bytearray(path.read_bytes())
+    at = raw.find(b"\x28\xb5\x2f\xfd")  # the zstd magic of the first chunk's frame
+    raw[at + 4] = 0xE0  # frame header: single segment, an 8-byte content size (the next 8 bytes)
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(raw))
+    with pytest.raises(InputError, match=r"a chunk's zstd frame claims \d+ bytes, its record \d+"):
+        read_log(bad, Selection(frame="hand"))
+
+
 # --- writers ----------------------------------------------------------------------------------------
 
 

@@ -60,7 +60,7 @@ try:
 
     _DAMAGE = (*_DAMAGE, zstandard.ZstdError)
 except ImportError:  # pragma: no cover - mcap reads zstd chunks only with it
-    pass
+    zstandard = None  # type: ignore[assignment]
 # mcap_ros2 on a schema it cannot parse (its vendored rosidl parser raises NameError for bad names).
 _SCHEMA_DAMAGE: tuple[type[BaseException], ...] = (*_DAMAGE, InvalidSpecification, NameError, TypeError)
 # mcap_ros2's decoder on bytes that do not fit the schema.
@@ -328,6 +328,17 @@ class _Log:
         chunk = Chunk.read(ReadDataStream(io.BytesIO(blob[_RECORD_HEAD:])))
         if chunk.uncompressed_size != chunk_index.uncompressed_size:
             raise McapError("chunk and chunk index disagree on its size")
+        if chunk.compression == "zstd" and zstandard is not None:
+            # zstandard allocates what the frame header claims, whatever the record says: a damaged
+            # header would ask for exabytes (MemoryError) or more than the chunk holds.
+            try:
+                claimed = zstandard.frame_content_size(chunk.data)
+            except zstandard.ZstdError as exc:
+                raise McapError(f"damaged zstd frame in a chunk ({exc})") from None
+            if claimed > chunk.uncompressed_size:
+                raise McapError(
+                    f"a chunk's zstd frame claims {claimed} bytes, its record {chunk.uncompressed_size}"
+                )
         stream, size = get_chunk_data_stream(chunk)
         return stream.read(size) if size else b""
 
