@@ -3,6 +3,8 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.stamp-install
+# The up-sampler's kernel built ahead of time (mirrorkit/_aot.py), again whenever its sources change.
+AOT    := $(VENV)/.stamp-aot
 DEMO_LOG := fixtures/hand_nexus.csv
 
 .PHONY: demo test lint bench soak fuzz fixtures golden figures clean
@@ -15,6 +17,10 @@ $(STAMP): setup.cfg pyproject.toml
 	$(BIN)/python -m mirrorkit.cli.warmup
 	touch $(STAMP)
 
+$(AOT): $(STAMP) mirrorkit/_upsample_kernel.py mirrorkit/_upsample_layout.py
+	$(BIN)/python -m mirrorkit._aot
+	touch $(AOT)
+
 DEMO_SELECT := --subject Hand
 DEMO_CONFIG := fixtures/demo.toml
 # The advice (docs/cli.md): the whole reach fails, verify-limits says what passes, and it does.
@@ -23,7 +29,7 @@ DEMO_TOO_MUCH := --scale 1
 DEMO_ADVISED := --scale 0.47
 README_FIGURE := joint_velocity.svg
 
-demo: $(STAMP)
+demo: $(STAMP) $(AOT)
 	mkdir -p out/demo
 	$(BIN)/mirrorkit info $(DEMO_LOG) $(DEMO_SELECT)
 	$(BIN)/mirrorkit upsample $(DEMO_LOG) $(DEMO_SELECT) --config $(DEMO_CONFIG) -o out/demo/hand_1khz.csv --force
@@ -35,7 +41,7 @@ demo: $(STAMP)
 	    --force --markdown out/demo/advice.md || test $$? -eq 1
 	$(BIN)/mirrorkit verify-limits $(DEMO_LOG) $(DEMO_SELECT) --config $(DEMO_CONFIG) $(DEMO_ADVISED)
 
-lint: $(STAMP)
+lint: $(STAMP) $(AOT)
 	$(BIN)/ruff check mirrorkit cli tests fixtures tools
 	$(BIN)/ruff format --check mirrorkit cli tests fixtures tools
 	$(BIN)/mypy mirrorkit cli
@@ -43,7 +49,7 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest -q tests --ignore=tests/bench
 
-bench: $(STAMP)
+bench: $(STAMP) $(AOT)
 	mkdir -p out
 	$(BIN)/python -m pip install --quiet -e '.[dev,plots,cluster,bench]'
 	$(BIN)/python -m pytest -q -s tests/bench 2>&1 | tee out/bench.txt
@@ -81,4 +87,4 @@ golden: $(STAMP)
 	$(BIN)/python -m pytest -q tests/test_golden.py --update-golden
 
 clean:
-	rm -rf $(VENV) out build *.egg-info .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) out build *.egg-info .pytest_cache .mypy_cache .ruff_cache mirrorkit/_aot

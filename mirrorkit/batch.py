@@ -476,10 +476,12 @@ def _bug_row(job: Job, exc: BaseException) -> Row:
 
 def _init_worker() -> None:
     """Load, once per worker process, what every job needs: the robot model's libraries and the
-    compiled kernels (from numba's cache)."""
-    import mirrorkit._upsample_kernel
+    compiled kernels (the up-sampler's built ahead of time, or from numba's cache)."""
     import mirrorkit.io.csv_format
     import mirrorkit.robot  # noqa: F401
+    from mirrorkit.upsample import _kernel
+
+    _kernel()
 
 
 def _run_pool(jobs: Sequence[Job], workers: int, finished: Callable[[int, Row], None]) -> None:

@@ -168,28 +168,34 @@ def upsample_to_file(
     *,
     force: bool = False,
     chunk_samples: int | None = None,
+    keep_bytes: int | None = None,
     progress: Progress | None = None,
 ) -> UpsampleRun[UpsampleSummary]:
     """Read a log, up-sample it and write the result to ``output`` (``.csv``, ``.npz``, ``.mcap``),
-    streamed: the output is never whole in memory, whatever the log's length, and the file's bytes
-    are those of :func:`upsample_log` + :func:`mirrorkit.io.outputs.write_trajectory`.
+    streamed in bounded memory whatever the log's length; the file's bytes are those of
+    :func:`upsample_log` + :func:`mirrorkit.io.outputs.write_trajectory`.
 
     Args:
         chunk_samples: Input samples up-sampled at a time (default: 20 s of the log); the output
             does not depend on it.
+        keep_bytes: An output of at most this many bytes is computed once and kept in memory until
+            written (default :data:`mirrorkit.upsample.STREAM_KEEP_BYTES`); a longer one is computed
+            again piece by piece. The output does not depend on it.
 
     Raises:
         InputError: as :func:`inspect`. OutputError: as :func:`mirrorkit.io.outputs.open_trajectory`.
     """
     from mirrorkit.io.outputs import check_trajectory_output, open_trajectory
-    from mirrorkit.upsample import StreamedUpsample
+    from mirrorkit.upsample import STREAM_KEEP_BYTES, StreamedUpsample
 
     check_trajectory_output(output, force=force, inputs=(path,))
     report = progress or _no_progress
     report("read", 0.0)
     inspection = inspect(path, selection)
     streamed = StreamedUpsample(inspection.stream, params, chunk_samples=chunk_samples)
-    samples = streamed.measure(progress=lambda f: report("upsample", 0.1 + 0.3 * f))
+    # Counted first (the NPZ writer lays out its file from the count); a short output is kept.
+    keep = STREAM_KEEP_BYTES if keep_bytes is None else keep_bytes
+    samples = streamed.measure(progress=lambda f: report("upsample", 0.1 + 0.3 * f), keep_bytes=keep)
     with open_trajectory(output, samples, force=force, inputs=(path,)) as out:
         summary = streamed.run(out.write, progress=lambda f: report("write", 0.4 + 0.6 * f))
         run = UpsampleRun(inspection, summary)

@@ -27,7 +27,6 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from functools import cache
-from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -335,8 +334,15 @@ class UpsampleResult(UpsampleSummary):
 
 
 @cache
-def _kernel() -> ModuleType:
-    """The numba kernel module, compiled (or loaded from numba's cache) on first use."""
+def _kernel() -> Any:
+    """The kernel: its ahead-of-time build for the current sources if there is one (loaded without
+    numba, :mod:`mirrorkit._aot`), else the numba module, compiled (or loaded from numba's cache) on
+    first use. Both give the same bits."""
+    from mirrorkit import _aot
+
+    built = _aot.load()
+    if built is not None:
+        return built
     from mirrorkit import _upsample_kernel as kernel
 
     return kernel
@@ -1312,6 +1318,10 @@ class _Gather:
 STREAM_CHUNK_S = 20.0
 #: … and never makes an output block longer than this many ticks (a long gap in the input).
 STREAM_MAX_TICKS = 65_536
+#: ``upsample`` keeps an output of at most this many bytes in memory from the counting run
+#: (:meth:`StreamedUpsample.measure`), 160 MiB: 25 minutes at 1 kHz (112 bytes a sample). A longer
+#: one is computed again, piece by piece, so memory stays bounded whatever the log's length.
+STREAM_KEEP_BYTES = 160 * 2**20
 
 
 class StreamedUpsample:
@@ -1367,6 +1377,7 @@ class StreamedUpsample:
         else:
             self._starts = np.arange(0, len(stream), max(1, chunk_samples))
         self._measured: tuple[_OutputStats, Upsampler] | None = None
+        self._kept: list[Trajectory] | None = None
 
     def _pieces(self, ups: Upsampler, progress: Callable[[float], None] | None) -> Iterator[Trajectory]:
         """One run of the up-sampler over the stream, as output pieces."""
@@ -1378,14 +1389,43 @@ class StreamedUpsample:
                 progress(b / n)
         yield ups.finish()
 
-    def measure(self, progress: Callable[[float], None] | None = None) -> int:
-        """Run once: the number of output samples (and the statistics, kept for :meth:`run`)."""
+    def measure(self, progress: Callable[[float], None] | None = None, *, keep_bytes: int = 0) -> int:
+        """Run once: the number of output samples (and the statistics, kept for :meth:`run`).
+
+        Args:
+            keep_bytes: Keep the output in memory while it takes at most this many bytes, so that
+                :meth:`run` hands over these pieces instead of computing them twice more (the same
+                bits: the up-sampler is deterministic); a longer output is let go as soon as it
+                passes the bound. Not with ``keep_stage1``.
+        """
+        if keep_bytes and self.keep_stage1:
+            raise ValueError("StreamedUpsample.measure(keep_bytes=...) with keep_stage1")
         ups = Upsampler(self.params)
         out = _OutputStats(self.params.period_ns * 1e-9)
+        kept: list[Trajectory] | None = [] if keep_bytes > 0 else None
+        size = 0
         for piece in self._pieces(ups, progress):
             out.add(piece)
+            if kept is not None:
+                size += sum(a.nbytes for a in (piece.t_ns, piece.p, piece.q, piece.v, piece.w))
+                if size <= keep_bytes:
+                    kept.append(piece)
+                else:
+                    kept = None  # too long: let it go
         self._measured = (out, ups)
+        self._kept = kept
         return out.samples
+
+    def _again(self, progress: Callable[[float], None] | None) -> Iterator[Trajectory]:
+        """The output once more: the pieces :meth:`measure` kept (handed over once), or a new run."""
+        kept, self._kept = self._kept, None
+        if kept is None:
+            yield from self._pieces(Upsampler(self.params, keep_stage1=self.keep_stage1), progress)
+            return
+        for i, piece in enumerate(kept):
+            yield piece
+            if progress is not None:
+                progress((i + 1) / len(kept))
 
     def run(
         self, write: Callable[[Trajectory], None], progress: Callable[[float], None] | None = None
@@ -1404,14 +1444,16 @@ class StreamedUpsample:
         if search is not None:
             shifts, ref = search.coarse()
             coarse = _Gather(_at(shifts, ref))
-            for piece in self._pieces(Upsampler(self.params), _part(progress, 0.0, 0.3)):
-                coarse.add(piece)
+            if self._kept is not None:
+                for piece in self._kept:
+                    coarse.add(piece)
+            else:
+                for piece in self._pieces(Upsampler(self.params), _part(progress, 0.0, 0.3)):
+                    coarse.add(piece)
             best = search.best_coarse(shifts, search.costs(shifts, ref, *coarse.values()))
             shifts, ref = search.fine(best)
             fine = (shifts, ref, _Gather(_at(shifts, ref)))
-        for piece in self._pieces(
-            Upsampler(self.params, keep_stage1=self.keep_stage1), _part(progress, 0.3, 1.0)
-        ):
+        for piece in self._again(_part(progress, 0.3, 1.0)):
             write(piece)
             if fine is not None:
                 fine[2].add(piece)

@@ -40,13 +40,14 @@ def _one_second() -> int:
 
 @pytest.mark.parametrize("suffix", [".csv", ".npz", ".mcap"])
 @pytest.mark.parametrize("chunk", ["1 s", 997, None])
+@pytest.mark.parametrize("keep", [None, 0, 50_000])  # kept (the default bound), run again, let go midway
 def test_streamed_file_is_the_whole_log_file(
-    tmp_path: Path, whole: dict[str, bytes], suffix: str, chunk: str | int | None
+    tmp_path: Path, whole: dict[str, bytes], suffix: str, chunk: str | int | None, keep: int | None
 ) -> None:
     chunk_samples = _one_second() if chunk == "1 s" else chunk
     assert chunk_samples is None or isinstance(chunk_samples, int)
     out = tmp_path / f"s{suffix}"
-    pipeline.upsample_to_file(LOG, SELECT, PARAMS, out, chunk_samples=chunk_samples)
+    pipeline.upsample_to_file(LOG, SELECT, PARAMS, out, chunk_samples=chunk_samples, keep_bytes=keep)
     assert out.read_bytes() == whole[suffix]
 
 
@@ -61,13 +62,15 @@ def _gappy_stream() -> PoseStream:
 
 
 @pytest.mark.parametrize("chunk_samples,max_ticks", [(1, 7), (13, 1000), (None, 64)])
+@pytest.mark.parametrize("keep_bytes", [0, 10**9, 100_000])
 def test_streamed_statistics_and_pieces_are_those_of_upsample(
-    chunk_samples: int | None, max_ticks: int
+    chunk_samples: int | None, max_ticks: int, keep_bytes: int
 ) -> None:
     stream = _gappy_stream()
     ref = upsample(stream, PARAMS)
     streamed = StreamedUpsample(stream, PARAMS, chunk_samples=chunk_samples, max_ticks=max_ticks)
-    samples = streamed.measure()
+    samples = streamed.measure(keep_bytes=keep_bytes)
+    assert (streamed._kept is not None) == (keep_bytes == 10**9)  # kept whole, or not at all
     pieces: list[Trajectory] = []
     summary = streamed.run(pieces.append)
     assert samples == len(ref.trajectory)

@@ -1,0 +1,227 @@
+"""The up-sampler's kernel built ahead of time (``mirrorkit/_aot.py``): the same bits as the jitted
+kernel, loaded without numba, found only for its own sources, and guarded against wrong types.
+
+The module is built once here, into a folder of its own (``MIRRORKIT_AOT_DIR``), whatever the
+set-up built into the package.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from conftest import FIXTURES, ROOT
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from reference_upsample import random_log
+from test_upsample_properties import params_strategy
+
+from mirrorkit import _aot, pipeline
+from mirrorkit import _upsample_kernel as jit
+from mirrorkit import upsample as U
+from mirrorkit.stream import PoseStream, Selection
+
+FIELDS = ("t_ns", "p", "q", "v", "w", "p_slerp", "q_slerp")
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory) -> Iterator[_aot.UpsampleKernel]:
+    folder = tmp_path_factory.mktemp("aot")
+    mp = pytest.MonkeyPatch()
+    mp.setenv("MIRRORKIT_AOT_DIR", str(folder))
+    mp.delenv("MIRRORKIT_AOT", raising=False)
+    path = _aot.build()
+    assert path is not None and path.parent == folder and path.name.startswith(_aot.module_name())
+    kernel = _aot.load()
+    assert kernel is not None
+    yield kernel
+    mp.undo()
+
+
+def _run(kernel: Any, stream: PoseStream, params: U.UpsampleParams, cuts: list[int] | None = None) -> Any:
+    """The up-sampler's output and counters with the given kernel, fed in pieces at ``cuts``."""
+    real = U._kernel
+    U._kernel = lambda: kernel  # type: ignore[assignment]
+    try:
+        ups = U.Upsampler(params, keep_stage1=True)
+        bounds = [0, *sorted(set(cuts or [])), len(stream)]
+        parts = [ups.feed(stream.take(slice(a, b))) for a, b in itertools.pairwise(bounds) if b > a]
+        traj = U.Trajectory.concatenate([*parts, ups.finish()])
+        counters = (
+            ups.settled,
+            ups.guard_clamps,
+            ups.guard_max_excess,
+            ups.accel_limited_ticks,
+            ups.outliers_rejected,
+            ups.jumps_followed,
+            [(f.code, f.t_ns) for f in ups.findings],
+        )
+        return traj, counters
+    finally:
+        U._kernel = real  # type: ignore[assignment]
+
+
+def _same_bits(a: Any, b: Any) -> None:
+    for name in FIELDS:
+        x, y = getattr(a, name), getattr(b, name)
+        assert (x is None) == (y is None), name
+        if x is not None:
+            assert x.shape == y.shape and x.dtype == y.dtype, name
+            assert x.tobytes() == y.tobytes(), name
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), params=params_strategy, cuts=st.lists(st.integers(1, 400), max_size=4))
+def test_random_logs_give_the_bits_of_the_jitted_kernel(
+    built: _aot.UpsampleKernel, seed: int, params: U.UpsampleParams, cuts: list[int]
+) -> None:
+    stream = random_log(np.random.default_rng(seed))
+    (a, ca), (b, cb) = _run(built, stream, params, cuts), _run(jit, stream, params, cuts)
+    _same_bits(a, b)
+    assert ca == cb
+
+
+@pytest.mark.parametrize(
+    ("name", "subject"),
+    [
+        ("hand_nexus.csv", "Hand"),
+        ("hand_motive.csv", "Hand"),
+        ("hand_tracker.csv", None),
+        ("hand_odom.mcap", None),
+    ],
+)
+def test_the_fixture_logs_give_the_bits_of_the_jitted_kernel(
+    built: _aot.UpsampleKernel, name: str, subject: str | None
+) -> None:
+    stream = pipeline.inspect(FIXTURES / name, Selection(subject=subject)).stream
+    for params in (U.UpsampleParams(), U.UpsampleParams(alpha_max_rad_s2=3.0, a_max_m_s2=1.0, sync=True)):
+        (a, ca), (b, cb) = _run(built, stream, params), _run(jit, stream, params)
+        _same_bits(a, b)
+        assert ca == cb
+
+
+def test_upsample_without_numba_writes_the_jitted_bytes(built: _aot.UpsampleKernel, tmp_path: Path) -> None:
+    """A whole ``upsample`` command in a fresh process: numba never imported, and the file's bytes
+    those of the jitted kernel (``MIRRORKIT_AOT=0``)."""
+    log = FIXTURES / "hand_nexus.csv"
+    child = (
+        "import sys\nfrom mirrorkit.cli.main import cli\n"
+        "try:\n    cli.main(sys.argv[1:], prog_name='mirrorkit')\n"
+        "except SystemExit as e:\n    assert not e.code, e.code\n"
+        "print('numba' in sys.modules, 'llvmlite' in sys.modules)\n"
+    )
+    outputs = {}
+    for mode in ("1", "0"):
+        env = {**os.environ, "MIRRORKIT_AOT": mode}
+        out = tmp_path / f"out{mode}.npz"
+        done = subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                child,
+                "upsample",
+                str(log),
+                "--subject",
+                "Hand",
+                "-o",
+                str(out),
+                "--quiet",
+            ],
+            env=env,
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=300,
+            check=False,
+        )
+        assert done.returncode == 0, done.stderr
+        outputs[mode] = (out.read_bytes(), done.stdout.split())
+    assert outputs["1"][1] == ["False", "False"]  # the built kernel: no numba, no llvmlite
+    assert outputs["0"][1] == ["True", "True"]
+    assert outputs["1"][0] == outputs["0"][0]
+
+
+def test_a_build_for_other_sources_is_not_loaded(
+    built: _aot.UpsampleKernel, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    assert _aot.load() is not None
+    monkeypatch.setattr(_aot, "fingerprint", lambda: "0123456789ab")  # the kernel's text changed
+    assert _aot.load() is None
+    monkeypatch.undo()
+    assert _aot.load() is not None
+    monkeypatch.setenv("MIRRORKIT_AOT", "0")
+    assert _aot.load() is None
+
+
+def test_the_fingerprint_follows_the_sources(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    for name in _aot.SOURCES:
+        (tmp_path / name).write_bytes((ROOT / "mirrorkit" / name).read_bytes())
+    monkeypatch.setattr(_aot, "_PACKAGE", tmp_path)
+    same = _aot.fingerprint()
+    (tmp_path / "_upsample_kernel.py").write_bytes(
+        (tmp_path / "_upsample_kernel.py").read_bytes() + b"\n# edited\n"
+    )
+    assert _aot.fingerprint() != same
+    monkeypatch.undo()
+    assert _aot.fingerprint() == same
+
+
+def test_a_build_that_cannot_be_made_says_so_and_returns_none(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    monkeypatch.setenv("MIRRORKIT_AOT_DIR", str(blocker / "aot"))  # a folder inside a file
+    assert _aot.build() is None
+    assert "not built ahead of time" in capsys.readouterr().err
+    assert _aot.load() is None
+
+
+def _arguments(n: int = 5) -> tuple[Any, ...]:
+    ups = U.Upsampler(U.UpsampleParams())
+    ups._start(0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
+    t = np.arange(1, n + 1, dtype=np.int64) * 10_000_000
+    p = np.column_stack([np.linspace(0, 0.05, n), np.zeros(n), np.zeros(n)])
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    inputs = (t, p, q, np.ones(n, dtype=np.bool_), np.full(n, 0.01))
+    return inputs, ups._par, ups._state, ups._outputs(100), np.zeros(n, dtype=np.int64)
+
+
+def test_arguments_of_the_wrong_type_are_refused_before_the_compiled_code(built: _aot.UpsampleKernel) -> None:
+    inputs, par, state, out, status = _arguments()
+    with pytest.raises(ValueError, match="kernel argument p"):
+        built.advance(
+            (inputs[0], inputs[1].astype(np.float32), *inputs[2:]), 100, False, par, state, tuple(out), status
+        )
+    with pytest.raises(ValueError, match="kernel argument state"):
+        built.advance(inputs, 100, False, par, state.view(jit.STATE), tuple(out), status)
+    with pytest.raises(ValueError, match="kernel argument status"):
+        built.advance(inputs, 100, False, par, state, tuple(out), status[:-1])
+    with pytest.raises(ValueError, match="rows for 101 ticks"):
+        built.advance(inputs, 101, False, par, state, tuple(out), status)
+    with pytest.raises(ValueError, match=r"out\.q"):
+        bad = list(out)
+        bad[2] = np.zeros((4, 100)).T  # (100, 4), but in Fortran order
+        built.advance(inputs, 100, False, par, state, tuple(bad), status)
+
+
+def test_strided_inputs_are_copied_and_give_the_same_bits(built: _aot.UpsampleKernel) -> None:
+    results = []
+    for strided in (False, True):
+        inputs, par, state, out, status = _arguments()
+        if strided:
+            wide = np.zeros((len(inputs[1]), 6))
+            wide[:, ::2] = inputs[1]
+            inputs = (inputs[0], wide[:, ::2], *inputs[2:])
+            assert not inputs[1].flags.c_contiguous
+        n, rested = built.advance(inputs, 100, False, par, state, tuple(out), status)
+        results.append((n, rested, [a.tobytes() for a in out], status.tobytes(), state.tobytes()))
+    assert results[0] == results[1]
+    assert results[0][0] == 100
