@@ -3,7 +3,8 @@ code before it (``BASELINE``, unpacked from git into a temporary folder and run 
 
 - ``upsample`` of a 20-minute 100 Hz log to CSV, NPZ and MCAP: real-time factors, new and baseline;
 - peak RSS of ``upsample`` of a 2-hour log to every format (streamed: bounded, whatever the length);
-- 8 five-minute logs through ``verify-limits`` with ``--jobs 2`` against one after the other;
+- 8 five-minute logs through ``verify-limits`` with ``--jobs 2`` against one command after the other
+  (and against ``--jobs 1``);
 - the first ``verify-limits`` of a 1-minute log with a fresh numba cache: compiled cold, and after
   the set-up's warm-up (``python -m mirrorkit.cli.warmup``).
 
@@ -107,6 +108,7 @@ def test_upsample_twenty_minutes(logs: dict[str, Path], baseline: list[str], fmt
         speedup=t_old / t_new,
     )
     assert t_new < t_old
+    assert 1200.0 / t_new >= {"csv": 300.0, "npz": 800.0, "mcap": 300.0}[fmt]  # issue 10's targets
 
 
 @pytest.mark.parametrize("fmt", ["csv", "npz", "mcap"])
@@ -179,17 +181,57 @@ def test_verify_limits_two_hours_in_bounded_memory(logs: dict[str, Path]) -> Non
     assert rss <= 400
 
 
+def _cpu(args: list[str], ok: tuple[int, ...] = (0, 1)) -> tuple[float, float]:
+    """Wall clock and CPU time (user + system, of the command and its children) [s] of one run."""
+    before = os.times()
+    wall, _ = _run(args, ok=ok)
+    after = os.times()
+    return wall, (after.children_user - before.children_user) + (
+        after.children_system - before.children_system
+    )
+
+
 def test_eight_logs_two_jobs(tmp_path: Path) -> None:
+    """8 five-minute logs: ``--jobs 2`` against the same logs in sequence, as the issue measured
+    them (one ``verify-limits`` command after the other), and against ``--jobs 1`` (one batch
+    worker, whose verify already runs its IK and its dynamics on two threads)."""
     logs = tmp_path / "logs"
     logs.mkdir()
     for k in range(8):
         _long_log(logs / f"take{k}.csv", 5.0)
     args = [MIRRORKIT, "verify-limits", str(logs), "--config", DEMO, "--quiet", "--force"]
     _run([*args, "--out-dir", str(tmp_path / "warm"), "--jobs", "1"], ok=(0, 1))
-    seq = _best([*args, "--out-dir", str(tmp_path / "seq"), "--jobs", "1"], repeat=2, ok=(0, 1))
-    par = _best([*args, "--out-dir", str(tmp_path / "par"), "--jobs", "2"], repeat=2, ok=(0, 1))
-    report("verify-limits 8 x 5 min", sequential_s=seq, jobs2_s=par, ratio=par / seq)
-    assert par <= 0.6 * seq
+    # The files a batch writes for each log (a report and its Markdown), one command each.
+    one = [
+        [
+            MIRRORKIT,
+            "verify-limits",
+            str(log),
+            "--config",
+            DEMO,
+            "--quiet",
+            "--force",
+            "--report",
+            str(tmp_path / f"{log.stem}.json"),
+            "--markdown",
+            str(tmp_path / f"{log.stem}.md"),
+        ]
+        for log in sorted(logs.glob("*.csv"))
+    ]
+    loop = min(sum(_run(a, ok=(0, 1))[0] for a in one) for _ in range(2))
+    seq, seq_cpu = min(_cpu([*args, "--out-dir", str(tmp_path / "seq"), "--jobs", "1"]) for _ in range(2))
+    par, par_cpu = min(_cpu([*args, "--out-dir", str(tmp_path / "par"), "--jobs", "2"]) for _ in range(2))
+    report(
+        "verify-limits 8 x 5 min",
+        commands_in_sequence_s=loop,
+        jobs1_s=seq,
+        jobs1_cpu_s=seq_cpu,
+        jobs2_s=par,
+        jobs2_cpu_s=par_cpu,
+        ratio_to_sequence=par / loop,
+        ratio_to_jobs1=par / seq,
+    )
+    assert par <= 0.6 * loop
 
 
 def test_first_verify_limits_with_a_fresh_cache(tmp_path: Path) -> None:
