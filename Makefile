@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.stamp-install
-# The up-sampler's kernel built ahead of time (mirrorkit/_aot.py), again whenever its sources change.
+# The kernels of `upsample` built ahead of time (mirrorkit/_aot.py), again whenever their sources change.
 AOT    := $(VENV)/.stamp-aot
 DEMO_LOG := fixtures/hand_nexus.csv
 
@@ -17,7 +17,8 @@ $(STAMP): setup.cfg pyproject.toml
 	$(BIN)/python -m mirrorkit.cli.warmup
 	touch $(STAMP)
 
-$(AOT): $(STAMP) mirrorkit/_upsample_kernel.py mirrorkit/_upsample_layout.py
+$(AOT): $(STAMP) mirrorkit/_upsample_kernel.py mirrorkit/_upsample_layout.py mirrorkit/io/_csv_kernel.py \
+        mirrorkit/io/_csv_layout.py
 	$(BIN)/python -m mirrorkit._aot
 	touch $(AOT)
 

@@ -7,8 +7,8 @@ the argument types the commands use: ``upsample`` to CSV, NPZ and MCAP, and ``ve
 the joints CSV and ``--place auto`` (its preview solves its poses in a kernel of its own). The cache
 lands where numba keeps it: beside the modules, in ``NUMBA_CACHE_DIR`` if set, or in numba's
 user-wide cache (``$XDG_CACHE_HOME/numba``, ``~/.cache/numba`` by default) when the package folder
-is read-only (docs/performance.md). Last, the up-sampler's kernel is built ahead of time
-(:mod:`mirrorkit._aot`): ``upsample`` then loads it without numba.
+is read-only (docs/performance.md). Last, the up-sampler's and the CSV formatter's kernels are
+built ahead of time (:mod:`mirrorkit._aot`): ``upsample`` then loads them without numba.
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ def main() -> None:
                     raise
     from mirrorkit import _aot
 
-    _aot.main()  # the up-sampler's kernel, ahead of time too (loads without numba)
+    _aot.main()  # the kernels of upsample, ahead of time too (they load without numba)
     print(f"mirrorkit: compiled kernels ready in {time.perf_counter() - began:.1f} s", file=sys.stderr)
 
 

@@ -1,24 +1,25 @@
-"""Ahead-of-time builds of the up-sampler's kernel, loaded without numba.
+"""Ahead-of-time builds of the kernels ``upsample`` needs, loaded without numba: the up-sampler's
+(:mod:`mirrorkit._upsample_kernel`) and the CSV formatter's (:mod:`mirrorkit.io._csv_kernel`).
 
 Before numba runs a jitted function in a new process it imports itself (~0.16 s) and sets up its
 compiler's target (~0.3 s), even when the machine code comes from its cache: half a second of every
 ``mirrorkit upsample``, which needs nothing else of numba. The set-up step
-(``python -m mirrorkit.cli.warmup``) therefore also compiles :mod:`mirrorkit._upsample_kernel` with
-numba's own ahead-of-time compiler (``numba.pycc``) into a small extension module, which loads in
-a millisecond and needs neither numba nor llvmlite. It is the same numba compiler on the same
-source, for the argument types the up-sampler passes (taken from the jitted functions' own typing of
-example arguments), without fast-math, so the output is bit for bit that of the jitted kernel
-(``tests/test_aot.py`` checks it on random and real logs).
+(``python -m mirrorkit.cli.warmup``) therefore also compiles these kernels with numba's own
+ahead-of-time compiler (``numba.pycc``) into small extension modules, which load in a millisecond
+and need neither numba nor llvmlite. It is the same numba compiler on the same source, for the
+argument types the callers pass (taken from the jitted functions' own typing of example
+arguments), without fast-math, so the output is bit for bit that of the jitted kernel
+(``tests/test_aot.py`` checks it on random and real logs, and random values).
 
-The module's name carries a fingerprint of the kernel's sources (:data:`SOURCES`), numpy's version and
-the interpreter's ABI: after any change to the kernel the old build is simply not found, and the
-jitted kernel runs (correct, half a second slower) until the next set-up builds a new one. So
-does a machine without a C compiler or Python headers (the build fails and says so), and any run
+Each module's name carries a fingerprint of its kernel's sources (:attr:`Spec.sources`), numpy's
+version and the interpreter's ABI: after any change to a kernel its old build is simply not found,
+and the jitted kernel runs (correct, half a second slower) until the next set-up builds a new one.
+So does a machine without a C compiler or Python headers (the build fails and says so), and any run
 with ``MIRRORKIT_AOT=0``. The builds live in ``mirrorkit/_aot/`` (``MIRRORKIT_AOT_DIR`` overrides).
 
 The compiled functions trust their arguments' types (numba's dispatcher checks them; an extension
-module cannot): :class:`UpsampleKernel` checks every array's dtype, layout and size before a call
-and raises ValueError on a mismatch, which is a bug of the caller.
+module cannot): :class:`UpsampleKernel` and :class:`CsvKernel` check every array's dtype, layout
+and size before a call and raise ValueError on a mismatch, which is a bug of the caller.
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ import sys
 import sysconfig
 import tempfile
 import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -38,67 +41,35 @@ from typing import Any
 import numpy as np
 
 from mirrorkit import _upsample_layout as layout
-
-#: The files whose text the compiled kernel depends on (in this package).
-SOURCES = ("_upsample_kernel.py", "_upsample_layout.py")
-#: The kernel's functions the up-sampler calls.
-FUNCTIONS = ("advance", "take_inputs")
-#: The extension modules' names begin so (then the fingerprint).
-PREFIX = "_upsample_aot_"
+from mirrorkit.io import _csv_layout
 
 _PACKAGE = Path(__file__).resolve().parent
 
 
-def enabled() -> bool:
-    """False when ``MIRRORKIT_AOT=0`` asks for the jitted kernel."""
-    return os.environ.get("MIRRORKIT_AOT", "1") != "0"
+@dataclass(frozen=True)
+class Spec:
+    """A kernel to build ahead of time.
+
+    Attributes:
+        name: Its short name (the module is ``_<name>_aot_<fingerprint>``).
+        module: The numba module, imported to build.
+        sources: The files (in this package) whose text the compiled code depends on.
+        examples: Arguments of the types the callers pass, per exported function.
+        what: How the messages name it.
+    """
+
+    name: str
+    module: str
+    sources: tuple[str, ...]
+    examples: Callable[[], dict[str, tuple[Any, ...]]]
+    what: str
+
+    @property
+    def prefix(self) -> str:
+        return f"_{self.name}_aot_"
 
 
-def directory() -> Path:
-    """Where the builds are: ``MIRRORKIT_AOT_DIR``, or ``mirrorkit/_aot/``."""
-    return Path(os.environ.get("MIRRORKIT_AOT_DIR") or _PACKAGE / "_aot")
-
-
-def fingerprint() -> str:
-    """12 hex digits of SHA-256 over the kernel's sources, numpy's version and the ABI tag."""
-    h = hashlib.sha256()
-    for name in SOURCES:
-        h.update(name.encode())
-        h.update((_PACKAGE / name).read_bytes())
-    h.update(np.__version__.encode())
-    h.update(str(sysconfig.get_config_var("EXT_SUFFIX")).encode())
-    return h.hexdigest()[:12]
-
-
-def module_name() -> str:
-    return PREFIX + fingerprint()
-
-
-def _path(name: str) -> Path:
-    return directory() / f"{name}{sysconfig.get_config_var('EXT_SUFFIX')}"
-
-
-def load() -> UpsampleKernel | None:
-    """The up-sampler's kernel built ahead of time for the current sources, or None (not built, built
-    for other sources, or ``MIRRORKIT_AOT=0``)."""
-    if not enabled():
-        return None
-    name = module_name()
-    path = _path(name)
-    if not path.is_file():
-        return None
-    spec = importlib.util.spec_from_file_location(name, path)
-    if spec is None or spec.loader is None:
-        return None
-    module = importlib.util.module_from_spec(spec)
-    try:
-        spec.loader.exec_module(module)
-    except ImportError:  # built by another interpreter or for a library no longer there
-        return None
-    return UpsampleKernel(module)
-
-
-def _examples() -> dict[str, tuple[Any, ...]]:
+def _upsample_examples() -> dict[str, tuple[Any, ...]]:
     """Arguments of the types the up-sampler passes (:class:`mirrorkit.upsample.Upsampler`)."""
     inputs = tuple(
         layout.Inputs(
@@ -131,12 +102,102 @@ def _examples() -> dict[str, tuple[Any, ...]]:
     }
 
 
-def build(quiet: bool = False) -> Path | None:
-    """Compile the kernel ahead of time for the current sources (numba and a C compiler needed) and
-    remove the builds for older ones; the module's path, or None if it could not be built (why on
+def _csv_examples() -> dict[str, tuple[Any, ...]]:
+    """Arguments of the types :func:`mirrorkit.io.csv_format.csv_rows` passes."""
+    t, v = np.zeros(1, dtype=np.int64), np.zeros((1, 2))
+    n, e, status = np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.int8)
+    table = np.zeros(2 * _csv_layout.POW_RANGE + 1)
+    return {
+        "digits": (v, table, table, n, e, status),
+        "render": (t, v, n, e, status, np.zeros(64, dtype=np.uint8)),
+    }
+
+
+UPSAMPLE = Spec(
+    "upsample",
+    "mirrorkit._upsample_kernel",
+    ("_upsample_kernel.py", "_upsample_layout.py"),
+    _upsample_examples,
+    "the up-sampler's kernel",
+)
+CSV = Spec(
+    "csv",
+    "mirrorkit.io._csv_kernel",
+    ("io/_csv_kernel.py", "io/_csv_layout.py"),
+    _csv_examples,
+    "the CSV formatter's kernel",
+)
+SPECS = (UPSAMPLE, CSV)
+
+
+def enabled() -> bool:
+    """False when ``MIRRORKIT_AOT=0`` asks for the jitted kernels."""
+    return os.environ.get("MIRRORKIT_AOT", "1") != "0"
+
+
+def directory() -> Path:
+    """Where the builds are: ``MIRRORKIT_AOT_DIR``, or ``mirrorkit/_aot/``."""
+    return Path(os.environ.get("MIRRORKIT_AOT_DIR") or _PACKAGE / "_aot")
+
+
+def fingerprint(spec: Spec) -> str:
+    """12 hex digits of SHA-256 over the kernel's sources, numpy's version and the ABI tag."""
+    h = hashlib.sha256()
+    for name in spec.sources:
+        h.update(name.encode())
+        h.update((_PACKAGE / name).read_bytes())
+    h.update(np.__version__.encode())
+    h.update(str(sysconfig.get_config_var("EXT_SUFFIX")).encode())
+    return h.hexdigest()[:12]
+
+
+def module_name(spec: Spec) -> str:
+    return spec.prefix + fingerprint(spec)
+
+
+def path(spec: Spec) -> Path:
+    """Where the build of the current sources is (or would be)."""
+    return directory() / f"{module_name(spec)}{sysconfig.get_config_var('EXT_SUFFIX')}"
+
+
+def _load(spec: Spec) -> ModuleType | None:
+    """The built module for the current sources, or None (not built, built for other sources, or
+    ``MIRRORKIT_AOT=0``)."""
+    if not enabled():
+        return None
+    file = path(spec)
+    if not file.is_file():
+        return None
+    found = importlib.util.spec_from_file_location(module_name(spec), file)
+    if found is None or found.loader is None:
+        return None
+    module = importlib.util.module_from_spec(found)
+    try:
+        found.loader.exec_module(module)
+    except ImportError:  # built by another interpreter or for a library no longer there
+        return None
+    return module
+
+
+def load() -> UpsampleKernel | None:
+    """The up-sampler's kernel built ahead of time for the current sources, or None."""
+    module = _load(UPSAMPLE)
+    return None if module is None else UpsampleKernel(module)
+
+
+def load_csv() -> CsvKernel | None:
+    """The CSV formatter's kernel built ahead of time for the current sources, or None."""
+    module = _load(CSV)
+    return None if module is None else CsvKernel(module)
+
+
+def build(spec: Spec = UPSAMPLE, quiet: bool = False) -> Path | None:
+    """Compile a kernel ahead of time for the current sources (numba and a C compiler needed) and
+    remove its builds for older ones; the module's path, or None if it could not be built (why on
     stderr unless ``quiet``)."""
-    target = directory()
-    name = module_name()
+    import importlib
+
+    target, name, out = directory(), module_name(spec), path(spec)
     try:
         import numba
         from numba.core.errors import NumbaPendingDeprecationWarning
@@ -145,13 +206,12 @@ def build(quiet: bool = False) -> Path | None:
             warnings.simplefilter("ignore", NumbaPendingDeprecationWarning)
             from numba.pycc import CC
 
-        from mirrorkit import _upsample_kernel as kernel
-
+        kernel = importlib.import_module(spec.module)
         target.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(prefix=".build-", dir=target) as tmp:
             cc = CC(name, source_module=kernel)
             cc.output_dir = tmp
-            for function, args in _examples().items():
+            for function, args in spec.examples().items():
                 dispatcher = getattr(kernel, function)
                 types = tuple(numba.typeof(a) for a in args)
                 dispatcher.compile(types)
@@ -159,24 +219,22 @@ def build(quiet: bool = False) -> Path | None:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 cc.compile()
-            built = Path(tmp) / _path(name).name
-            os.replace(built, _path(name))
+            os.replace(Path(tmp) / out.name, out)
     except Exception as exc:  # noqa: BLE001  (no compiler, headers or numba.pycc: the jitted kernel serves)
         if not quiet:
             print(
-                f"mirrorkit: the up-sampler's kernel was not built ahead of time ({exc}); "
-                "the jitted kernel will be used",
+                f"mirrorkit: {spec.what} was not built ahead of time ({exc}); the jitted kernel will be used",
                 file=sys.stderr,
             )
         return None
-    for old in target.glob(f"{PREFIX}*"):
-        if old.name != _path(name).name:
+    for old in target.glob(f"{spec.prefix}*"):
+        if old.name != out.name:
             old.unlink(missing_ok=True)
-    return _path(name)
+    return out
 
 
 def remove() -> None:
-    """Remove every build (``make clean``)."""
+    """Remove every build."""
     shutil.rmtree(directory(), ignore_errors=True)
 
 
@@ -282,18 +340,59 @@ def _check_output(out: tuple[Any, ...], n_ticks: int, keep: bool) -> None:
             raise ValueError(f"kernel output {what}: {len(a)} rows, want {rows}")
 
 
+class CsvKernel:
+    """The CSV formatter's compiled steps (:mod:`mirrorkit.io._csv_kernel`), with a check of the
+    arguments' types before each call."""
+
+    def __init__(self, module: ModuleType) -> None:
+        self.module = module
+
+    def digits(self, values: Any, pow_hi: Any, pow_lo: Any, n_out: Any, e_out: Any, status: Any) -> int:
+        values = np.ascontiguousarray(values)
+        _array(values, np.float64, 2, "values")
+        size = 2 * _csv_layout.POW_RANGE + 1
+        for a, dtype, what, rows, written in (
+            (pow_hi, np.float64, "pow_hi", size, False),
+            (pow_lo, np.float64, "pow_lo", size, False),
+            (n_out, np.int64, "n_out", values.size, True),
+            (e_out, np.int64, "e_out", values.size, True),
+            (status, np.int8, "status", values.size, True),
+        ):
+            _array(a, dtype, 1, what, written=written)
+            if len(a) < rows:
+                raise ValueError(f"kernel argument {what}: {len(a)} values, want {rows}")
+        return int(self.module.digits(values, pow_hi, pow_lo, n_out, e_out, status))
+
+    def render(self, t_ns: Any, values: Any, n: Any, e: Any, status: Any, buf: Any) -> int:
+        t_ns, values = np.ascontiguousarray(t_ns), np.ascontiguousarray(values)
+        _array(t_ns, np.int64, 1, "t_ns")
+        _array(values, np.float64, 2, "values")
+        rows, k = values.shape
+        if len(t_ns) != rows:
+            raise ValueError(f"kernel argument t_ns: {len(t_ns)} rows, want {rows}")
+        for a, dtype, what in ((n, np.int64, "n"), (e, np.int64, "e"), (status, np.int8, "status")):
+            _array(a, dtype, 1, what)
+            if len(a) < values.size:
+                raise ValueError(f"kernel argument {what}: {len(a)} values, want {values.size}")
+        _array(buf, np.uint8, 1, "buf", written=True)
+        longest = rows * (_csv_layout.MAX_INT_BYTES + 1 + k * (_csv_layout.MAX_VALUE_BYTES + 1))
+        if len(buf) < longest:
+            raise ValueError(f"kernel argument buf: {len(buf)} bytes, want {longest}")
+        return int(self.module.render(t_ns, values, n, e, status, buf))
+
+
 def main() -> None:
-    """``python -m mirrorkit._aot``: build the kernel unless the current sources' build exists."""
+    """``python -m mirrorkit._aot``: build each kernel unless the current sources' build exists."""
     import time
 
-    began = time.perf_counter()
-    if _path(module_name()).is_file():
-        return
-    path = build()
-    if path is not None:
-        took = time.perf_counter() - began
-        message = f"mirrorkit: the up-sampler's kernel built ahead of time in {took:.1f} s: {path}"
-        print(message, file=sys.stderr)
+    for spec in SPECS:
+        if path(spec).is_file():
+            continue
+        began = time.perf_counter()
+        built = build(spec)
+        if built is not None:
+            took = time.perf_counter() - began
+            print(f"mirrorkit: {spec.what} built ahead of time in {took:.1f} s: {built}", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
-"""The up-sampler's kernel built ahead of time (``mirrorkit/_aot.py``): the same bits as the jitted
-kernel, loaded without numba, found only for its own sources, and guarded against wrong types.
+"""The kernels built ahead of time (``mirrorkit/_aot.py``), the up-sampler's and the CSV
+formatter's: the same bits as the jitted kernels, loaded without numba, found only for their own
+sources, and guarded against wrong types.
 
-The module is built once here, into a folder of its own (``MIRRORKIT_AOT_DIR``), whatever the
+The modules are built once here, into a folder of their own (``MIRRORKIT_AOT_DIR``), whatever the
 set-up built into the package.
 """
 
@@ -26,23 +27,39 @@ from test_upsample_properties import params_strategy
 from mirrorkit import _aot, pipeline
 from mirrorkit import _upsample_kernel as jit
 from mirrorkit import upsample as U
+from mirrorkit.io import _csv_kernel as csv_jit
+from mirrorkit.io import csv_format
 from mirrorkit.stream import PoseStream, Selection
 
 FIELDS = ("t_ns", "p", "q", "v", "w", "p_slerp", "q_slerp")
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory: pytest.TempPathFactory) -> Iterator[_aot.UpsampleKernel]:
+def folder(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """Both kernels built into a folder of their own (``MIRRORKIT_AOT_DIR``) for this module."""
     folder = tmp_path_factory.mktemp("aot")
     mp = pytest.MonkeyPatch()
     mp.setenv("MIRRORKIT_AOT_DIR", str(folder))
     mp.delenv("MIRRORKIT_AOT", raising=False)
-    path = _aot.build()
-    assert path is not None and path.parent == folder and path.name.startswith(_aot.module_name())
+    for spec in _aot.SPECS:
+        path = _aot.build(spec)
+        assert path is not None and path.parent == folder and path.name.startswith(_aot.module_name(spec))
+    yield folder
+    mp.undo()
+
+
+@pytest.fixture(scope="module")
+def built(folder: Path) -> _aot.UpsampleKernel:
     kernel = _aot.load()
     assert kernel is not None
-    yield kernel
-    mp.undo()
+    return kernel
+
+
+@pytest.fixture(scope="module")
+def built_csv(folder: Path) -> _aot.CsvKernel:
+    kernel = _aot.load_csv()
+    assert kernel is not None
+    return kernel
 
 
 def _run(kernel: Any, stream: PoseStream, params: U.UpsampleParams, cuts: list[int] | None = None) -> Any:
@@ -107,9 +124,10 @@ def test_the_fixture_logs_give_the_bits_of_the_jitted_kernel(
         assert ca == cb
 
 
-def test_upsample_without_numba_writes_the_jitted_bytes(built: _aot.UpsampleKernel, tmp_path: Path) -> None:
+@pytest.mark.parametrize("suffix", [".npz", ".csv"])
+def test_upsample_without_numba_writes_the_jitted_bytes(folder: Path, tmp_path: Path, suffix: str) -> None:
     """A whole ``upsample`` command in a fresh process: numba never imported, and the file's bytes
-    those of the jitted kernel (``MIRRORKIT_AOT=0``)."""
+    those of the jitted kernels (``MIRRORKIT_AOT=0``)."""
     log = FIXTURES / "hand_nexus.csv"
     child = (
         "import sys\nfrom mirrorkit.cli.main import cli\n"
@@ -120,7 +138,7 @@ def test_upsample_without_numba_writes_the_jitted_bytes(built: _aot.UpsampleKern
     outputs = {}
     for mode in ("1", "0"):
         env = {**os.environ, "MIRRORKIT_AOT": mode}
-        out = tmp_path / f"out{mode}.npz"
+        out = tmp_path / f"out{mode}{suffix}"
         done = subprocess.run(
             [
                 sys.executable,
@@ -143,7 +161,7 @@ def test_upsample_without_numba_writes_the_jitted_bytes(built: _aot.UpsampleKern
         )
         assert done.returncode == 0, done.stderr
         outputs[mode] = (out.read_bytes(), done.stdout.split())
-    assert outputs["1"][1] == ["False", "False"]  # the built kernel: no numba, no llvmlite
+    assert outputs["1"][1] == ["False", "False"]  # the built kernels: no numba, no llvmlite
     assert outputs["0"][1] == ["True", "True"]
     assert outputs["1"][0] == outputs["0"][0]
 
@@ -151,26 +169,33 @@ def test_upsample_without_numba_writes_the_jitted_bytes(built: _aot.UpsampleKern
 def test_a_build_for_other_sources_is_not_loaded(
     built: _aot.UpsampleKernel, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    assert _aot.load() is not None
-    monkeypatch.setattr(_aot, "fingerprint", lambda: "0123456789ab")  # the kernel's text changed
-    assert _aot.load() is None
+    assert _aot.load() is not None and _aot.load_csv() is not None
+    monkeypatch.setattr(_aot, "fingerprint", lambda spec: "0123456789ab")  # the kernels' text changed
+    assert _aot.load() is None and _aot.load_csv() is None
     monkeypatch.undo()
     assert _aot.load() is not None
     monkeypatch.setenv("MIRRORKIT_AOT", "0")
-    assert _aot.load() is None
+    assert _aot.load() is None and _aot.load_csv() is None
 
 
-def test_the_fingerprint_follows_the_sources(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    for name in _aot.SOURCES:
+@pytest.mark.parametrize("spec", _aot.SPECS, ids=lambda spec: spec.name)
+def test_the_fingerprint_follows_the_sources(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, spec: _aot.Spec
+) -> None:
+    for name in spec.sources:
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / name).write_bytes((ROOT / "mirrorkit" / name).read_bytes())
     monkeypatch.setattr(_aot, "_PACKAGE", tmp_path)
-    same = _aot.fingerprint()
-    (tmp_path / "_upsample_kernel.py").write_bytes(
-        (tmp_path / "_upsample_kernel.py").read_bytes() + b"\n# edited\n"
-    )
-    assert _aot.fingerprint() != same
+    same = _aot.fingerprint(spec)
+    for name in spec.sources:
+        text = (tmp_path / name).read_bytes()
+        (tmp_path / name).write_bytes(text + b"\n# edited\n")
+        assert _aot.fingerprint(spec) != same
+        (tmp_path / name).write_bytes(text)
+    assert _aot.fingerprint(spec) == same
     monkeypatch.undo()
-    assert _aot.fingerprint() == same
+    assert _aot.fingerprint(spec) == same
+    assert len({_aot.module_name(s) for s in _aot.SPECS}) == len(_aot.SPECS)
 
 
 def test_a_build_that_cannot_be_made_says_so_and_returns_none(
@@ -179,9 +204,10 @@ def test_a_build_that_cannot_be_made_says_so_and_returns_none(
     blocker = tmp_path / "a_file"
     blocker.write_text("")
     monkeypatch.setenv("MIRRORKIT_AOT_DIR", str(blocker / "aot"))  # a folder inside a file
-    assert _aot.build() is None
-    assert "not built ahead of time" in capsys.readouterr().err
-    assert _aot.load() is None
+    for spec in _aot.SPECS:
+        assert _aot.build(spec) is None
+        assert f"{spec.what} was not built ahead of time" in capsys.readouterr().err
+    assert _aot.load() is None and _aot.load_csv() is None
 
 
 def _arguments(n: int = 5) -> tuple[Any, ...]:
@@ -225,3 +251,56 @@ def test_strided_inputs_are_copied_and_give_the_same_bits(built: _aot.UpsampleKe
         results.append((n, rested, [a.tobytes() for a in out], status.tobytes(), state.tobytes()))
     assert results[0] == results[1]
     assert results[0][0] == 100
+
+
+def _special_values(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Values of every kind the formatter meets: ordinary, tiny and huge magnitudes, subnormals,
+    ties of the 12th digit, ±0, nan, ±inf, and integers."""
+    parts = [
+        rng.normal(size=n) * 10.0 ** rng.integers(-12, 12, n),
+        10.0 ** rng.uniform(-320, 308, n) * rng.choice([-1.0, 1.0], n),
+        np.round(rng.uniform(-1e6, 1e6, n), 6),
+        (rng.integers(0, 10**12, n) + 0.5) * 10.0 ** rng.integers(-15, 5, n),
+        np.array([0.0, -0.0, np.nan, np.inf, -np.inf, 5e-324, 1.7976931348623157e308, 1e280, 1e-280]),
+        rng.integers(-(10**15), 10**15, n).astype(np.float64),
+    ]
+    return np.concatenate(parts)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_csv_rows_give_the_bytes_of_the_jitted_kernel(
+    built_csv: _aot.CsvKernel, monkeypatch: pytest.MonkeyPatch, seed: int
+) -> None:
+    rng = np.random.default_rng(seed)
+    values = _special_values(rng, 3000)
+    k = 7
+    values = values[: values.size // k * k].reshape(-1, k)
+    t = rng.integers(-(2**63), 2**63 - 1, values.shape[0], dtype=np.int64)
+    t[:3] = [-(2**63), 0, 2**63 - 1]
+    rows = {}
+    for name, kernel in (("aot", built_csv), ("jit", csv_jit)):
+        monkeypatch.setattr(csv_format, "_kernel", lambda kernel=kernel: kernel)
+        rows[name] = csv_format.csv_rows(t, values)
+    assert rows["aot"] == rows["jit"]
+    expected = "".join(
+        f"{ti}," + ",".join(f"{x:.12g}" for x in row) + "\n" for ti, row in zip(t, values, strict=True)
+    )
+    assert rows["aot"] == expected.encode()
+
+
+def test_the_csv_kernel_refuses_arguments_of_the_wrong_type(built_csv: _aot.CsvKernel) -> None:
+    v = np.ones((3, 2))
+    n, e, status = np.zeros(6, dtype=np.int64), np.zeros(6, dtype=np.int64), np.zeros(6, dtype=np.int8)
+    with pytest.raises(ValueError, match="kernel argument values"):
+        built_csv.digits(v.astype(np.float32), csv_format._POW_HI, csv_format._POW_LO, n, e, status)
+    with pytest.raises(ValueError, match="kernel argument status"):
+        built_csv.digits(v, csv_format._POW_HI, csv_format._POW_LO, n, e, status[:5])
+    assert built_csv.digits(v, csv_format._POW_HI, csv_format._POW_LO, n, e, status) == 0
+    t = np.arange(3, dtype=np.int64)
+    with pytest.raises(ValueError, match="kernel argument buf"):
+        built_csv.render(t, v, n, e, status, np.zeros(10, dtype=np.uint8))
+    with pytest.raises(ValueError, match="kernel argument t_ns"):
+        built_csv.render(t[:2], v, n, e, status, np.zeros(1000, dtype=np.uint8))
+    buf = np.zeros(1000, dtype=np.uint8)
+    used = built_csv.render(t, v, n, e, status, buf)
+    assert buf[:used].tobytes() == b"0,1,1\n1,1,1\n2,1,1\n"
