@@ -559,6 +559,8 @@ def verify_limits(
             from mirrorkit.advice import advise
 
             argv = _command_line(click.get_current_context(), drop=VERIFY_OUTPUT_OPTIONS)
+            if not run.inspection.poses:  # the streamed run let them go
+                run = pipeline.with_poses(run, log, selection)
             advice = advise(run, config, argv, progress=bar)
         report = build_report(run, advice)
         figures = plots.verify_figures(run, report) if plots_dir or html_path else []

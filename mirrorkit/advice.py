@@ -222,6 +222,8 @@ def advise(
         none searched when ``input_coverage`` fails (no setting of the fit changes the log's
         coverage).
     """
+    if not run.inspection.poses:
+        raise ValueError("the advice runs the log again: give it the run with its poses (with_poses)")
     search = _Search(run.inspection, run.robot, config, progress)
     coverage = next((c for c in run.checks if c.id == "input_coverage" and not c.passed), None)
     if coverage is not None:

@@ -58,6 +58,8 @@ class Inspection:
         rate: Timing statistics of the cleaned stream.
         findings: Reader and cleaning findings, in that order.
         samples_read: How many samples the reader gave (before cleaning).
+        poses: False when the stream's positions and orientations were let go
+            (:meth:`without_poses`): its ``p`` and ``q`` are then read-only NaN placeholders.
     """
 
     contents: LogContents
@@ -65,6 +67,15 @@ class Inspection:
     rate: RateEstimate
     findings: tuple[Finding, ...]
     samples_read: int
+    poses: bool = True
+
+    def without_poses(self) -> Inspection:
+        """The same inspection without the stream's positions and orientations (40 MB for a 2-hour
+        100 Hz log): what a report needs, its times, validity and statistics, are kept."""
+        stream = _without_poses(self.stream)
+        return dataclasses.replace(
+            self, stream=stream, contents=dataclasses.replace(self.contents, stream=stream), poses=False
+        )
 
     def to_json(self) -> dict[str, Any]:
         """The object ``mirrorkit info --json`` prints."""
@@ -106,6 +117,13 @@ def inspect(path: str | Path, selection: Selection | None = None, *, orientation
     rate = estimate_rate(stream)
     timing = timing_findings(rate, stream.source, int(np.count_nonzero(stream.valid)))
     return Inspection(contents, stream, rate, contents.findings + cleaning + timing, samples_read)
+
+
+def _without_poses(stream: PoseStream) -> PoseStream:
+    """``stream`` with read-only NaN placeholders for ``p`` and ``q`` (no memory): anything computed
+    from them is NaN, anything written to them fails."""
+    n = len(stream)
+    return dataclasses.replace(stream, p=np.broadcast_to(np.nan, (n, 3)), q=np.broadcast_to(np.nan, (n, 4)))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -410,7 +428,9 @@ def verify_streamed(
     """:func:`verify`, piece by piece, in memory bounded whatever the log's length: the command is
     up-sampled, followed, simulated and checked a piece at a time, and its joint motion handed to
     ``joints_out`` (and every piece to ``recording``) as it comes. The checks (and so the report)
-    are the same bits as :func:`verify`'s.
+    are the same bits as :func:`verify`'s. Once the log is fitted to the arm, the poses as read are
+    let go (the summary's inspection is :meth:`Inspection.without_poses`; :func:`with_poses` reads
+    them again, for the advice).
 
     Args:
         joints_out: Takes each piece's joint motion: ``write(t_ns, q, dq, tau)``.
@@ -431,6 +451,10 @@ def verify_streamed(
     config = fitted.config
     if recording is not None:
         recording.start(inspection, robot, fitted)
+    # From here on the log's times and validity are what is used (the up-sampler takes the
+    # retargeted targets): its poses as read are let go, 40 MB for 2 hours at 100 Hz.
+    inspection = inspection.without_poses()
+    fitted = dataclasses.replace(fitted, log=_without_poses(fitted.log))
     motion = JointMotion(robot, config, fitted.step_s)
     verdict = Verdict(robot, config)
     samples, first, last = 0, None, None
@@ -512,6 +536,14 @@ def verify_streamed(
         lag,
         motion.saturated,
     )
+
+
+def with_poses(run: VerifySummary, path: str | Path, selection: Selection | None) -> VerifySummary:
+    """``run`` of :func:`verify_streamed` with the log read again whole, poses and all (for the
+    advice, which runs the log again with other settings): the same inspection as the run's before
+    it let the poses go."""
+    inspection = inspect(path, selection, orientation=run.config.calibration.uses_orientation)
+    return dataclasses.replace(run, inspection=inspection)
 
 
 class JointsSink(Protocol):

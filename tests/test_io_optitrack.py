@@ -281,3 +281,48 @@ def test_rows_parsed_in_chunks_give_the_whole_table(
     monkeypatch.setattr(csvtext, "CHUNK_CELLS", cells)
     for name, path in paths.items():
         assert outcome(path) == whole[name], name
+
+
+@pytest.mark.parametrize("size", [1, 2, 7, 97, 4096])
+def test_file_read_in_chunks_of_any_size_gives_the_whole_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, size: int
+) -> None:
+    """The file is read from disk CHUNK_BYTES at a time: chunks that end anywhere (inside a CR LF
+    too) give the stream, findings and error line of one piece."""
+    import mirrorkit.io.csvtext as csvtext
+
+    text = _text(tmp_path)
+    lines = text.split("\n")
+    cases = {case: bad for case, bad, _, _ in _ladder(text)} | {
+        "lf": text,
+        "crlf": text.replace("\n", "\r\n"),
+        "cr": text.replace("\n", "\r"),
+        "mixed": "".join(line + ("\n", "\r\n", "\r")[k % 3] for k, line in enumerate(lines[:-1])),
+        "blank lines after": text + "\n \n\n",
+        "tabs": text.replace(",", "\t"),
+        "latin-1 name": text.replace("Hand", "Händ"),
+    }
+    paths = {name: tmp_path / f"chunks{i}.csv" for i, name in enumerate(cases)}
+    names = {path: "Händ" if "latin-1" in name else "Hand" for name, path in paths.items()}
+    for name, path in paths.items():
+        path.write_bytes(cases[name].encode("latin-1" if "latin-1" in name else "utf-8"))
+
+    def outcome(path: Path) -> object:
+        try:
+            contents = read_log(path, Selection(subject=names[path]))
+        except InputError as exc:
+            return exc.one_line()
+        s = contents.stream
+        return tuple(a.tobytes() for a in (s.t_ns, s.p, s.q, s.valid)), contents.findings, contents.streams
+
+    whole = {name: outcome(path) for name, path in paths.items()}
+    assert all(path.stat().st_size < csvtext.CHUNK_BYTES for path in paths.values())  # one piece
+    assert isinstance(whole["lf"], tuple)
+    for name in ("crlf", "cr", "mixed"):
+        assert whole[name] == whole["lf"], name
+    assert isinstance(whole["tabs"], tuple) and whole["tabs"][1][0].code == "tab_delimited"
+    latin1 = whole["latin-1 name"]
+    assert isinstance(latin1, tuple) and "encoding" in {f.code for f in latin1[1]}
+    monkeypatch.setattr(csvtext, "CHUNK_BYTES", size)
+    for name, path in paths.items():
+        assert outcome(path) == whole[name], name

@@ -636,11 +636,87 @@ def test_rows_parsed_in_chunks_give_the_whole_block(
         assert _outcome(path, selection) == whole[name], name
 
 
+def _line_end_variants(tmp_path: Path) -> dict[str, tuple[Path, Selection | None]]:
+    """The same two-block export with every kind of line end, a byte-order mark, Latin-1 names, tabs,
+    blank lines and no final line break, as files."""
+    text = "Devices\n1000\n,,Plate,\nFrame,Sub Frame,Fx\n,,N\n1,0,1\n1,1,2\n\n" + SEGMENTS_HEAD + ROWS * 30
+    lines = text.split("\n")[:-1]
+    variants = {
+        "lf": text.encode(),
+        "crlf": text.replace("\n", "\r\n").encode(),
+        "cr": text.replace("\n", "\r").encode(),
+        "mixed": "".join(line + ("\n", "\r\n", "\r")[k % 3] for k, line in enumerate(lines)).encode(),
+        "bom, no final break": b"\xef\xbb\xbf" + text.rstrip("\n").encode(),
+        "blank lines after": (text + "\n,,,\n\n \n").replace("\n", "\r\n").encode(),
+        "latin-1": text.replace("Hand:Hand", "Daphnée:Main").replace("\n", "\r").encode("latin-1"),
+        "utf-8 names": text.replace("Hand:Hand", "Daphnée:Main→").encode(),
+        "tabs": text.replace(",", "\t").replace("\n", "\r\n").encode(),
+        "bad cell at the end": (text.rstrip("\n") + "\r\n99,0,0,0,1,2O1,2,3\r\n").encode(),
+        "cut inside a row": text.rstrip("\n")[:-3].encode(),
+    }
+    out: dict[str, tuple[Path, Selection | None]] = {}
+    for name, data in variants.items():
+        path = tmp_path / f"ends{len(out)}.csv"
+        path.write_bytes(data)
+        out[name] = (path, None)
+    return out
+
+
+@pytest.mark.parametrize("size", [1, 2, 3, 7, 97, 4096])
+def test_file_read_in_chunks_of_any_size_gives_the_whole_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, size: int
+) -> None:
+    """The file is read from disk CHUNK_BYTES at a time (cut after a line break, CR LF kept
+    together): chunks that end anywhere give the stream, findings and error line of one piece."""
+    import mirrorkit.io.csvtext as csvtext
+
+    cases = {name: (path, None) for name, path in _long_block(tmp_path).items()}
+    for case, text, selection, _, _ in LADDER:
+        cases[f"ladder {case}"] = (_write(tmp_path / f"{len(cases)}.csv", text or MARKERS_TEXT), selection)
+    cases |= _line_end_variants(tmp_path)
+    whole = {name: _outcome(path, sel) for name, (path, sel) in cases.items()}
+    assert all(path.stat().st_size < csvtext.CHUNK_BYTES for path, _ in cases.values())  # one piece
+    for name in ("lf", "crlf", "cr", "mixed", "bom, no final break", "blank lines after"):
+        assert whole[name] == whole["lf"], name
+    assert isinstance(whole["latin-1"], tuple) and whole["latin-1"][1][0].code == "encoding"
+    assert isinstance(whole["tabs"], tuple) and whole["tabs"][1][0].code == "tab_delimited"
+    assert "line 104, column 6 (Hand:Hand TX): not a number: '2O1'" in str(whole["bad cell at the end"])
+    monkeypatch.setattr(csvtext, "CHUNK_BYTES", size)
+    for name, (path, selection) in cases.items():
+        assert _outcome(path, selection) == whole[name], name
+
+
+def test_a_file_that_changes_while_it_is_read_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The reader reads the file more than once: a file written meanwhile is named, not misread."""
+    import mirrorkit.io.vicon as vicon
+
+    path = _write(tmp_path / "growing.csv", SEGMENTS_HEAD + ROWS * 10)
+    scan = vicon._scan_blocks
+
+    def scan_then_append(f: object) -> object:
+        blocks = scan(f)  # type: ignore[arg-type]
+        with path.open("ab") as fh:
+            fh.write(b"31,0,0,0,90,100,200,300\r\n")
+        return blocks
+
+    monkeypatch.setattr(vicon, "_scan_blocks", scan_then_append)
+    with pytest.raises(InputError) as exc:
+        read_log(path)
+    assert exc.value.one_line() == (
+        f"{path}: the file changed while it was read; read it again once it is written completely"
+    )
+
+
 def test_real_pyomeca_rows_parsed_in_chunks(monkeypatch: pytest.MonkeyPatch) -> None:
+    import mirrorkit.io.csvtext as csvtext
     import mirrorkit.io.vicon as vicon
 
     path, selection = realdata("pyomeca_markers.csv"), Selection(markers=HAND_MARKERS)
     whole = _outcome(path, selection)
     assert isinstance(whole, tuple)
     monkeypatch.setattr(vicon, "CHUNK_CELLS", 1000)  # 6 rows of 155 cells at a time
+    assert _outcome(path, selection) == whole
+    monkeypatch.setattr(csvtext, "CHUNK_BYTES", 997)  # the file read 997 bytes at a time
     assert _outcome(path, selection) == whole

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import FIXTURES
 
@@ -80,3 +81,27 @@ def test_an_upsampled_command_in_pieces_gives_the_whole_bytes(tmp_path: Path) ->
     expected = _whole(command, None, config, tmp_path / "whole.csv")
     assert _streamed(command, None, config, tmp_path / "part.csv", None) == expected
     assert (tmp_path / "part.csv").read_bytes() == (tmp_path / "whole.csv").read_bytes()
+
+
+def test_the_streamed_run_lets_the_poses_go_and_the_advice_reads_them_again(tmp_path: Path) -> None:
+    """verify_streamed keeps the log's times and validity, not its poses (40 MB for 2 hours): its
+    placeholders are NaN and read-only, the advice refuses them, and with_poses reads the log again
+    to the same inspection as before."""
+    from mirrorkit.advice import advise
+
+    config = _config(1.0)  # fails: the advice would run
+    names = pipeline.load_arm(config).joint_names
+    with open_joints(tmp_path / "j.csv", names) as out:
+        summary = pipeline.verify_streamed(LOG, SELECT, config, joints_out=out)
+    assert not summary.passed and not summary.inspection.poses
+    light = summary.inspection.stream
+    assert light.p.shape == (len(light), 3) and light.q.shape == (len(light), 4)
+    assert not light.p.flags.writeable and bool(np.isnan(light.q).all())
+    with pytest.raises(ValueError, match="with_poses"):
+        advise(summary, config, ["mirrorkit", "verify-limits", str(LOG)])
+    again = pipeline.with_poses(summary, LOG, SELECT)
+    whole = pipeline.inspect(LOG, SELECT)
+    assert again.inspection.poses and again.inspection.to_json() == summary.inspection.to_json()
+    for name in ("t_ns", "p", "q", "valid"):
+        assert getattr(again.inspection.stream, name).tobytes() == getattr(whole.stream, name).tobytes()
+    assert again.inspection.findings == whole.findings

@@ -43,9 +43,9 @@ from pathlib import Path
 import numpy as np
 
 from mirrorkit.errors import InputError, Place, SelectionError
-from mirrorkit.io.csvtext import comma_separated, parse_numbers
+from mirrorkit.io.csvtext import CHUNK_CELLS, Cursor, Mark, TextFile, parse_numbers
 from mirrorkit.io.selection import choose, part_matcher, split_name
-from mirrorkit.io.vicon import _decode, _show, helical_to_quat
+from mirrorkit.io.vicon import _show, helical_to_quat
 from mirrorkit.rigid import RigidFitError, fit_findings, fit_rigid_body
 from mirrorkit.stream import (
     BoolArray,
@@ -88,10 +88,11 @@ class _Asset:
 @dataclass
 class _File:
     path: Path
-    lines: list[str]
+    text: TextFile  # read a chunk at a time
     settings: dict[str, str]
     assets: list[_Asset]
     labels_line: int  # 0-based index of the "Frame,Time (Seconds),..." line
+    data: Mark  # where the chunk of the file that holds the first data row begins
     width: int
     findings: list[Finding]
 
@@ -121,7 +122,6 @@ def read(path: Path, selection: Selection) -> LogContents:
             )
     f = _scan(path)
     table = _table(f)
-    f.lines = []  # the text is not needed once its numbers are parsed: most of the memory of a long take
     streams = tuple(StreamInfo(a.name, f"optitrack/{a.kind}", table.shape[0]) for a in f.assets)
     if selection.markers:
         name, p, q, valid = _fit_markers(f, table, selection)
@@ -156,12 +156,12 @@ def _split(line: str) -> list[str]:
 
 
 def _scan(path: Path) -> _File:
-    lines, latin1 = _decode(path)
-    lines, tabs = comma_separated(lines, path)
-    findings = [x for x in (tabs,) if x is not None]
-    if latin1:
+    text = TextFile(path)
+    findings = [x for x in (text.finding(),) if x is not None]
+    if text.latin1:
         findings.append(Finding("encoding", "the file is not UTF-8 text; it was read as Latin-1"))
-    first = _split(lines[0])
+    lines = Cursor(text)
+    first = _split(lines.next() or "")
     if not first or first[0] != "Format Version":
         raise InputError(
             "expected the settings row (Format Version,...)",
@@ -171,36 +171,43 @@ def _scan(path: Path) -> _File:
         )
     settings = {first[i]: first[i + 1] for i in range(0, len(first) - 1, 2) if first[i]}
     rows: dict[str, list[str]] = {}
-    i = 1
-    while i < len(lines) and not lines[i].strip(" ,"):
-        i += 1
-    while i < len(lines):
-        cells = _split(lines[i])
+    line = lines.next()
+    while line is not None and not line.strip(" ,"):
+        line = lines.next()
+    while line is not None:
+        cells = _split(line)
         if len(cells) >= 2 and not cells[0] and cells[1] in _HEADER_ROWS:
             rows[cells[1]] = cells
-            i += 1
+            line = lines.next()
             continue
         break
-    end = len(lines) - (lines[-1] == "")  # the lines that hold text; a missing row is after them
+    i = lines.index - (line is not None)  # the index of ``line``, the first after the header rows
+    after = lines.next() if line is not None else None
     for needed in ("Type", "Name"):
         if needed not in rows:
             raise InputError(
                 f"the header has no {needed} row",
                 path=path,
-                where=Place(line=min(i, end) + 1),
+                where=Place(line=min(i, _end(text)) + 1),
                 hint="export again from Motive (File > Export Tracking Data, CSV); is the file cut short?",
             )
-    if i + 1 >= len(lines) or not lines[i].startswith(",,") or not lines[i + 1].startswith("Frame,"):
+    if line is None or after is None or not line.startswith(",,") or not after.startswith("Frame,"):
         raise InputError(
             "expected the row of kinds (,,Rotation,...) and the row of labels (Frame,Time (Seconds),...)",
             path=path,
-            where=Place(line=min(i, end) + 1),
+            where=Place(line=min(i, _end(text)) + 1),
             hint="export again from Motive; is the file cut short?",
         )
-    kinds, labels = _split(lines[i]), _split(lines[i + 1])
+    kinds, labels = _split(line), _split(after)
     width = len(labels)
     assets = _assets(path, rows, kinds, labels, i)
-    return _File(path, lines, settings, assets, i + 1, width, findings)
+    return _File(path, text, settings, assets, i + 1, lines.mark, width, findings)
+
+
+def _end(text: TextFile) -> int:
+    """The number of lines that hold text (a missing row is after them)."""
+    n, last, _ = text.extent()
+    return n - (last == "")
 
 
 def _assets(
@@ -275,19 +282,19 @@ def _length_scale(f: _File) -> float:
 
 def _table(f: _File) -> FloatArray:
     """The data rows, (N, width), NaN for empty cells."""
-    rows = f.lines[f.labels_line + 1 :]
-    first = f.labels_line + 2  # 1-based line number of the first data row
-    if rows and rows[-1].strip():
+    start = f.labels_line + 1  # 0-based index of the first data row
+    first = start + 1  # its 1-based line number
+    n, last, filled = f.text.extent(f.data)
+    if n > start and last.strip():
         # Motive ends every row with a line break: without one the last number may be cut short.
         raise InputError(
             "the file ends inside a row (no line break after the last one): it was cut short",
             path=f.path,
-            where=Place(line=first + len(rows) - 1),
+            where=Place(line=n),
             hint="export it again, or delete the last line to read the rows before it",
         )
-    while rows and not rows[-1].strip():
-        rows.pop()
-    if not rows:
+    stop = max(filled + 1, start)  # the blank lines at the end are not rows
+    if stop == start:
         raise InputError(
             "the export has a header but no data rows",
             path=f.path,
@@ -295,39 +302,42 @@ def _table(f: _File) -> FloatArray:
             hint="export a take with at least one frame",
         )
     declared = f.settings.get("Total Exported Frames", "")
-    if declared.isdigit() and int(declared) != len(rows):
+    if declared.isdigit() and int(declared) != stop - start:
         f.findings.append(
             Finding(
                 "frame_count",
-                f"the settings declare {int(declared)} exported frames, the file holds {len(rows)}",
-                details={"declared": int(declared), "rows": len(rows)},
+                f"the settings declare {int(declared)} exported frames, the file holds {stop - start}",
+                details={"declared": int(declared), "rows": stop - start},
             )
         )
-    table = parse_numbers(rows, f.width)
+    table = parse_numbers(f.text, f.data, start, stop, f.width)
     if table is not None:
         return table
-    for k, row in enumerate(rows):  # name the first bad row or cell
-        cells = row.split(",")
-        if len(cells) != f.width:
-            raise InputError(
-                f"the row has {len(cells)} cells, the header {f.width}",
-                path=f.path,
-                where=Place(line=first + k),
-                hint="is the file cut short or edited? export it again from Motive",
-            )
-        for c, cell in enumerate(cells):
-            text = cell.strip()
-            if not text:
-                continue
-            try:
-                float(text)
-            except ValueError:
+    k = 0
+    for chunk in f.text.rows(f.data, start, stop, max(1, CHUNK_CELLS // f.width)):
+        for row in chunk:  # name the first bad row or cell
+            cells = row.split(",")
+            if len(cells) != f.width:
                 raise InputError(
-                    f"not a number: {_show(text)}",
+                    f"the row has {len(cells)} cells, the header {f.width}",
                     path=f.path,
-                    where=Place(line=first + k, column=c + 1),
-                    hint="data cells hold numbers or nothing (an occlusion)",
-                ) from None
+                    where=Place(line=first + k),
+                    hint="is the file cut short or edited? export it again from Motive",
+                )
+            for c, cell in enumerate(cells):
+                text = cell.strip()
+                if not text:
+                    continue
+                try:
+                    float(text)
+                except ValueError:
+                    raise InputError(
+                        f"not a number: {_show(text)}",
+                        path=f.path,
+                        where=Place(line=first + k, column=c + 1),
+                        hint="data cells hold numbers or nothing (an occlusion)",
+                    ) from None
+            k += 1
     raise InputError(  # every cell parses on its own: a number numpy cannot read in bulk
         "the data rows cannot be read as numbers",
         path=f.path,

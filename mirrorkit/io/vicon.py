@@ -12,9 +12,11 @@ Each block is::
 
 Rows may be padded with commas; CR LF line ends and a UTF-8 byte-order mark are accepted, and a
 file that is not UTF-8 is read as Latin-1 (reported as a finding), and a tab-separated one as if
-its tabs were commas (:mod:`mirrorkit.io.csvtext`, a finding too). The numbers of a block are
-parsed by numpy a chunk of rows at a time (bounded buffers, whatever the file's length); only a
-chunk where that fails is parsed cell by cell, to name the first bad cell. Columns are found by
+its tabs were commas (:mod:`mirrorkit.io.csvtext`, a finding too). The file is read from disk a
+chunk at a time, never whole: once for its encoding, once for its blocks, and twice over the rows
+of the selected block, whose numbers are parsed by numpy a chunk of rows at a time (bounded
+buffers, whatever the file's length); only a chunk where that fails is parsed cell by cell, to name
+the first bad cell. Columns are found by
 their labels inside each group, never by position, and every column that is used must carry a
 known unit (lengths ``mm``, ``cm``, ``m``; angles ``deg``, ``rad``; an empty
 length unit is taken as VICON's default ``mm`` and reported as a finding).
@@ -58,7 +60,7 @@ from __future__ import annotations
 import math
 import re
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from fractions import Fraction
 from pathlib import Path
@@ -68,7 +70,7 @@ import numpy as np
 from mirrorkit import quat
 from mirrorkit.clean import MAX_PLAUSIBLE_M
 from mirrorkit.errors import InputError, SelectionError
-from mirrorkit.io.csvtext import CHUNK_CELLS, comma_separated
+from mirrorkit.io.csvtext import CHUNK_CELLS, Cursor, Mark, TextFile
 from mirrorkit.io.selection import choose, part_matcher, split_name
 from mirrorkit.rigid import RigidFitError, fit_findings, fit_rigid_body
 from mirrorkit.stream import (
@@ -103,11 +105,14 @@ _LISTED_MARKERS = 12
 _NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", re.ASCII)
 #: A table may hold this many cells more than twice its bytes (rows cut short are padded) [cells].
 MAX_PADDED_CELLS = 1_000_000
+#: Element-wise conversions run over this many rows at a time (the same numbers, small temporaries).
+_ROW_BLOCK = 65_536
 
 
 @dataclass(frozen=True)
 class _Block:
-    """One block's header; ``start``/``stop`` index its data rows in the file's lines (0-based)."""
+    """One block's header; ``start``/``stop`` index its data rows in the file's lines (0-based),
+    ``mark`` is where the chunk of the file that holds line ``start`` begins."""
 
     name: str
     line: int
@@ -117,6 +122,7 @@ class _Block:
     units: list[str]
     start: int
     stop: int
+    mark: Mark
 
     @property
     def n_cols(self) -> int:
@@ -141,10 +147,10 @@ class _Stream:
 
 @dataclass
 class _File:
-    """The decoded lines of a file and what the reader noticed so far."""
+    """The file's text (read a chunk at a time) and what the reader noticed so far."""
 
     path: Path
-    lines: list[str]
+    text: TextFile
     findings: list[Finding] = field(default_factory=list)
     tables: dict[int, FloatArray] = field(default_factory=dict)
 
@@ -173,12 +179,10 @@ def read(path: Path, selection: Selection) -> LogContents:
                 path=path,
                 hint="choose a stream with --subject NAME or --markers A,B,C",
             )
-    lines, latin1 = _decode(path)
-    lines, tabs = comma_separated(lines, path)
-    f = _File(path, lines)
-    del lines  # f holds them, and lets them go once the numbers are parsed (_table)
-    if latin1:
+    f = _File(path, TextFile(path))
+    if f.text.latin1:
         f.findings.append(Finding("encoding", "the file is not UTF-8 text; it was read as Latin-1"))
+    tabs = f.text.finding()
     if tabs is not None:
         f.findings.append(tabs)
     blocks = _scan_blocks(f)
@@ -196,25 +200,6 @@ def read(path: Path, selection: Selection) -> LogContents:
 
 
 # --- text and blocks -------------------------------------------------------------------------------
-
-
-def _decode(path: Path) -> tuple[list[str], bool]:
-    """The file's lines, without line ends, and whether it had to be read as Latin-1."""
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", path=path) from None
-    try:
-        text, latin1 = data.decode("utf-8-sig"), False
-    except UnicodeDecodeError:
-        # Nexus on Windows may write names in the local code page; Latin-1 decodes any byte, and
-        # garbage still fails below at the line where it stands.
-        text, latin1 = data.decode("latin-1"), True
-    del data  # one copy of the file at a time: bytes, text, then lines
-    if "\r" in text:
-        text = text.replace("\r\n", "\n")
-        text = text.replace("\r", "\n")
-    return text.split("\n"), latin1
 
 
 def _blank(line: str) -> bool:
@@ -237,29 +222,32 @@ def _show(text: str, limit: int = 40) -> str:
 
 def _scan_blocks(f: _File) -> list[_Block]:
     blocks: list[_Block] = []
-    lines, n, i = f.lines, len(f.lines), 0
     names = ", ".join(BLOCK_NAMES)
-    while i < n:
-        if _blank(lines[i]):
-            i += 1
+    lines = Cursor(f.text)
+    while (line := lines.next()) is not None:
+        i = lines.index - 1
+        if _blank(line):
             continue
-        head, _, rest = lines[i].partition(",")
+        head, _, rest = line.partition(",")
         name = head.strip()
         if name not in BLOCK_NAMES or not _blank(rest):
             raise InputError(
-                f"expected a block name ({names}), got {_show(lines[i].rstrip(','))}",
+                f"expected a block name ({names}), got {_show(line.rstrip(','))}",
                 path=f.path,
                 where=f"line {i + 1}",
                 hint="blocks are separated by a blank line; is the file truncated or edited?",
             )
-        if i + 4 >= n or _blank(lines[i + 1]) or _blank(lines[i + 3]):
+        header = [line]
+        while len(header) < 5 and (line := lines.next()) is not None:
+            header.append(line)
+        if len(header) < 5 or _blank(header[1]) or _blank(header[3]):
             raise InputError(
                 f"the {name} block has an incomplete header",
                 path=f.path,
                 where=f"line {i + 1}",
                 hint="a block starts with its name, rate, group-name, label and unit rows",
             )
-        rate_text = lines[i + 1].partition(",")[0].strip()
+        rate_text = header[1].partition(",")[0].strip()
         try:
             rate = Fraction(rate_text)
         except (ValueError, ZeroDivisionError):
@@ -272,24 +260,21 @@ def _scan_blocks(f: _File) -> list[_Block]:
                 where=f"line {i + 2}",
                 hint="the row after the block name is the frame rate in Hz",
             )
-        stop = i + 5
-        # The hot loop of the reader (Devices blocks have a row per sub frame): no call per line.
-        while stop < n and lines[stop].strip(" \t,"):
-            stop += 1
-        labels = _cells(lines[i + 3])
+        mark = lines.mark
+        stop = lines.skip_filled()  # the data rows, up to a blank line (Devices: a row per sub frame)
         blocks.append(
             _Block(
                 name=name,
                 line=i + 1,
                 rate=rate,
-                groups_row=_cells(lines[i + 2]),
-                labels=labels,
-                units=_cells(lines[i + 4]),
+                groups_row=_cells(header[2]),
+                labels=_cells(header[3]),
+                units=_cells(header[4]),
                 start=i + 5,
                 stop=stop,
+                mark=mark,
             )
         )
-        i = stop
     return blocks
 
 
@@ -531,15 +516,22 @@ def _table(f: _File, block: _Block) -> FloatArray:
     """The block's data rows as floats, shape (N, n_cols); empty cells are NaN. Parsed once.
 
     A read takes the numbers of one block (the columns of a stream, or of the markers fitted
-    together, are in one block), so the file's lines are let go once they are parsed: on a long
-    export they are most of the reader's memory.
+    together, are in one block).
     """
     if block.line not in f.tables:
         if f.tables:
             raise RuntimeError("a VICON read takes the numbers of one block only")
         f.tables[block.line] = _parse_table(f, block)
-        f.lines = []
     return f.tables[block.line]
+
+
+def _row_chunks(f: _File, block: _Block, step: int) -> Iterator[tuple[int, list[str]]]:
+    """The block's data rows ``step`` at a time (the last chunk may be shorter), read from the file
+    anew, with the line index of each chunk's first row."""
+    a = block.start
+    for rows in f.text.rows(block.mark, block.start, block.stop, step):
+        yield a, rows
+        a += len(rows)
 
 
 def _parse_table(f: _File, block: _Block) -> FloatArray:
@@ -552,16 +544,14 @@ def _parse_table(f: _File, block: _Block) -> FloatArray:
             where=f"line {start + 1}",
             hint="export a trial with at least one frame",
         )
-    # The rows are read CHUNK_CELLS cells at a time, twice: once for their shape, once for their
-    # numbers, so that the text is never copied whole (a 2-hour export is 55 MB of text).
+    # The rows are read from the file CHUNK_CELLS cells at a time, twice: once for their shape, once
+    # for their numbers, so that the text is never whole in memory (a 2-hour export is 55 MB).
     step = max(1, CHUNK_CELLS // max(width, 1))
-    chunks = [(a, min(a + step, stop)) for a in range(start, stop, step)]
     # Padding of empty cells at the end of a row means nothing (and a row padded with millions of
     # commas must not widen the table): strip it, then a row still longer than the labels has a value
     # in a column without a label.
     short = size = 0
-    for a, b in chunks:
-        rows = f.lines[a:b]
+    for a, rows in _row_chunks(f, block, step):
         short += sum(1 for r in rows if r.count(",") + 1 < n_cols)
         rows = [r.rstrip(" \t,") for r in rows]
         long = next((k for k, r in enumerate(rows) if r.count(",") + 1 > n_cols), None)
@@ -594,8 +584,10 @@ def _parse_table(f: _File, block: _Block) -> FloatArray:
         )
     table = np.empty((n_rows, width))
     non_finite: list[int] = []
-    for a, b in chunks:
-        rows = [r.rstrip(" \t,") for r in f.lines[a:b]]
+    for a, chunk in _row_chunks(f, block, step):
+        b = a + len(chunk)
+        rows = [r.rstrip(" \t,") for r in chunk]
+        del chunk
         counts = [r.count(",") for r in rows]
         if min(counts) + 1 < width:
             rows = [
@@ -786,12 +778,24 @@ def helical_to_quat(r: FloatArray) -> FloatArray:
     Returns:
         Shape (N, 4), unit.
     """
+    q = np.empty((r.shape[0], 4))
     with np.errstate(over="ignore", invalid="ignore"):  # 1e200 rad: inf, then NaN, an invalid sample
-        return quat.from_rotvec(r)
+        for a in range(0, r.shape[0], _ROW_BLOCK):  # row by row maths: blocks keep temporaries small
+            q[a : a + _ROW_BLOCK] = quat.from_rotvec(r[a : a + _ROW_BLOCK])
+    return q
 
 
 def _finite_rows(a: FloatArray) -> BoolArray:
     return np.logical_and.reduce(np.isfinite(a), axis=1)
+
+
+def _helical_columns(f: _File, stream: _Stream) -> FloatArray:
+    """The stream's orientation from its helical-vector columns, (N, 4) (w, x, y, z); NaN where a
+    component is not finite."""
+    r = _columns(f, stream, _HELICAL, ANGLE_UNITS)
+    q = helical_to_quat(np.where(np.isfinite(r), r, 0.0))
+    q[~_finite_rows(r)] = np.nan
+    return q
 
 
 def _read_pose(f: _File, stream: _Stream, fmt: str) -> PoseStream:
@@ -802,9 +806,7 @@ def _read_pose(f: _File, stream: _Stream, fmt: str) -> PoseStream:
         xyzw = _columns(f, stream, _QUATERNION, None)
         q = xyzw[:, [3, 0, 1, 2]]
     elif stream.angle == "helical":
-        r = _columns(f, stream, _HELICAL, ANGLE_UNITS)
-        q = helical_to_quat(np.where(np.isfinite(r), r, 0.0))
-        q[~_finite_rows(r)] = np.nan
+        q = _helical_columns(f, stream)
     elif stream.angle:
         raise InputError(
             f"object {stream.name} holds its orientation as Global Angle ({stream.angle}), which mirrorkit "
@@ -863,7 +865,9 @@ def _stream(
     f: _File, block: _Block, name: str, p: FloatArray, q: FloatArray, valid: BoolArray, fmt: str
 ) -> PoseStream:
     t_ns = _frames(f, block, _table(f, block))
-    p = np.where(valid[:, None], p, 0.0)
-    q = np.where(valid[:, None], q, 0.0)
+    f.tables.clear()  # every column is read: the table goes before the poses are masked
+    p, q = np.ascontiguousarray(p), np.ascontiguousarray(q)  # the reader's own arrays: masked in place
+    p[~valid] = 0.0
+    q[~valid] = 0.0
     source = Source(path=str(f.path), format=fmt, name=name, declared_rate_hz=float(block.rate))
     return PoseStream(t_ns=t_ns, p=p, q=q, valid=valid, source=source)
