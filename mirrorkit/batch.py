@@ -476,7 +476,15 @@ def _bug_row(job: Job, exc: BaseException) -> Row:
 
 def _init_worker() -> None:
     """Load, once per worker process, what every job needs: the robot model's libraries and the
-    compiled kernels (the up-sampler's built ahead of time, or from numba's cache)."""
+    compiled kernels (the up-sampler's built ahead of time, or from numba's cache). Stop signals:
+    a terminal's Ctrl-C reaches the whole process group, but only the batch decides (it stops its
+    workers with SIGTERM); SIGTERM and SIGHUP stop the job as they stop a single command, its
+    temporary files removed (:func:`_worker_job`)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for signum in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, _worker_signal)
     import mirrorkit.io.csv_format
     import mirrorkit.robot  # noqa: F401
     from mirrorkit.upsample import _kernel
@@ -484,21 +492,165 @@ def _init_worker() -> None:
     _kernel()
 
 
+_in_job = False  # in a worker process: a job is running
+_stopping = False  # … and a stop signal came
+
+
+def _worker_signal(signum: int, frame: object) -> None:
+    """A worker's SIGTERM and SIGHUP: within a job, as in a single command (raise Interrupted, or
+    wait for the end of a commit), once: a second signal (a hang-up reaches the whole process group,
+    then the batch's SIGTERM follows) must not cut the clean-up short; between jobs, exit at once."""
+    global _stopping
+    from mirrorkit.signals import _on_signal
+
+    if not _in_job:
+        os._exit(128 + signum)
+    if not _stopping:
+        _stopping = True
+        _on_signal(signum, frame)
+
+
+def _worker_job(job: Job) -> Row:
+    """:func:`run_job` in a worker process: a stop signal ends the job (every ``finally`` on the
+    way out runs, so no temporary output is left) and then the worker, quietly."""
+    from mirrorkit.errors import Interrupted
+
+    global _in_job
+    _in_job = True
+    try:
+        return run_job(job)
+    except Interrupted as exc:
+        os._exit(128 + exc.signum)
+    finally:
+        _in_job = False
+
+
+#: A batch gives its workers this long [s] to stop (and remove their temporary files) after a stop
+#: signal before it kills them.
+STOP_TIMEOUT_S = 10.0
+
+
 def _run_pool(jobs: Sequence[Job], workers: int, finished: Callable[[int, Row], None]) -> None:
+    """The jobs in worker processes. A worker that dies (killed, out of memory) breaks the pool:
+    the logs it took down are run again, each alone in a fresh worker, and a log whose worker
+    dies again gets an error row; the other logs go on. A stop signal stops the workers first."""
+    lost = _pool_round(jobs, list(range(len(jobs))), workers, finished)
+    for i in lost:
+        _remove_orphans(jobs[i])
+        again = _pool_round(jobs, [i], 1, finished)
+        if again:
+            _remove_orphans(jobs[i])
+            finished(i, _lost_row(jobs[i]))
+
+
+def _remove_orphans(job: Job) -> None:
+    """Remove the temporary files that a killed worker left beside the job's outputs: the hidden
+    ``.<name>.<pid>.<n>.<tag>`` of :class:`mirrorkit.io.outputs.Outputs`, where no process ``pid``
+    lives any more (a file of a live process, another batch's, is left alone)."""
+    import glob
+
+    for output in job.outputs.values():
+        target = Path(output)
+        with contextlib.suppress(OSError):
+            for leftover in target.parent.glob(f".{glob.escape(target.name)}.*"):
+                pid = leftover.name[len(target.name) + 2 :].split(".")[0]
+                if pid.isdigit() and not _alive(int(pid)):
+                    leftover.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # another user's process
+        return True
+    return True
+
+
+def _pool_round(
+    jobs: Sequence[Job], todo: list[int], workers: int, finished: Callable[[int, Row], None]
+) -> list[int]:
+    """Run ``jobs[i]`` for i in ``todo``; the indices whose worker died (their rows not given)."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
 
     # Fresh worker processes (spawn), like Dask's: nothing of this process is inherited.
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker) as pool:
-        futures = {pool.submit(run_job, job): i for i, job in enumerate(jobs)}
+    _resource_tracker_ignoring_hangups()
+    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker)
+    broken: list[int] = []
+    try:
+        futures = {}
+        for i in todo:
+            try:
+                futures[pool.submit(_worker_job, jobs[i])] = i
+            except BrokenProcessPool:  # a worker died already
+                broken.append(i)
         for future in as_completed(futures):
             i = futures[future]
             try:
                 row = future.result()
-            except Exception as exc:  # noqa: BLE001 - a bug or a dead worker in one log: its row says so
+            except BrokenProcessPool:
+                broken.append(i)
+                continue
+            except Exception as exc:  # noqa: BLE001 - a bug in one log: its row says so
                 row = _bug_row(jobs[i], exc)
             finished(i, row)
+    except BaseException:  # a stop signal (Interrupted), or anything else: stop the workers first
+        _stop(pool)
+        raise
+    pool.shutdown(wait=True)
+    return sorted(broken)
+
+
+def _stop(pool: Any) -> None:
+    """Cancel what has not started and stop the workers: SIGTERM (each job removes its temporary
+    files and its worker exits), then, after :data:`STOP_TIMEOUT_S`, SIGKILL. A second signal does
+    not cut this short (it is raised once the workers are gone)."""
+    from mirrorkit.signals import held
+
+    with held():
+        processes = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            if process.is_alive():
+                process.terminate()
+        deadline = time.monotonic() + STOP_TIMEOUT_S
+        for process in processes:
+            process.join(max(0.0, deadline - time.monotonic()))
+        for process in processes:
+            if process.is_alive():
+                process.kill()
+                process.join()
+
+
+def _resource_tracker_ignoring_hangups() -> None:
+    """Start multiprocessing's resource tracker (one process for the whole batch) with SIGHUP
+    ignored: it ignores SIGINT and SIGTERM itself, but a hang-up of the terminal would kill it, and
+    the batch would then print its tracebacks on the way out."""
+    import signal
+    from multiprocessing import resource_tracker
+
+    if not hasattr(signal, "SIGHUP"):
+        return
+    previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        resource_tracker.ensure_running()
+    finally:
+        signal.signal(signal.SIGHUP, previous)
+
+
+def _lost_row(job: Job) -> Row:
+    return Row(
+        job.log,
+        job.key,
+        "error",
+        EXIT_INTERNAL,
+        error=f"{job.log}: the worker process running this log died twice (killed, or out of memory?); "
+        "run the log alone to see why",
+    )
 
 
 def _run_dask(jobs: Sequence[Job], address: str, finished: Callable[[int, Row], None]) -> None:

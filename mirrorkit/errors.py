@@ -211,6 +211,9 @@ class Interrupted(BaseException):
         self.name = signal.Signals(signum).name
         super().__init__(f"interrupted by {self.name}")
 
+    def __reduce__(self) -> tuple[type[Interrupted], tuple[int]]:
+        return Interrupted, (self.signum,)  # pickled by its signal (a worker process's result)
+
     @property
     def exit_code(self) -> int:
         return 128 + self.signum
