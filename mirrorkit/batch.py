@@ -250,6 +250,7 @@ def run_job(job: Job) -> Row:
     from mirrorkit.io import selection_for
 
     began = time.perf_counter()
+    digest = options_digest(job)
     try:
         for role, path in job.outputs.items():
             if role != "row":
@@ -264,7 +265,8 @@ def run_job(job: Job) -> Row:
     if "row" in job.outputs and row.exit_code in (0, 1):
         from mirrorkit.io.outputs import write_text
 
-        write_text(job.outputs["row"], json.dumps(row.to_json(), sort_keys=True) + "\n", force=True)
+        saved = {**row.to_json(), "options": digest}  # --skip-existing reuses it for these options only
+        write_text(job.outputs["row"], json.dumps(saved, sort_keys=True) + "\n", force=True)
     return row
 
 
@@ -419,12 +421,31 @@ def skip_done(jobs: Sequence[Job]) -> tuple[list[Job], dict[int, Row]]:
         row_file = Path(job.outputs.get("row", ""))
         if "row" in job.outputs and all(Path(p).exists() for p in job.outputs.values()):
             try:
-                done[i] = Row.from_json(json.loads(row_file.read_text(encoding="utf-8")))
-                continue
-            except (OSError, ValueError, KeyError, TypeError):
+                data = json.loads(row_file.read_text(encoding="utf-8"))
+                # Made with the same options (and config values), or the log runs again.
+                if data.pop("options", None) == options_digest(job):
+                    done[i] = Row.from_json(data)
+                    continue
+            except (OSError, ValueError, KeyError, TypeError, AttributeError):
                 pass  # an unreadable row: run the log again
         todo.append(replace(job, force=True) if "row" in job.outputs else job)
     return todo, done
+
+
+def options_digest(job: Job) -> str:
+    """What a job's results depend on besides the log: the command, the selection, every parameter
+    (the config's values, not its file name), the further options and which outputs it writes,
+    as 16 hex digits of SHA-256 of their exact text (floats as Python prints them, arrays in full)."""
+    import hashlib
+    import sys
+
+    import numpy as np
+
+    with np.printoptions(precision=17, floatmode="unique", threshold=sys.maxsize):
+        text = repr(
+            (job.command, job.selection, job.params, sorted(job.options.items()), sorted(job.outputs))
+        )
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def run_batch(

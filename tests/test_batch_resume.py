@@ -1,0 +1,56 @@
+"""``--skip-existing`` reuses a log's results only when they were made with the same options and
+config values: the row keeps a digest of them (``batch.options_digest``), the same in every process."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from conftest import FIXTURES
+
+MIRRORKIT = str(Path(sys.executable).parent / "mirrorkit")
+LOGS = [str(FIXTURES / "hand_tracker.csv"), str(FIXTURES / "hand_odom.mcap")]
+
+
+def _batch(out: Path, *options: str) -> tuple[int, str]:
+    done = subprocess.run(
+        [MIRRORKIT, "verify-limits", *LOGS, "--out-dir", str(out), "-j", "1", "--no-advice", *options],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    return done.returncode, done.stderr
+
+
+def _seconds(out: Path) -> dict[str, float]:
+    return {p.name: json.loads(p.read_text())["seconds"] for p in sorted(out.glob("*.summary.json"))}
+
+
+def test_skip_existing_runs_a_log_again_when_its_options_changed(tmp_path: Path) -> None:
+    demo = str(FIXTURES / "demo.toml")
+    strict = tmp_path / "strict.toml"
+    strict.write_text(Path(demo).read_text() + "\n[checks]\ntracking_error_mm = 1e-6\n")
+    out = tmp_path / "out"
+    code, err = _batch(out, "--config", demo)
+    assert code == 0, err
+    first = _seconds(out)
+    rows = {p.name: json.loads(p.read_text()) for p in out.glob("*.summary.json")}
+    assert all(len(r["options"]) == 16 for r in rows.values())
+    # The same options in a new process: passed over, rows and timings as they were.
+    code, err = _batch(out, "--config", demo, "--skip-existing")
+    assert code == 0 and "(2 skipped: outputs there)" in err, err
+    assert _seconds(out) == first
+    # Another config value: both logs run again (and now fail), none is passed over.
+    code, err = _batch(out, "--config", str(strict), "--skip-existing")
+    assert code == 1 and "skipped" not in err, err
+    assert all(
+        r["verdict"] == "failed" for r in map(json.loads, map(Path.read_text, out.glob("*.summary.json")))
+    )
+    # An option on the command line counts too.
+    code, err = _batch(out, "--config", str(strict), "--skip-existing", "--scale", "0.5")
+    assert "skipped" not in err, err
+    code, err = _batch(out, "--config", str(strict), "--skip-existing", "--scale", "0.5")
+    assert "(2 skipped: outputs there)" in err, err
