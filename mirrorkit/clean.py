@@ -48,7 +48,7 @@ MAX_PLAUSIBLE_M = 1000.0
 
 
 def clean(
-    stream: PoseStream, streams: Sequence[StreamInfo] = (), *, orientation: bool = True
+    stream: PoseStream, streams: Sequence[StreamInfo] = (), *, orientation: bool = True, own: bool = False
 ) -> tuple[PoseStream, tuple[Finding, ...]]:
     """Return a stream with sorted unique stamps, unit continuous quaternions, and its findings.
 
@@ -57,12 +57,20 @@ def clean(
         streams: Every stream of its file, named in the error when no sample is valid.
         orientation: Whether the orientations will be used. Without them (``--orientation off``) a
             sample needs only a finite position; every quaternion becomes the identity.
+        own: The caller gives ``stream`` up: its positions and orientations (where writeable) are
+            repaired in place instead of in copies (40 MB for 2 hours at 100 Hz), so it must not be
+            used afterwards. The same result either way.
 
     Raises:
         InputError: no samples, no valid sample, or implausible units.
     """
     _check_stamps(stream)
-    s = _Samples(stream.t_ns.copy(), stream.p.copy(), stream.q.copy(), stream.valid.copy())
+    usable = stream.valid & np.isfinite(stream.p).all(axis=1)  # as read, for the hint of the error
+
+    def mine(a: FloatArray) -> FloatArray:
+        return a if own and a.flags.writeable else a.copy()
+
+    s = _Samples(stream.t_ns.copy(), mine(stream.p), mine(stream.q), stream.valid.copy())
     _note_reader_invalid(s)
     if not orientation:
         s.q = _positions_only(s.q, s.valid & np.isfinite(s.p).all(axis=1), s.t, s.findings)
@@ -71,7 +79,9 @@ def clean(
     _sort_by_time(s)
     _keep_last_of_each_stamp(s)
     if not s.valid.any():
-        raise _no_valid_sample(stream, streams, s, orientation=orientation, no_orientation=no_orientation)
+        raise _no_valid_sample(
+            stream, streams, s, orientation=orientation, no_orientation=no_orientation, usable=usable
+        )
     _make_continuous(s)
     _check_units(s, stream.source)
     return PoseStream(t_ns=s.t, p=s.p, q=s.q, valid=s.valid, source=stream.source), tuple(s.findings)
@@ -214,8 +224,10 @@ def _no_valid_sample(
     *,
     orientation: bool,
     no_orientation: bool,
+    usable: npt.NDArray[np.bool_],
 ) -> InputError:
-    """The error of a stream without a valid sample: why, the file's streams, and what to try."""
+    """The error of a stream without a valid sample: why, the file's streams, and what to try
+    (``usable``: the samples read valid with a finite position)."""
     src = stream.source
     why = ", ".join(f"{f.count} {f.code.replace('_', ' ')}" for f in s.findings if f.count) or "none valid"
     listing = (
@@ -223,7 +235,7 @@ def _no_valid_sample(
         if streams
         else ""
     )
-    positions_usable = orientation and bool(np.any(stream.valid & np.isfinite(stream.p).all(axis=1)))
+    positions_usable = orientation and bool(np.any(usable))
     return InputError(
         f"stream {src.name} has no valid sample ({s.t.size} samples: {why})"
         + (": every orientation is (0, 0, 0, 0), the tracker sends positions only" if no_orientation else "")

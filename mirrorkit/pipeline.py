@@ -111,9 +111,10 @@ def inspect(path: str | Path, selection: Selection | None = None, *, orientation
             sample with a position is valid whatever its quaternion holds.
     """
     contents = read_log(path, selection)
-    stream, cleaning = clean(contents.stream, contents.streams, orientation=orientation)
     samples_read = len(contents.stream)
-    contents = dataclasses.replace(contents, stream=stream)  # the raw samples are let go
+    # The raw samples are let go: cleaned in place (own), then replaced by the cleaned ones.
+    stream, cleaning = clean(contents.stream, contents.streams, orientation=orientation, own=True)
+    contents = dataclasses.replace(contents, stream=stream)
     rate = estimate_rate(stream)
     timing = timing_findings(rate, stream.source, int(np.count_nonzero(stream.valid)))
     return Inspection(contents, stream, rate, contents.findings + cleaning + timing, samples_read)

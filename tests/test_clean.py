@@ -122,3 +122,46 @@ def test_positions_only_keeps_samples_whose_orientation_is_unusable() -> None:
     lost = PoseStream.from_arrays(s.t_ns, s.p, s.q, SRC, np.zeros(50, dtype=bool))
     with pytest.raises(InputError, match="check the selection"):
         clean(lost)
+
+
+def _messy(seed: int) -> PoseStream:
+    """Every repair at once: NaN, zero and non-unit quaternions, a non-finite position, reader gaps,
+    samples out of order, a repeated stamp and sign flips."""
+    s = _stream(400, seed)
+    t, p, q, valid = s.t_ns.copy(), s.p.copy(), s.q.copy(), s.valid.copy()
+    q[10], q[20], q[30] = np.nan, 0.0, q[30] * 1.5
+    p[40, 1] = np.inf
+    valid[50:55] = False
+    t[60], t[61] = t[61], t[60]
+    t[70] = t[69]
+    q[100:200] *= -1.0
+    return PoseStream(t, p, q, valid, SRC)
+
+
+@pytest.mark.parametrize("orientation", [True, False])
+def test_cleaning_in_place_gives_the_bits_of_cleaning_a_copy(orientation: bool) -> None:
+    """``own=True`` repairs the reader's arrays instead of copies: the same stream and findings, and
+    an input that is not writeable is copied, not written."""
+    kept = _messy(1)
+    copied, findings = clean(_messy(1), orientation=orientation)
+    owned, findings_owned = clean(_messy(1), orientation=orientation, own=True)
+    assert findings_owned == findings and len(findings) >= 5
+    for name in ("t_ns", "p", "q", "valid"):
+        assert getattr(owned, name).tobytes() == getattr(copied, name).tobytes(), name
+    frozen = _messy(1)
+    for a in (frozen.p, frozen.q):
+        a.flags.writeable = False
+    again, _ = clean(frozen, orientation=orientation, own=True)
+    assert again.q.tobytes() == copied.q.tobytes()
+    assert frozen.p.tobytes() == kept.p.tobytes() and frozen.q.tobytes() == kept.q.tobytes()
+
+
+def test_the_hint_of_no_valid_sample_judges_the_positions_as_read_when_cleaning_in_place() -> None:
+    s = _stream(5)
+    p, q = np.full((5, 3), np.nan), np.zeros((5, 4))  # cleaning zeroes the NaN positions
+    messages = []
+    for own in (False, True):
+        with pytest.raises(InputError) as exc:
+            clean(PoseStream(s.t_ns, p.copy(), q.copy(), s.valid.copy(), SRC), own=own)
+        messages.append(exc.value.one_line())
+    assert messages[0] == messages[1] and "check the selection" in messages[0]
