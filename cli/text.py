@@ -21,7 +21,11 @@ def format_info(info: dict[str, Any]) -> str:
     lines += [
         f"selected: {info['selected']}" + (f" (frame {info['frame']})" if info.get("frame") else ""),
         f"samples: {info['samples']} ({info['valid_samples']} valid), duration {info['duration_s']:.3f} s",
-        f"rate: {_num(info['rate_hz'], 'Hz')} of new poses estimated"
+        (
+            f"rate: {_num(info['rate_hz'], 'Hz')} of new poses estimated"
+            if info["rate_hz"] is not None
+            else "rate of new poses: not estimated (too few consecutive valid changes)"
+        )
         + (f", samples at {_num(messages, 'Hz')}" if messages is not None else "")
         + ", "
         + ("none declared" if declared is None else f"{declared:g} Hz declared")
@@ -38,9 +42,9 @@ def format_info(info: dict[str, Any]) -> str:
         lines.append("held (the pose repeats): none")
     else:
         lines.append(
-            f"held (the pose repeats): {held} samples"
+            f"held (the pose repeats): {held} sample{'' if held == 1 else 's'}"
             + (
-                f", {len(holds)} stretches at rest or held"
+                f", {len(holds)} {'stretch' if len(holds) == 1 else 'stretches'} at rest or held"
                 if holds
                 else ", none for long (a log faster than its data)"
             )

@@ -381,14 +381,15 @@ def _closeness(check: dict[str, Any]) -> float:
 
 
 def _percent(value: float, limit: float) -> str:
-    """``97% of`` or, from ten times on, ``12.5 times``: how a value compares with its limit."""
+    """``97% of`` within the limit, ``9.29×`` beyond it (as the report says): how a value compares
+    with its limit."""
     ratio = value / limit if limit else float("inf")
-    return f"{ratio:.3g} times" if ratio >= 10 else f"{100 * ratio:.0f}% of"
+    return f"{ratio:.3g}×" if ratio > 1.0 else f"{100 * ratio:.0f}% of"
 
 
 def _margin_text(check: dict[str, Any]) -> str:
     joint = f" ({check['joint']})" if check.get("joint") else ""
-    unit = f" {check['unit']}" if check["unit"] else ""
+    unit = f" {check['unit'].replace('*', '·')}" if check["unit"] else ""  # N·m, as the report writes it
     if check["kind"] == "min":
         return f"{check['id']} {check['value']:.3g}{unit} (needs at least {check['limit']:.3g}{unit}){joint}"
     if not math.isfinite(float(check["value"])):

@@ -244,3 +244,25 @@ def test_progress_bar_only_after_a_while_and_only_when_enabled(monkeypatch: pyte
     bar.clear()
     assert "[###############...............]  50%  ik" in shown.getvalue()
     assert shown.getvalue().endswith("\r")
+
+
+def test_info_text_reads_right_without_a_rate_and_with_one_stretch() -> None:
+    from mirrorkit import pipeline
+    from mirrorkit.cli.text import format_info
+    from mirrorkit.stream import Selection
+
+    info = pipeline.inspect(FIXTURES / "hand_nexus.csv", Selection(subject="Hand")).to_json()
+    info.update(rate_hz=None, held_samples=1, holds=[{"start_s": 1.0, "end_s": 2.0, "samples": 1}])
+    text = format_info(info)
+    assert "rate of new poses: not estimated" in text and "unknown of new poses" not in text
+    assert "held (the pose repeats): 1 sample, 1 stretch at rest or held" in text
+
+
+@pytest.mark.parametrize(
+    ("log", "topic"), [("hand_ros1.bag", "/vicon/hand/pose"), ("hand_odom.mcap", "/hand/odom")]
+)
+def test_frame_on_a_log_without_tf_names_its_pose_topics(log: str, topic: str) -> None:
+    code, _, err = run("info", str(FIXTURES / log), "--frame", "hand")
+    assert code == 3
+    assert err.count("\n") == 1
+    assert f"this log has none; its pose topics: {topic}; drop --frame/--parent" in err

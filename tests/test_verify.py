@@ -303,4 +303,5 @@ def test_an_exact_singularity_reads_as_words_not_inf() -> None:
     assert "exact singularity" in batch._margin_text(check)
     finite = dict(check, value=250.0)
     assert report._margin(finite) == "2.5× the limit"
-    assert "2.5 times" not in batch._margin_text(finite) and "250% of" in batch._margin_text(finite)
+    assert batch._margin_text(finite) == "singularity 2.5× the limit 100"  # as the report says it
+    assert batch._margin_text(dict(check, value=97.0, unit="N*m")) == "singularity 97% of the limit 100 N·m"

@@ -699,6 +699,15 @@ def _choose_frame(
             hint="drop --frame/--parent, or pass a TF topic",
         )
     tf = [c for c in pool if c.pair is not None]
+    others = [c.name for c in pool if c.pair is None]
+    if not tf and others:  # --frame on a log of pose topics: say what there is instead
+        raise SelectionError(
+            "--frame/--parent select TF transforms, but this log has none; "
+            f"its pose topics: {', '.join(others)}",
+            path=path,
+            candidates=others,
+            hint="drop --frame/--parent" + (", and pass --topic" if len(others) > 1 else ""),
+        )
 
     def matches(c: _Candidate) -> bool:
         parent, _, child = c.name.partition("->")
