@@ -133,7 +133,9 @@ def run(
     all_rows = [done[i] if i in done else next(rows) for i in range(len(todo))]
     click.echo(batch.summary_markdown(all_rows), nl=False)
     if out_dir is not None:
-        written = batch.write_summary(out_dir, all_rows, figure=command == "verify-limits")
+        written = batch.write_summary(
+            out_dir, all_rows, figure=command == "verify-limits", force=force or skip_existing
+        )
         if not quiet:
             skipped = f" ({len(done)} skipped: outputs there)" if done else ""
             click.echo(f"wrote {', '.join(str(p) for p in written)}{skipped}", err=True)

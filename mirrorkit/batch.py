@@ -819,14 +819,18 @@ def figure_markdown(drawn: bool) -> str:
     return f"\n## {FIGURE_CAPTION}\n\n{body}\n"
 
 
-def write_summary(out_dir: Path, rows: Sequence[Row], *, figure: bool = False) -> list[Path]:
-    """Write ``summary.csv``, ``summary.md``, ``summary.json`` and ``summary.html`` in ``out_dir``
-    (replacing them), all together or none.
+def write_summary(
+    out_dir: Path, rows: Sequence[Row], *, figure: bool = False, force: bool = True
+) -> list[Path]:
+    """Write ``summary.csv``, ``summary.md``, ``summary.json`` and ``summary.html`` in ``out_dir``,
+    all together or none.
 
     Args:
         figure: A verify-limits batch: add the figure of the logs' reports (``<key>.report.json``),
             ``summary.svg``, linked from summary.md and inline in summary.html; without matplotlib
             summary.md says what it needs instead.
+        force: Replace existing summaries; without it a summary that another batch placed since
+            :func:`check_summary` is refused (OutputError), atomically, and left as it is.
 
     Returns:
         The files written.
@@ -851,7 +855,7 @@ def write_summary(out_dir: Path, rows: Sequence[Row], *, figure: bool = False) -
     }
     if svg is not None:
         texts[SUMMARY_FIGURE] = svg
-    with Outputs(force=True) as outs:
+    with Outputs(force=force) as outs:
         for name, text in texts.items():
             outs.write_text(outs.add(out_dir / name), text)
     return [out_dir / name for name in texts]

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from conftest import FIXTURES
 
 MIRRORKIT = str(Path(sys.executable).parent / "mirrorkit")
@@ -54,3 +55,31 @@ def test_skip_existing_runs_a_log_again_when_its_options_changed(tmp_path: Path)
     assert "skipped" not in err, err
     code, err = _batch(out, "--config", str(strict), "--skip-existing", "--scale", "0.5")
     assert "(2 skipped: outputs there)" in err, err
+
+
+def test_a_summary_placed_by_another_batch_meanwhile_is_not_replaced(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Two batches racing for one --out-dir: the one that finishes second does not replace the
+    other's summary without --force (the check before the work cannot see the race)."""
+    from click.testing import CliRunner
+
+    from mirrorkit import batch
+    from mirrorkit.cli.main import cli
+
+    out = tmp_path / "out"
+    out.mkdir()
+    real = batch.run_batch
+
+    def meanwhile(*args: object, **kwargs: object) -> list[batch.Row]:
+        rows = real(*args, **kwargs)  # type: ignore[arg-type]
+        (out / "summary.csv").write_text("the other batch's\n")
+        return rows
+
+    monkeypatch.setattr(batch, "run_batch", meanwhile)
+    result = CliRunner().invoke(cli, ["upsample", *LOGS, "--out-dir", str(out), "-q", "-j", "1"])
+    assert result.exit_code == 3
+    assert "summary.csv: output exists" in result.stderr
+    assert (out / "summary.csv").read_text() == "the other batch's\n"
+    assert not (out / "summary.md").exists()  # all together or none
+    assert (out / "hand_tracker.csv").is_file()  # the logs' own outputs are there
