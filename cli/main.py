@@ -166,7 +166,8 @@ def info(
     """Show the streams of LOG and the timing, gaps and findings of the selected one.
 
     With --json, a failure prints {"error": {...}} on stdout (the fields of the error line) as well.
-    With several logs (or --out-dir): a summary of each (and DIR/<log>.info.json).
+    With several logs (or --out-dir): a summary of each (and DIR/<log>.info.json); with --json, the
+    summary as JSON (that of DIR/summary.json).
     """
     from mirrorkit import pipeline
 
@@ -176,9 +177,10 @@ def info(
     if many.is_batch(logs, out_dir, scheduler):
         many.run(
             "info", logs, selection=selection, params=None, out_dir=out_dir, jobs=jobs, scheduler=scheduler,
-            skip_existing=skip_existing, force=False, quiet=False,
+            skip_existing=skip_existing, force=False, quiet=False, as_json=as_json,
         )  # fmt: skip
         return
+    many.refuse_batch_options()
     try:
         inspection = pipeline.inspect(logs[0], selection)
     except MirrorkitError as exc:
@@ -416,6 +418,10 @@ def upsample(
             scheduler=scheduler, skip_existing=skip_existing, force=force, quiet=quiet, fmt=fmt,
         )  # fmt: skip
         return
+    many.refuse_batch_options(
+        fmt="--format names the type of DIR/<log>.<format> with --out-dir; with -o the suffix of OUT "
+        "names it (-o OUT.npz)"
+    )
     if output is None:
         raise click.UsageError("Missing option '-o' / '--output'.")
     log = logs[0]
@@ -522,6 +528,10 @@ def verify_limits(
             scheduler=scheduler, skip_existing=skip_existing, force=force, quiet=quiet, joints=with_joints,
         )  # fmt: skip
         return
+    many.refuse_batch_options(
+        with_joints="--joints writes DIR/<log>.joints.csv with --out-dir; "
+        "for one log use --joints-out OUT.csv"
+    )
     log = logs[0]
     outputs = {
         "report": report_path,
@@ -637,6 +647,7 @@ def render(
             options={"rate_3d_hz": rate_3d_hz},
         )  # fmt: skip
         return
+    many.refuse_batch_options()
     if output is None:
         raise click.UsageError("Missing option '-o' / '--output'.")
     log = logs[0]

@@ -4,12 +4,14 @@ call → the summary printed and written; the exit code is the worst of the logs
 
 from __future__ import annotations
 
+import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
 import click
+from click.core import ParameterSource
 
 from .progress import progress_bar
 
@@ -55,12 +57,41 @@ def many_options(func: F) -> F:
     return func
 
 
+#: A Dask scheduler's address: ``tcp://HOST:PORT`` (or tls://, ws://, wss://, ucx://, or no scheme:
+#: tcp), HOST a name, an IPv4 address or an IPv6 address in brackets.
+_ADDRESS = re.compile(r"(?:(?:tcp|tls|ws|wss|ucx)://)?(?:\[[0-9A-Fa-f:.]+\]|[^\s/:\[\]@]+):(\d{1,5})")
+
+
+def _from_environment(name: str) -> bool:
+    """Whether the option ``name`` of the current command came from its environment variable."""
+    ctx = click.get_current_context(silent=True)
+    return ctx is not None and ctx.get_parameter_source(name) is ParameterSource.ENVIRONMENT
+
+
 def is_batch(logs: tuple[Path, ...], out_dir: Path | None, scheduler: str | None) -> bool:
-    """A batch: several LOGs, a folder that is not one ROS 2 bag, ``--out-dir`` or ``--scheduler``."""
-    if len(logs) > 1 or out_dir is not None or scheduler:
+    """A batch: several LOGs, a folder that is not one ROS 2 bag, ``--out-dir`` or ``--scheduler``.
+
+    ``MIRRORKIT_SCHEDULER`` alone does not make one: it says where batches run, so one log with
+    ``-o`` stays the single command whatever the variable holds.
+    """
+    if len(logs) > 1 or out_dir is not None or (scheduler and not _from_environment("scheduler")):
         return True
     log = logs[0]
     return log.is_dir() and not (log / "metadata.yaml").is_file()
+
+
+def scheduler_address(scheduler: str | None) -> str | None:
+    """The Dask scheduler of a batch, checked before any work (usage error, exit 2, naming
+    ``--scheduler`` or ``MIRRORKIT_SCHEDULER``, whichever gave it)."""
+    if not scheduler:
+        return None
+    if _ADDRESS.fullmatch(scheduler) is None or not 0 < int(scheduler.rsplit(":", 1)[1]) < 65536:
+        source = "MIRRORKIT_SCHEDULER" if _from_environment("scheduler") else "--scheduler"
+        raise click.UsageError(
+            f"{source}: {scheduler!r} is not a Dask scheduler address; give tcp://HOST:PORT "
+            "(e.g. tcp://head:8786, tcp://[::1]:8786), see docs/cluster.md"
+        )
+    return scheduler
 
 
 def refuse(**single_file_options: Any) -> None:
@@ -71,6 +102,23 @@ def refuse(**single_file_options: Any) -> None:
             f"{', '.join(given)} name one file: with several logs use --out-dir DIR "
             "(each log's outputs are named after it there)"
         )
+
+
+def refuse_batch_options(**hints: str) -> None:
+    """Options of a batch given to the single command: a usage error (exit 2) naming the option
+    and what to do, rather than an option silently ignored. ``hints`` maps the parameter names of
+    further batch-only options of the command (``fmt``, ``with_joints``) to their message; an
+    option counts when given on the command line."""
+    ctx = click.get_current_context()
+    messages = {
+        "skip_existing": "--skip-existing needs --out-dir (it passes over the logs whose outputs are there)",
+        "jobs": "--jobs runs the logs of a batch in worker processes: give several logs or --out-dir DIR, "
+        "or leave --jobs out",
+        **hints,
+    }
+    for name, message in messages.items():
+        if ctx.get_parameter_source(name) is ParameterSource.COMMANDLINE:
+            raise click.UsageError(message)
 
 
 def run(
@@ -88,16 +136,20 @@ def run(
     fmt: str = "csv",
     joints: bool = False,
     options: dict[str, Any] | None = None,
+    as_json: bool = False,
 ) -> None:
-    """Run a batch and exit with its code (0 all ok, 1 a check failed, 3 a log unreadable, 4 a bug)."""
+    """Run a batch and exit with its code (0 all ok, 1 a check failed, 3 a log unreadable, 4 a bug).
+    The summary goes to stdout as a Markdown table, or with ``as_json`` (``info --json``) as the
+    JSON of summary.json."""
     from mirrorkit import batch
 
     if skip_existing and out_dir is None:
         raise click.UsageError("--skip-existing needs --out-dir")
-    if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        batch.check_summary(out_dir, force=force or skip_existing)
+    scheduler = scheduler_address(scheduler)
     found = batch.find_logs(logs, exclude=out_dir)
+    if out_dir is not None:
+        # Checked before anything is created: never inside an input (a bag folder).
+        batch.prepare_out_dir(out_dir, [log for log, _ in found.logs], force=force or skip_existing)
     todo = [
         batch.Job(
             command=command,
@@ -111,7 +163,7 @@ def run(
             force=force,
             options=options or {},
         )
-        for log, key in found
+        for log, key in found.logs
     ]
     done: dict[int, batch.Row] = {}
     if skip_existing:
@@ -131,10 +183,17 @@ def run(
             )
         )
     all_rows = [done[i] if i in done else next(rows) for i in range(len(todo))]
-    click.echo(batch.summary_markdown(all_rows), nl=False)
+    if as_json:
+        click.echo(batch.summary_json(all_rows, found.passed_over), nl=False)
+    else:
+        click.echo(batch.summary_markdown(all_rows, found.passed_over), nl=False)
     if out_dir is not None:
         written = batch.write_summary(
-            out_dir, all_rows, figure=command == "verify-limits", force=force or skip_existing
+            out_dir,
+            all_rows,
+            figure=command == "verify-limits",
+            force=force or skip_existing,
+            passed_over=found.passed_over,
         )
         if not quiet:
             skipped = f" ({len(done)} skipped: outputs there)" if done else ""

@@ -19,11 +19,15 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import errno
+import hashlib
 import io
 import json
 import math
 import os
+import stat
 import time
+from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -132,33 +136,57 @@ class Row:
 # ---------------------------------------------------------------------------------------------
 # Finding the logs
 
+#: The longest key [bytes, UTF-8]: with the longest name a job adds (``.summary.json``) and the
+#: ``-N`` of a repeated key, every output's name stays well within NAME_MAX (255 bytes on Linux's
+#: filesystems), and so does its temporary name (cut to fit, mirrorkit.io.outputs).
+KEY_MAX_BYTES = 200
+#: Hex digits of the SHA-256 of the whole key that end a key cut to :data:`KEY_MAX_BYTES`.
+KEY_HASH_DIGITS = 10
+#: Suffixes of files that look like logs by name: one that mirrorkit cannot identify in a searched
+#: folder is named among the files passed over, not dropped without a word.
+LOG_SUFFIXES = (".csv", ".tsv", ".bag", ".db3", ".mcap", ".npz")
+#: How many of the files passed over an error line or the Markdown summary names.
+PASSED_OVER_SHOWN = 20
 
-def _is_log(path: Path) -> bool:
-    from mirrorkit.io import detect_format
 
-    try:
-        detect_format(path)
-    except InputError:
-        return False
-    return True
+@dataclass(frozen=True)
+class Found:
+    """What the LOG arguments name.
+
+    Attributes:
+        logs: ``(log, key)`` of each log, in a stable order.
+        passed_over: ``(file, why)`` of each file in a searched folder that looks like a log by name
+            (:data:`LOG_SUFFIXES`) but is none (empty, of no known format, a broken link), and of
+            each folder that cannot be listed.
+    """
+
+    logs: list[tuple[str, str]]
+    passed_over: list[tuple[str, str]] = field(default_factory=list)
 
 
-def find_logs(arguments: Sequence[str | Path], *, exclude: Path | None = None) -> list[tuple[str, str]]:
+def find_logs(arguments: Sequence[str | Path], *, exclude: Path | None = None) -> Found:
     """The logs named by LOG arguments, each with its key, in a stable order.
 
     A file is a log as given (it fails in its job if it cannot be read). A folder with
     ``metadata.yaml`` is one ROS 2 bag. Any other folder is searched, recursively and in name order,
     for files and bag folders of a known format (by content, :func:`mirrorkit.io.detect_format`);
-    hidden entries, other files and ``exclude`` (the output folder) are passed over.
+    hidden entries, other files and ``exclude`` (the output folder) are passed over, and those
+    named like logs are listed in :attr:`Found.passed_over`. Links are followed, but each real folder
+    is searched once and each real file found once (by device and inode), and a link to a folder
+    that holds the one searched (a loop) is not followed.
 
     The key of a log is its path relative to the folder it was found in (its file name when given
     as a file), without the suffix, ``/`` replaced by ``__``; where two logs would share a key, both
-    keep their suffix (``.`` → ``_``), and a key still taken gets ``-2``, ``-3``, … in order.
+    keep their suffix (``.`` → ``_``). A key longer than :data:`KEY_MAX_BYTES` is cut and ends in
+    ``-`` and the first :data:`KEY_HASH_DIGITS` hex digits of the SHA-256 of the whole key. A key
+    still taken gets ``-2``, ``-3``, … in order.
 
     Raises:
-        InputError: an argument does not exist, or a folder holds no log.
+        InputError: an argument does not exist, a folder cannot be listed, or holds no log.
     """
     found: list[tuple[Path, Path]] = []  # (log, the folder it was found in or its own parent)
+    passed_over: list[tuple[str, str]] = []
+    excluded = _real(exclude) if exclude is not None else None
     for arg in arguments:
         p = Path(arg)
         if not p.exists():
@@ -166,35 +194,109 @@ def find_logs(arguments: Sequence[str | Path], *, exclude: Path | None = None) -
         if p.is_file() or (p / "metadata.yaml").is_file():
             found.append((p, p.parent))
             continue
-        inside = list(_search(p, exclude))
+        skipped: list[tuple[str, str]] = []
+        inside = _search(p, excluded, skipped)
+        passed_over += skipped
         if not inside:
+            listed = f" (passed over {_passed_over_text(skipped)})" if skipped else ""
             raise InputError(
-                "no log in this folder",
+                f"no log in this folder{listed}",
                 path=p,
                 hint="mirrorkit reads VICON CSV, ROS 1 and ROS 2 bags and MCAP files",
             )
         found += [(log, p) for log in inside]
-    return list(zip((str(log) for log, _ in found), _keys(found), strict=True))
+    logs = list(zip((str(log) for log, _ in found), _keys(found), strict=True))
+    return Found(logs, passed_over)
 
 
-def _search(folder: Path, exclude: Path | None) -> Iterable[Path]:
-    for entry in sorted(folder.iterdir()):
-        if entry.name.startswith(".") or (exclude is not None and _same(entry, exclude)):
-            continue
-        if entry.is_dir():
-            if (entry / "metadata.yaml").is_file():
-                yield entry
-            else:
-                yield from _search(entry, exclude)
-        elif entry.is_file() and _is_log(entry):
-            yield entry
+def _passed_over_text(passed_over: Sequence[tuple[str, str]]) -> str:
+    """``a/zero.csv: file is empty, a/x.csv: not a known log format`` (and ``N more``)."""
+    shown = [f"{path}: {why}" for path, why in passed_over[:PASSED_OVER_SHOWN]]
+    more = len(passed_over) - len(shown)
+    return ", ".join(shown) + (f" and {more} more" if more else "")
 
 
-def _same(a: Path, b: Path) -> bool:
+def _real(path: Path) -> str | None:
     try:
-        return a.resolve() == b.resolve()
-    except OSError:
-        return False
+        return os.path.realpath(path)
+    except (OSError, ValueError):
+        return None
+
+
+def _search(root: Path, exclude: str | None, passed_over: list[tuple[str, str]]) -> list[Path]:
+    """The logs in ``root`` and its sub-folders, in name order, depth first (an explicit stack, so
+    that no depth of folders reaches Python's recursion limit); see :func:`find_logs`."""
+    from mirrorkit.io import detect_format
+
+    logs: list[Path] = []
+    seen: set[tuple[int, int]] = set()  # (device, inode) of the folders searched and logs found
+    st = os.stat(root)
+    seen.add((st.st_dev, st.st_ino))
+    entries = _entries(root, passed_over, top=True)
+    stack = [(iter(entries), os.path.realpath(root))]
+    while stack:
+        entry = next(stack[-1][0], None)
+        if entry is None:
+            stack.pop()
+            continue
+        if entry.name.startswith(".") or (exclude is not None and _real(entry) == exclude):
+            continue
+        looks_like_log = entry.suffix.lower() in LOG_SUFFIXES
+        try:
+            st = os.stat(entry)
+        except OSError as exc:
+            if looks_like_log:
+                broken = entry.is_symlink() and exc.errno == errno.ENOENT
+                passed_over.append((str(entry), "a broken symbolic link" if broken else str(exc.strerror)))
+            continue
+        key = (st.st_dev, st.st_ino)
+        if key in seen:
+            continue  # found already, through another link
+        if stat.S_ISDIR(st.st_mode):
+            real = os.path.realpath(entry)
+            if Path(stack[-1][1]).is_relative_to(real):
+                continue  # a link to a folder that holds this one: a loop
+            seen.add(key)
+            if (entry / "metadata.yaml").is_file():
+                logs.append(entry)
+            else:
+                stack.append((iter(_entries(entry, passed_over)), real))
+            continue
+        try:
+            detect_format(entry)
+        except InputError as exc:
+            if looks_like_log:
+                passed_over.append((str(entry), exc.what))
+            continue
+        seen.add(key)
+        logs.append(entry)
+    return logs
+
+
+def _entries(folder: Path, passed_over: list[tuple[str, str]], *, top: bool = False) -> list[Path]:
+    """The entries of ``folder`` in name order; one that cannot be listed is an error at the top
+    (the folder given) and is passed over, named, below it."""
+    try:
+        return sorted(folder.iterdir())
+    except OSError as exc:
+        if top:
+            raise InputError(
+                f"cannot list the folder: {exc.strerror}", path=folder, hint="check its permissions"
+            ) from None
+        passed_over.append((str(folder), f"cannot list the folder: {exc.strerror}"))
+        return []
+
+
+def _bounded(key: str) -> str:
+    """``key``, or where longer than :data:`KEY_MAX_BYTES`, its head and a hash of the whole."""
+    if len(os.fsencode(key)) <= KEY_MAX_BYTES:
+        return key
+    digest = hashlib.sha256(os.fsencode(key)).hexdigest()[:KEY_HASH_DIGITS]
+    room = KEY_MAX_BYTES - 1 - KEY_HASH_DIGITS
+    head = key[:room]
+    while len(os.fsencode(head)) > room:  # a character of several bytes at the cut
+        head = head[:-1]
+    return f"{head}-{digest}"
 
 
 def _keys(found: list[tuple[Path, Path]]) -> list[str]:
@@ -204,15 +306,18 @@ def _keys(found: list[tuple[Path, Path]]) -> list[str]:
         return name.replace("/", "__").replace(".", "_") if keep_suffix else name.replace("/", "__")
 
     plain = [key(log, root, False) for log, root in found]
-    counts = {k: plain.count(k) for k in plain}
-    keys = [key(log, root, True) if counts[k] > 1 else k for (log, root), k in zip(found, plain, strict=True)]
+    counts = Counter(plain)
+    pairs = zip(found, plain, strict=True)
+    keys = [_bounded(key(log, root, True) if counts[k] > 1 else k) for (log, root), k in pairs]
     out: list[str] = []
+    taken: set[str] = set()
     for k in keys:
         unique, n = k, 1
-        while unique in out:
+        while unique in taken:
             n += 1
             unique = f"{k}-{n}"
         out.append(unique)
+        taken.add(unique)
     return out
 
 
@@ -733,13 +838,16 @@ def summary_csv(rows: Sequence[Row]) -> str:
     return buf.getvalue()
 
 
-def summary_json(rows: Sequence[Row]) -> str:
+def summary_json(rows: Sequence[Row], passed_over: Sequence[tuple[str, str]] = ()) -> str:
+    """The summary as JSON: ``schema``, ``exit_code``, ``logs`` (the rows) and ``passed_over``
+    (``{"file", "why"}`` of each file named like a log that is none, :attr:`Found.passed_over`)."""
     return (
         json.dumps(
             {
                 "schema": "mirrorkit.summary/1",
                 "exit_code": exit_code(rows),
                 "logs": [r.to_json() for r in rows],
+                "passed_over": [{"file": path, "why": why} for path, why in passed_over],
             },
             indent=2,
             sort_keys=True,
@@ -748,7 +856,9 @@ def summary_json(rows: Sequence[Row]) -> str:
     )
 
 
-def summary_markdown(rows: Sequence[Row]) -> str:
+def summary_markdown(rows: Sequence[Row], passed_over: Sequence[tuple[str, str]] = ()) -> str:
+    """The summary as a Markdown table, one row per log, and the files passed over (the first
+    :data:`PASSED_OVER_SHOWN`; summary.json has them all)."""
     counts: dict[str, int] = {}
     for r in rows:
         counts[r.verdict] = counts.get(r.verdict, 0) + 1
@@ -773,7 +883,56 @@ def summary_markdown(rows: Sequence[Row]) -> str:
             f"{esc('; '.join(r.worst_margins)) or '—'} | {duration} | {rate} | {r.seconds:.1f} s | "
             f"{esc(r.error) or '—'} |"
         )
+    if passed_over:
+        n = len(passed_over)
+        files = f"{n} file{'' if n == 1 else 's'}"
+        lines += ["", f"Passed over {files} named like a log that mirrorkit cannot read:", ""]
+        lines += [f"- `{path}`: {why}" for path, why in passed_over[:PASSED_OVER_SHOWN]]
+        if n > PASSED_OVER_SHOWN:
+            lines.append(f"- and {n - PASSED_OVER_SHOWN} more (summary.json lists them all)")
     return "\n".join(lines) + "\n"
+
+
+#: What would let an ``--out-dir`` be created, by the errno of the failure.
+_OUT_DIR_HINTS = {
+    errno.ENOTDIR: "a part of the path is a file, not a folder; choose another --out-dir",
+    errno.ENAMETOOLONG: "choose a shorter --out-dir",
+    errno.EACCES: "no permission to create it there; choose another --out-dir",
+    errno.EPERM: "no permission to create it there; choose another --out-dir",
+    errno.EROFS: "the filesystem is read-only; choose another --out-dir",
+    errno.ENOSPC: "the disk is full; free some space or choose another --out-dir",
+}
+
+
+def prepare_out_dir(out_dir: Path, logs: Iterable[str], *, force: bool) -> None:
+    """Refuse an ``--out-dir`` that is an input or lies inside one (a ROS 2 bag folder), before
+    anything is created; then create it (and its parents) and refuse a summary that exists
+    (:func:`check_summary`).
+
+    Raises:
+        OutputError: as above, or the folder cannot be created (a file in the path, a name too
+            long, no permission, a filesystem that holds no folders such as /proc).
+    """
+    from mirrorkit.io.outputs import check_not_input
+
+    try:
+        check_not_input(out_dir, logs)
+    except OutputError as exc:
+        raise OutputError(
+            "--out-dir " + exc.what.removeprefix("output "),
+            path=out_dir,
+            hint="choose another --out-dir, outside it; mirrorkit never writes to its inputs",
+        ) from None
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        code = errno.errorcode.get(exc.errno or 0, str(exc.errno))
+        raise OutputError(
+            f"cannot create the output folder: {exc.strerror or exc} ({code})",
+            path=out_dir,
+            hint=_OUT_DIR_HINTS.get(exc.errno or 0, "choose another --out-dir"),
+        ) from None
+    check_summary(out_dir, force=force)
 
 
 def check_summary(out_dir: Path, *, force: bool) -> None:
@@ -820,7 +979,12 @@ def figure_markdown(drawn: bool) -> str:
 
 
 def write_summary(
-    out_dir: Path, rows: Sequence[Row], *, figure: bool = False, force: bool = True
+    out_dir: Path,
+    rows: Sequence[Row],
+    *,
+    figure: bool = False,
+    force: bool = True,
+    passed_over: Sequence[tuple[str, str]] = (),
 ) -> list[Path]:
     """Write ``summary.csv``, ``summary.md``, ``summary.json`` and ``summary.html`` in ``out_dir``,
     all together or none.
@@ -831,6 +995,7 @@ def write_summary(
             summary.md says what it needs instead.
         force: Replace existing summaries; without it a summary that another batch placed since
             :func:`check_summary` is refused (OutputError), atomically, and left as it is.
+        passed_over: The files named like logs that are none (:attr:`Found.passed_over`).
 
     Returns:
         The files written.
@@ -839,7 +1004,7 @@ def write_summary(
     from mirrorkit.io.outputs import Outputs
     from mirrorkit.markdown_html import markdown_html
 
-    markdown = summary_markdown(rows)
+    markdown = summary_markdown(rows, passed_over)
     svg = None
     if figure:
         if plots.available():
@@ -848,7 +1013,7 @@ def write_summary(
     texts = {
         "summary.csv": summary_csv(rows),
         "summary.md": markdown,
-        "summary.json": summary_json(rows),
+        "summary.json": summary_json(rows, passed_over),
         "summary.html": markdown_html(
             markdown, "mirrorkit batch summary", {SUMMARY_FIGURE: svg} if svg is not None else None
         ),

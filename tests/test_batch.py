@@ -49,7 +49,8 @@ def test_logs_are_found_in_folders_with_predictable_keys(lab: Path, tmp_path: Pa
     out.mkdir()
     shutil.copy(FIXTURES / "hand_tracker.csv", out / "old_output.csv")  # the output folder is passed over
     found = batch.find_logs([lab, FIXTURES / "hand_tracker.csv"], exclude=out)
-    assert found == [
+    assert found.passed_over == []  # README.txt and notes.yaml are not named like logs
+    assert found.logs == [
         (str(lab / "monday" / "take1.csv"), "monday__take1_csv"),
         (str(lab / "monday" / "take1.mcap"), "monday__take1_mcap"),
         (str(lab / "tuesday" / "bag"), "tuesday__bag"),
@@ -58,7 +59,7 @@ def test_logs_are_found_in_folders_with_predictable_keys(lab: Path, tmp_path: Pa
     ]
     # The same file twice keeps both, numbered.
     twice = batch.find_logs([FIXTURES / "hand_tracker.csv", FIXTURES / "hand_tracker.csv"])
-    assert [k for _, k in twice] == ["hand_tracker_csv", "hand_tracker_csv-2"]
+    assert [k for _, k in twice.logs] == ["hand_tracker_csv", "hand_tracker_csv-2"]
 
 
 def test_empty_folder_and_missing_path_are_one_line_errors(tmp_path: Path) -> None:

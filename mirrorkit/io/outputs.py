@@ -462,6 +462,16 @@ class Outputs:
                 os.unlink(out.tmp)
 
 
+def check_not_input(path: str | Path, inputs: Iterable[str | Path | None]) -> None:
+    """Refuse ``path`` (an output, or a folder for outputs, which need not exist yet) that is an
+    input or lies inside an input folder (a ROS 2 bag), as :meth:`Outputs.add` does.
+
+    Raises:
+        OutputError: see :class:`Outputs`.
+    """
+    _check_not_input(Path(path), _protected(inputs))
+
+
 def check_output(path: str | Path, *, force: bool = False, inputs: Iterable[str | Path | None] = ()) -> None:
     """Refuse an output that :meth:`Outputs.add` would refuse, without claiming it (before the work
     of a job whose outputs are claimed later).
