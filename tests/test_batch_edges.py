@@ -182,7 +182,13 @@ def test_a_malformed_scheduler_address_is_a_usage_error_naming_the_form(tmp_path
 
 
 def test_well_formed_scheduler_addresses_pass() -> None:
-    for address in ("tcp://head:8786", "tcp://10.0.0.2:8786", "tcp://[::1]:8786", "tls://head:8786", "head:8786"):
+    for address in (
+        "tcp://head:8786",
+        "tcp://10.0.0.2:8786",
+        "tcp://[::1]:8786",
+        "tls://head:8786",
+        "head:8786",
+    ):
         assert many.scheduler_address(address) == address
 
 
@@ -208,7 +214,9 @@ def test_mirrorkit_scheduler_does_not_make_one_log_a_batch(tmp_path: Path) -> No
     ],
     ids=["format", "skip-existing", "jobs", "joints", "render", "info"],
 )
-def test_batch_only_options_with_one_log_are_usage_errors(tmp_path: Path, args: list[str], named: str) -> None:
+def test_batch_only_options_with_one_log_are_usage_errors(
+    tmp_path: Path, args: list[str], named: str
+) -> None:
     code, _, err = run(*(a.replace("{tmp}", str(tmp_path)) for a in args))
     assert code == 2 and named in _error_line(err), err
     assert list(tmp_path.iterdir()) == []  # before any work
