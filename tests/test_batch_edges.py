@@ -6,12 +6,13 @@ named like logs that are none."""
 from __future__ import annotations
 
 import csv
+import errno
 import hashlib
 import io
 import json
-import os
 import shutil
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -274,16 +275,22 @@ def test_files_named_like_logs_that_are_none_are_named_not_dropped(tmp_path: Pat
     assert not (tmp_path / "x").exists()
 
 
-def test_a_folder_that_cannot_be_listed_is_named(tmp_path: Path) -> None:
-    if os.geteuid() == 0:
-        pytest.skip("root lists every folder")
+def test_a_folder_that_cannot_be_listed_is_named(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     lab = tmp_path / "lab"
     (lab / "locked").mkdir(parents=True)
     shutil.copy(LOG, lab / "take.csv")
-    (lab / "locked").chmod(0)
-    try:
-        found = batch.find_logs([lab])
-    finally:
-        (lab / "locked").chmod(0o755)
+    # As chmod 0 does for a user (root lists every folder, so the refusal is played here).
+    listing = Path.iterdir
+
+    def iterdir(self: Path) -> Iterator[Path]:
+        if self == lab / "locked":
+            raise PermissionError(errno.EACCES, "Permission denied", str(self))
+        return listing(self)
+
+    monkeypatch.setattr(Path, "iterdir", iterdir)
+    found = batch.find_logs([lab])
     assert [k for _, k in found.logs] == ["take"]
     assert found.passed_over == [(str(lab / "locked"), "cannot list the folder: Permission denied")]
+    # The folder given itself: one line, exit 3.
+    code, _, err = run("info", str(lab / "locked"))
+    assert code == 3 and "cannot list the folder: Permission denied" in _error_line(err)
