@@ -272,13 +272,22 @@ def _check_units(s: _Samples, src: Source) -> None:
     far_m = np.max(np.abs(s.p), axis=1) * s.valid
     if float(far_m.max()) > MAX_PLAUSIBLE_M:
         at = int(np.argmax(far_m))
+        beyond = int(np.count_nonzero(far_m > MAX_PLAUSIBLE_M))
+        typical = float(np.median(far_m[s.valid]))
+        if typical <= MAX_PLAUSIBLE_M:  # most samples are where a hand can be: a few are corrupt
+            hint = (
+                f"{beyond} of {int(np.count_nonzero(s.valid))} valid samples are that far, the others "
+                f"typically {typical:.3g} m: those values are corrupt; check the file there"
+            )
+        elif far_m[at] < 1e3 * MAX_PLAUSIBLE_M:
+            hint = "the file's positions are probably millimetres read as metres; check its units"
+        else:
+            hint = "the values are corrupt; check the file there"
         raise InputError(
             f"positions reach {float(far_m[at]):.4g} m from the origin, implausible for a hand",
             path=src.path,
             where=f"t = {(int(s.t[at]) - int(s.t[s.valid][0])) * 1e-9:.6g} s",
-            hint="the file's positions are probably millimetres read as metres; check its units"
-            if far_m[at] < 1e3 * MAX_PLAUSIBLE_M
-            else "the value is corrupt; check the file there",
+            hint=hint,
         )
 
 

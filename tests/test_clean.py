@@ -91,6 +91,17 @@ def test_kilometre_workspace_is_an_error_with_a_units_hint() -> None:
         clean(PoseStream.from_arrays(s.t_ns, s.p * 1e6, s.q, SRC))
 
 
+def test_a_few_far_samples_are_called_corrupt_not_a_units_mistake() -> None:
+    s = _stream()
+    p = s.p.copy()
+    p[7] = [9000.0, 0.0, 0.0]  # one sample 9 km away (9,000,000 mm in a millimetre file)
+    with pytest.raises(
+        InputError, match=r"positions reach 9000 m .* 1 of \d+ valid samples are that far"
+    ) as err:
+        clean(PoseStream.from_arrays(s.t_ns, p, s.q, SRC))
+    assert "millimetres" not in str(err.value) and "corrupt" in str(err.value)
+
+
 def test_no_valid_sample_and_no_sample_are_errors() -> None:
     s = _stream()
     with pytest.raises(InputError, match="no valid sample"):

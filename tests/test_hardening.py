@@ -777,7 +777,13 @@ def test_values_of_1e308_print_no_numpy_warning(tmp_path: Path) -> None:
     cells[2] = "1e308"
     rows[50] = ",".join(cells)
     far = tracker_csv(tmp_path / "far.csv", rows=rows)
-    mirrorkit("info", far).error(3, "t = 0.5 s", "positions reach 1e+305 m", "the value is corrupt")
+    mirrorkit("info", far).error(
+        3,
+        "t = 0.5 s",
+        "positions reach 1e+305 m",
+        "1 of 190 valid samples are that far",
+        "those values are corrupt",
+    )
 
 
 @pytest.mark.parametrize("cell", ["1_000", "\u0661\u0662\u0663", "\u0661"])
