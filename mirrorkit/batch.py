@@ -371,7 +371,10 @@ def run_job(job: Job) -> Row:
         from mirrorkit.io.outputs import write_text
 
         saved = {**row.to_json(), "options": digest}  # --skip-existing reuses it for these options only
-        write_text(job.outputs["row"], json.dumps(saved, sort_keys=True) + "\n", force=True)
+        try:
+            write_text(job.outputs["row"], json.dumps(saved, sort_keys=True) + "\n", force=True)
+        except MirrorkitError as exc:  # a full disk, say: this log's error, not the batch's end
+            row = replace(row, verdict="error", exit_code=exc.exit_code, error=exc.one_line())
     return row
 
 

@@ -83,3 +83,28 @@ def test_a_summary_placed_by_another_batch_meanwhile_is_not_replaced(
     assert (out / "summary.csv").read_text() == "the other batch's\n"
     assert not (out / "summary.md").exists()  # all together or none
     assert (out / "hand_tracker.csv").is_file()  # the logs' own outputs are there
+
+
+def test_a_row_that_cannot_be_written_is_that_logs_error_and_the_batch_goes_on(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from click.testing import CliRunner
+
+    from mirrorkit.cli.main import cli
+    from mirrorkit.errors import OutputError
+    from mirrorkit.io import outputs
+
+    real = outputs.write_text
+
+    def full_disk(path: str | Path, text: str, *, force: bool = False) -> None:
+        if str(path).endswith("hand_tracker.summary.json"):
+            raise OutputError("No space left on device (ENOSPC)", path=path, hint="free some space")
+        real(path, text, force=force)
+
+    monkeypatch.setattr(outputs, "write_text", full_disk)
+    out = tmp_path / "out"
+    result = CliRunner().invoke(cli, ["upsample", *LOGS, "--out-dir", str(out), "-q", "-j", "1"])
+    assert result.exit_code == 3, result.stderr
+    summary = (out / "summary.csv").read_text()
+    assert "hand_tracker.summary.json: No space left on device (ENOSPC); free some space" in summary
+    assert (out / "hand_odom.summary.json").is_file()  # the other log went on
