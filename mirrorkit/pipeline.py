@@ -460,24 +460,46 @@ def verify_streamed(
     verdict = Verdict(robot, config)
     samples, first, last = 0, None, None
 
-    def finish(piece: TrajectoryLike, joints: JointTrajectory) -> None:
-        """The second stage of a piece: dynamics, checks, output."""
-        nonlocal samples, first, last
-        tau, sim = motion.simulate(joints)
-        verdict.add(piece, joints, tau, sim)
+    def output(piece: TrajectoryLike, joints: JointTrajectory, tau: FloatArray) -> None:
+        """The third stage of a piece: the joints file and the recording."""
         if joints_out is not None:
             joints_out.write(joints.t_ns, joints.q, joints.dq, tau)
         if recording is not None:
             recording.add(piece, joints, tau)
+
+    def finish(piece: TrajectoryLike, joints: JointTrajectory) -> None:
+        """The second stage of a piece: dynamics and checks; then its output, in the third."""
+        nonlocal samples, first, last
+        tau, sim = motion.simulate(joints)
+        verdict.add(piece, joints, tau, sim)
+        if joints_out is not None or recording is not None:
+            written.append(out_pool.submit(output, piece, joints, tau))
+            while len(written) > 1:
+                written.popleft().result()
         samples += int(piece.t_ns.size)
         first = int(piece.t_ns[0]) if first is None else first
         last = int(piece.t_ns[-1])
 
-    # Two stages on the two cores: the IK of a piece runs while the dynamics, checks and output of
-    # the one before do (the compiled kernels release the GIL). Each stage takes the pieces in
-    # order, so the bits are those of one piece after the other.
+    # Three stages on the two cores: the IK of a piece runs while the dynamics and checks of the
+    # one before do, and the output of the one before that (the compiled kernels release the GIL).
+    # Each stage takes the pieces in order, so the bits are those of one piece after the other.
     pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
+    out_pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
     pending: collections.deque[concurrent.futures.Future[None]] = collections.deque()
+    written: collections.deque[concurrent.futures.Future[None]] = collections.deque()
+
+    def drain() -> None:
+        """Wait for the pieces in the later stages (their errors are raised here), then stop them."""
+        try:
+            while pending:
+                pending.popleft().result()
+        finally:
+            pool.shutdown()
+            try:
+                while written:
+                    written.popleft().result()
+            finally:
+                out_pool.shutdown()
 
     def take(piece: TrajectoryLike) -> None:
         for a in range(0, int(piece.t_ns.size), VERIFY_PIECE):
@@ -505,9 +527,7 @@ def verify_streamed(
                 sl = slice(a, a + STREAM_MAX_TICKS)
                 take(Trajectory(tr.t_ns[sl], tr.p[sl], tr.q[sl], tr.v[sl], tr.w[sl]))
         finally:
-            while pending:
-                pending.popleft().result()
-            pool.shutdown()
+            drain()
     else:
         assert fitted.targets is not None
         streamed = StreamedUpsample(
@@ -517,9 +537,7 @@ def verify_streamed(
         try:
             upsampled = streamed.run(take, progress=lambda f: report("verify", 0.05 + 0.9 * f))
         finally:
-            while pending:
-                pending.popleft().result()
-            pool.shutdown()
+            drain()
     report("checks", 0.95)
     coverage = input_coverage(inspection, upsampled, fitted)
     lag = motion.lag_s()
