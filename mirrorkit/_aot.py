@@ -27,7 +27,6 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import os
-import shutil
 import sys
 import sysconfig
 import tempfile
@@ -231,11 +230,6 @@ def build(spec: Spec = UPSAMPLE, quiet: bool = False) -> Path | None:
         if old.name != out.name:
             old.unlink(missing_ok=True)
     return out
-
-
-def remove() -> None:
-    """Remove every build."""
-    shutil.rmtree(directory(), ignore_errors=True)
 
 
 class UpsampleKernel:
