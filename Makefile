@@ -7,20 +7,43 @@ STAMP  := $(VENV)/.stamp-install
 AOT    := $(VENV)/.stamp-aot
 DEMO_LOG := fixtures/hand_nexus.csv
 
-.PHONY: demo test lint bench soak fuzz fixtures golden figures clean
+# The exact versions `make` installs (runtime, extras, dev tools, pip and the build tools): refreshed
+# only by `make lock`, deliberately, followed by the whole suite (README, "Development").
+LOCK   := requirements.lock
+PIP    := $(BIN)/python -m pip install --quiet --constraint $(LOCK)
 
-$(STAMP): setup.cfg pyproject.toml
+.PHONY: demo test lint lock lock-check warmup bench soak fuzz fixtures golden figures clean
+
+$(STAMP): setup.cfg pyproject.toml $(LOCK)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,plots,cluster]'
+	$(PIP) --upgrade pip setuptools wheel
+	# No build isolation: the project is built with the locked setuptools and wheel, not the newest.
+	$(PIP) --no-build-isolation -e '.[dev,plots,cluster]'
+	$(BIN)/python tools/lock.py check $(LOCK)
 	# Compile the numba kernels once, now, so that the first command does not (docs/performance.md).
-	$(BIN)/python -m mirrorkit.cli.warmup
+	$(BIN)/mirrorkit warmup --no-aot
 	touch $(STAMP)
 
 $(AOT): $(STAMP) mirrorkit/_upsample_kernel.py mirrorkit/_upsample_layout.py mirrorkit/io/_csv_kernel.py \
         mirrorkit/io/_csv_layout.py
 	$(BIN)/python -m mirrorkit._aot
 	touch $(AOT)
+
+# Every installed distribution at its locked version (the set-up runs it; `make lock-check` again).
+lock-check: $(STAMP)
+	$(BIN)/python tools/lock.py check $(LOCK)
+
+# A new lock: a fresh virtualenv with the newest releases that setup.cfg's ranges allow, every extra.
+# Then `make clean test bench`, and commit requirements.lock only if all of it passes.
+LOCK_VENV := out/lock-venv
+lock:
+	rm -rf $(LOCK_VENV)
+	$(PYTHON) -m venv $(LOCK_VENV)
+	$(LOCK_VENV)/bin/python -m pip install --quiet --upgrade pip setuptools wheel
+	$(LOCK_VENV)/bin/python -m pip install --quiet --no-build-isolation -e '.[dev,plots,cluster,bench]'
+	$(LOCK_VENV)/bin/python tools/lock.py write $(LOCK)
+	rm -rf $(LOCK_VENV)
+	@echo "make lock: $(LOCK) rewritten; now run 'make clean test bench' before committing it"
 
 DEMO_SELECT := --subject Hand
 DEMO_CONFIG := fixtures/demo.toml
@@ -42,17 +65,29 @@ demo: $(STAMP) $(AOT)
 	    --force --markdown out/demo/advice.md || test $$? -eq 1
 	$(BIN)/mirrorkit verify-limits $(DEMO_LOG) $(DEMO_SELECT) --config $(DEMO_CONFIG) $(DEMO_ADVISED)
 
+# Each linter runs whatever another reported, and `make test` runs the tests whatever lint said: one
+# message never hides the state of the rest. Each fails at its end if anything failed.
 lint: $(STAMP) $(AOT)
-	$(BIN)/ruff check mirrorkit cli tests fixtures tools
-	$(BIN)/ruff format --check mirrorkit cli tests fixtures tools
-	$(BIN)/mypy mirrorkit cli
+	@failed=0; \
+	$(BIN)/ruff check mirrorkit cli tests fixtures tools || failed=1; \
+	$(BIN)/ruff format --check mirrorkit cli tests fixtures tools || failed=1; \
+	$(BIN)/mypy mirrorkit cli || failed=1; \
+	exit $$failed
 
-test: lint
-	$(BIN)/python -m pytest -q tests --ignore=tests/bench
+test: $(STAMP) $(AOT)
+	@lint=0; $(MAKE) --no-print-directory lint || lint=1; \
+	$(BIN)/python -m pytest -q tests --ignore=tests/bench; tests=$$?; \
+	if [ $$lint -ne 0 ]; then echo "make test: lint failed (its messages are above the tests)" >&2; fi; \
+	if [ $$tests -ne 0 ]; then echo "make test: the tests failed (exit $$tests)" >&2; fi; \
+	[ $$lint -eq 0 ] && [ $$tests -eq 0 ]
+
+# The numba kernels compiled into their cache, and the ahead-of-time ones built (`mirrorkit warmup`).
+warmup: $(STAMP)
+	$(BIN)/mirrorkit warmup
 
 bench: $(STAMP) $(AOT)
 	mkdir -p out
-	$(BIN)/python -m pip install --quiet -e '.[dev,plots,cluster,bench]'
+	$(PIP) --no-build-isolation -e '.[dev,plots,cluster,bench]'
 	$(BIN)/python -m pytest -q -s tests/bench 2>&1 | tee out/bench.txt
 
 # The soaks at full size (tests/bench/test_soak_*.py; `make bench` runs them small): 10^6 random

@@ -425,7 +425,10 @@ def upsample(
     if output is None:
         raise click.UsageError("Missing option '-o' / '--output'.")
     log = logs[0]
-    with progress_bar(quiet) as bar:
+    from mirrorkit import _jit_cache
+
+    kernels = _jit_cache.for_upsample(csv=output.suffix.lower() == ".csv")
+    with progress_bar(quiet, kernels) as bar:
         run = pipeline.upsample_to_file(log, selection, params, output, force=force, progress=bar)
     if not quiet:
         _print_upsample_summary(run, params)
@@ -547,7 +550,13 @@ def verify_limits(
     if html_path is not None:
         plots.require("--html")
     # One transaction: every output of the run appears at its end, or none does.
-    with Outputs(inputs=_inputs(log, config_path, config), force=force) as outs, progress_bar(quiet) as bar:
+    from mirrorkit import _jit_cache
+
+    kernels = _jit_cache.for_verify()
+    with (
+        Outputs(inputs=_inputs(log, config_path, config), force=force) as outs,
+        progress_bar(quiet, kernels) as bar,
+    ):
         for role, out in outputs.items():
             if out is not None and role != "figures":
                 outs.add(out, options[role])
@@ -656,7 +665,9 @@ def render(
     with Outputs(inputs=_inputs(log, config_path, config), force=force) as outs:
         outs.add(output, "-o", suffixes=(".rrd",))
         # Piece by piece, in bounded memory: each piece of the run is logged as it is computed.
-        with progress_bar(quiet) as bar, outs.writing(output) as tmp:
+        from mirrorkit import _jit_cache
+
+        with progress_bar(quiet, _jit_cache.for_verify()) as bar, outs.writing(output) as tmp:
             run, stats = pipeline.render_streamed(
                 log, selection, config, tmp, rate_3d_hz=rate_3d, progress=bar
             )
@@ -683,6 +694,26 @@ VERIFY_OUTPUT_OPTIONS = (
     "quiet",
     "no_advice",
 )
+
+
+@cli.command()
+@click.option(
+    "--no-aot", is_flag=True, help="Only numba's cache; skip the ahead-of-time build of upsample's kernels."
+)
+@handle_errors
+def warmup(no_aot: bool) -> None:
+    """Compile the numba kernels once, so that no later command waits for them.
+
+    After a plain `pip install mirrorkit` the first verify-limits or render compiles them (about
+    40 s); run this once instead, e.g. in a cluster image. `make` runs it at set-up.
+
+    \b
+    Example:
+      mirrorkit warmup
+    """
+    from .warmup import main as compile_kernels
+
+    compile_kernels(aot=not no_aot)
 
 
 def _command_line(ctx: click.Context, drop: tuple[str, ...]) -> list[str]:

@@ -1,14 +1,17 @@
-"""Build numba's cache of mirrorkit's compiled kernels: ``python -m mirrorkit.cli.warmup``.
+"""Build numba's cache of mirrorkit's compiled kernels: ``mirrorkit warmup`` (or ``python -m
+mirrorkit.cli.warmup``).
 
 The set-up step of ``make demo`` and ``make test`` runs this once, so that a new user's first command
-loads the kernels (about a second) instead of compiling them (half a minute on two cores). It runs
+loads the kernels (about a second) instead of compiling them (about 40 s of one core). After a plain
+``pip install`` a user, or a cluster image, runs ``mirrorkit warmup`` once for the same effect. It runs
 the real commands in this process on a small generated log, so every kernel is compiled for exactly
 the argument types the commands use: ``upsample`` to CSV, NPZ and MCAP, and ``verify-limits`` with
 the joints CSV and ``--place auto`` (its preview solves its poses in a kernel of its own). The cache
 lands where numba keeps it: beside the modules, in ``NUMBA_CACHE_DIR`` if set, or in numba's
 user-wide cache (``$XDG_CACHE_HOME/numba``, ``~/.cache/numba`` by default) when the package folder
-is read-only (docs/performance.md). Last, the up-sampler's and the CSV formatter's kernels are
-built ahead of time (:mod:`mirrorkit._aot`): ``upsample`` then loads them without numba.
+is read-only (docs/performance.md). Last (unless ``aot`` is off), the up-sampler's and the CSV
+formatter's kernels are built ahead of time (:mod:`mirrorkit._aot`): ``upsample`` then loads them
+without numba. With matplotlib installed (the ``plots`` extra) the figures' kernel is compiled too.
 """
 
 from __future__ import annotations
@@ -40,9 +43,23 @@ def write_log(path: Path) -> None:
     write_trajectory(path, SimpleNamespace(t_ns=stamps, p=p, q=q, v=zeros, w=zeros), {})
 
 
-def main() -> None:
+def main(aot: bool = True) -> None:
+    """Compile every kernel the commands run (and, with ``aot``, build the ahead-of-time ones)."""
+    import importlib.util
+
+    from mirrorkit import _jit_cache
+
     from .main import cli
 
+    cold = _jit_cache.cold(_jit_cache.VERIFY + _jit_cache.UPSAMPLE)
+    if cold:
+        seconds = max(10, 10 * round(_jit_cache.estimate_s(cold) / 10))
+        print(
+            f"mirrorkit: compiling the numba kernels once (about {seconds} s) ...",
+            file=sys.stderr,
+            flush=True,
+        )
+    _jit_cache.ANNOUNCE = False  # the commands below say nothing of it again
     began = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="mirrorkit-warmup-") as tmp:
         d = Path(tmp)
@@ -63,6 +80,7 @@ def main() -> None:
                 "--place",
                 "auto",
             ]
+            + (["--plots", str(d / "figures")] if importlib.util.find_spec("matplotlib") else [])
         )
         for args in commands:
             try:
@@ -70,11 +88,12 @@ def main() -> None:
             except SystemExit as exc:  # verify-limits exits 1 when a check fails: fine here
                 if exc.code not in (0, 1, None):
                     raise
-    from mirrorkit import _aot
+    if aot:
+        from mirrorkit import _aot
 
-    _aot.main()  # the kernels of upsample, ahead of time too (they load without numba)
+        _aot.main()  # the kernels of upsample, ahead of time too (they load without numba)
     print(f"mirrorkit: compiled kernels ready in {time.perf_counter() - began:.1f} s", file=sys.stderr)
 
 
 if __name__ == "__main__":
-    main()
+    main(aot="--no-aot" not in sys.argv[1:])

@@ -787,7 +787,7 @@ def summary_figure(reports: Sequence[dict[str, Any] | None], names: Sequence[str
     """
     order = summary_order(reports, names)
     labels = _names(reports, names)
-    checks_of = [r.get("checks", []) if r is not None else [] for r in reports]
+    checks_of: list[list[dict[str, Any]]] = [r.get("checks", []) if r is not None else [] for r in reports]
     ids = list(dict.fromkeys(c["id"] for checks in checks_of for c in checks))
     with figure_style("summary"):
         from matplotlib.colors import TwoSlopeNorm

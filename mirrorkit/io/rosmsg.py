@@ -371,7 +371,9 @@ def decode_raw(msgtype: str, raw: Raw, *, cdr: bool) -> Poses:
         cur.finish()
         if not parts:
             return _empty_poses()
-        msg_index, k_index, stamp = (np.concatenate([part[i] for part in parts]) for i in range(3))
+        msg_index = np.concatenate([part[0] for part in parts]).astype(np.int64, copy=False)
+        k_index = np.concatenate([part[1] for part in parts])
+        stamp = np.concatenate([part[2] for part in parts])
         fs, fl, cs, cl = (np.concatenate([part[j][i] for part in parts]) for j in (3, 4) for i in (0, 1))
         pose = np.concatenate([part[5] for part in parts])
         order = np.lexsort((k_index, msg_index))
