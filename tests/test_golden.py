@@ -128,8 +128,12 @@ def test_generator_reproduces_the_committed_fixture(fx: generate.Fixture, tmp_pa
     a, b = read_log(FIXTURES / fx.name, sel).stream, read_log(fresh, sel).stream
     np.testing.assert_array_equal(a.t_ns, b.t_ns)
     np.testing.assert_array_equal(a.valid, b.valid)
-    np.testing.assert_array_equal(a.p, b.p)
-    np.testing.assert_array_equal(a.q, b.q)
+    # The binary fixtures keep float64 bits, and numpy's sin/cos may round the last bit differently
+    # from one release to the next (2.4 moved 2 % of the positions by 1 ulp): the generator must
+    # give the same values to far below any tolerance of the pipeline (1e-12 m, 1e-12 of a unit
+    # quaternion), the same times and the same validity exactly.
+    np.testing.assert_allclose(a.p, b.p, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-12)
 
 
 def test_fixtures_are_small() -> None:
