@@ -169,6 +169,13 @@ def report_markdown(report: dict[str, Any], figures: Sequence[tuple[str, str]] =
         f"{report['summary']['command_duration_s']:.3f} s.",
         "",
     ]
+    massless = report["robot"].get("massless_links") or []
+    if massless:
+        lines += [
+            f"Links moved by the arm without mass (no `<inertial>`, or mass 0, in the URDF): "
+            f"{', '.join(f'`{link}`' for link in massless)}; the torques leave them out.",
+            "",
+        ]
     if failing:
         lines += [
             f"{len(failing)} of {len(report['checks'])} checks failed: "

@@ -24,8 +24,10 @@ import pinocchio as pin
 from mirrorkit import _kinematics_kernel
 from mirrorkit._kinematics_kernel import KinematicChain
 from mirrorkit._stderr import native_stderr
+from mirrorkit.config import KEYS
 from mirrorkit.errors import ConfigError, ModelError, NotWithinLimits
 from mirrorkit.limit_profiles import FRANKA_JOINT_LIMITS, JOINT_PROFILES
+from mirrorkit.robot_xml import RobotXml, check_srdf_states, read_robot_xml, urdfdom_complaint
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -212,6 +214,8 @@ class Robot:
             <path in the package>`` for a built-in robot, else the URDF path as given.
         package_dirs: Directories that resolve ``package://`` mesh URIs (for rendering).
         chain: The chain as arrays for the compiled kernels (:class:`KinematicChain`).
+        massless_links: The links moved by a joint of the arm whose body (the link and the links
+            fixed to it) has no mass, base to tool (the report's robot section lists them).
     """
 
     name: str
@@ -227,6 +231,7 @@ class Robot:
     source: str
     package_dirs: tuple[Path, ...]
     chain: KinematicChain = field(repr=False)
+    massless_links: tuple[str, ...] = ()
 
     @property
     def nq(self) -> int:
@@ -270,6 +275,7 @@ class Robot:
             "home": [float(x) for x in self.q_home],
             "home_name": self.home_name,
             "limits": self.limits.to_json(),
+            "massless_links": list(self.massless_links),
         }
 
 
@@ -314,7 +320,7 @@ def load_robot(
         ConfigError: Bad limits profile or overrides.
     """
     where = _locate(name_or_urdf, ee_frame, srdf, home, limits_profile)
-    full = _parse_urdf(where.urdf_path)
+    full, urdf = _parse_urdf(where.urdf_path)
     states = _srdf_states(full, where.srdf_path)
     name = where.name or full.name
     ee_id, ee_frame = _tool_frame(full, where.ee_frame, where.urdf_path, name)
@@ -323,6 +329,7 @@ def load_robot(
     _check_home(model, q_home, joint_limits, where.urdf_path)
     ee_frame_id = _frame_id(model, full.frames[ee_id].name, where.urdf_path, name)
     _check_inertia(model, q_home, where.urdf_path)
+    massless = _massless_links(model, urdf)
     return Robot(
         name=name,
         model=model,
@@ -337,6 +344,7 @@ def load_robot(
         source=where.source,
         package_dirs=where.package_dirs,
         chain=_chain(model, ee_frame_id, where.urdf_path),
+        massless_links=massless,
     )
 
 
@@ -415,15 +423,17 @@ def _locate(
     return where
 
 
-def _parse_urdf(urdf_path: Path) -> Any:
-    """The full Pinocchio model of a URDF file.
+def _parse_urdf(urdf_path: Path) -> tuple[Any, RobotXml]:
+    """The full Pinocchio model of a URDF file, and the file as checked (:mod:`mirrorkit.robot_xml`).
 
     Raises:
-        ModelError: the URDF does not parse, with what urdfdom printed about it.
+        ModelError: the URDF does not parse, with what urdfdom printed about it; or urdfdom read it
+            but complained (it went on without an element: the element and its line).
     """
+    urdf = read_robot_xml(urdf_path, "URDF")
     try:
         with native_stderr() as noise:  # urdfdom prints its complaints before it raises
-            return pin.buildModelFromUrdf(str(urdf_path))
+            model = pin.buildModelFromUrdf(str(urdf_path))
     except (RuntimeError, ValueError) as exc:
         detail = " ".join(line.strip() for line in noise if line.strip())
         raise ModelError(
@@ -431,6 +441,10 @@ def _parse_urdf(urdf_path: Path) -> Any:
             path=urdf_path,
             hint="check the URDF's XML",
         ) from None
+    complaint = urdfdom_complaint(urdf, noise)
+    if complaint is not None:
+        raise complaint
+    return model, urdf
 
 
 def _srdf_states(full: Any, srdf_path: Path | None) -> dict[str, FloatArray]:
@@ -442,6 +456,8 @@ def _srdf_states(full: Any, srdf_path: Path | None) -> dict[str, FloatArray]:
     if srdf_path is not None:
         if not srdf_path.is_file():
             raise ModelError("no such SRDF file", path=srdf_path, hint="check the --srdf path")
+        joints = {full.names[j]: int(full.joints[j].nq) for j in range(1, full.njoints)}
+        check_srdf_states(read_robot_xml(srdf_path, "SRDF"), joints)
         try:
             with native_stderr():
                 pin.loadReferenceConfigurations(full, str(srdf_path), False)
@@ -614,6 +630,23 @@ def _check_inertia(model: Any, q_home: FloatArray, urdf_path: Path) -> None:
         ) from None
 
 
+def _massless_links(model: Any, urdf: RobotXml) -> tuple[str, ...]:
+    """The child links (URDF names) of the arm's joints whose body carries no mass: no
+    ``<inertial>``, or a mass of 0, in the link and in every link fixed to it."""
+    child = {
+        urdf.elements[j].attrs.get("name"): urdf.elements[c].attrs.get("link", "")
+        for j in range(len(urdf.elements))
+        if urdf.elements[j].tag == "joint" and urdf.elements[j].parent == 0
+        for c in urdf.within(j)
+        if urdf.elements[c].tag == "child"
+    }
+    return tuple(
+        child.get(model.names[j], model.names[j])
+        for j in range(1, model.njoints)
+        if not float(model.inertias[j].mass) > 0.0
+    )
+
+
 def _urdf_limits(model: Any, urdf_path: Path, overrides: Mapping[str, Any]) -> JointLimits:
     """The URDF's limits, where ``overrides`` does not replace them; a missing or zero limit is an
     error naming the joint, the URDF and the fix.
@@ -631,14 +664,20 @@ def _urdf_limits(model: Any, urdf_path: Path, overrides: Mapping[str, Any]) -> J
     placeholders = False
     for key, value in values.items():
         positive = key in ("dq_max", "tau_max")
-        bad = np.flatnonzero(~np.isfinite(value) | ((value <= 0.0) if positive else False))
+        # What the config accepts for the limit is what an arm can have: a velocity limit of 1e300
+        # is no limit (and the brake's arithmetic would not end), as a missing one is.
+        ceiling = KEYS["limits"][key].high
+        bad = np.flatnonzero(
+            ~np.isfinite(value) | ((value <= 0.0) if positive else False) | (np.abs(value) > ceiling)
+        )
         if bad.size and key not in overrides:
             joint = model.names[int(bad[0]) + 1]
+            bound = f" (at most {ceiling:g} {KEYS['limits'][key].unit})" if np.isfinite(value[bad[0]]) else ""
             raise ModelError(
-                f"joint {joint!r} has no usable {attribute[key]} limit ({value[bad[0]]:g})",
+                f"joint {joint!r} has no usable {attribute[key]} limit ({value[bad[0]]:g}){bound}",
                 path=urdf_path,
                 where=f"joint {joint}",
-                hint=f'give it <limit {attribute[key]}="..."/>'
+                hint=f'give it its real <limit {attribute[key]}="..."/>'
                 + (" > 0" if positive else "")
                 + f" in the URDF, or set [limits] {key} in the config",
             )
