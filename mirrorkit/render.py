@@ -42,7 +42,6 @@ import hashlib
 import json
 import math
 import os
-import re
 import tempfile
 import threading
 import uuid
@@ -109,9 +108,6 @@ _COMMAND_AXIS_M = 0.06
 
 # uuid5 namespace of recording ids (a fixed random UUID: ids differ from other tools' uuid5 ids).
 _ID_NAMESPACE = uuid.UUID("5f0c4b8e-2d4a-4c1e-9a57-3f1f0f6b7a21")
-
-_MESH_FILENAME = re.compile(r"""(<mesh\b[^>]*?\bfilename\s*=\s*)(["'])(.*?)\2""", re.DOTALL)
-
 
 #: The pieces :func:`write_recording` cuts a whole run into, as :func:`mirrorkit.pipeline.verify_streamed`.
 PIECE_SAMPLES = 8192
@@ -727,41 +723,133 @@ def thin(t_ns: IntArray, rate_hz: float) -> IntArray:
 
 
 def resolved_urdf(robot: Robot) -> str:
-    """The robot's URDF with every mesh ``filename`` an absolute path, for reading from elsewhere.
+    """The robot's URDF with every mesh ``filename`` an absolute path, for reading from elsewhere,
+    and without the meshes that may not go into a recording (:func:`_refusal`): a recording is
+    shared, and rerun copies each mesh file into it.
 
-    ``package://PKG/REST`` is looked up as ``DIR/PKG/REST`` (and ``DIR/REST`` when ``DIR`` is named
-    ``PKG``) for each ``DIR`` of ``robot.package_dirs`` and of the URDF's parent folders, as ROS
-    does; ``file://`` and relative names are taken from the URDF's folder.
+    ``package://PKG/REST`` is looked up as ``DIR/PKG/REST`` for each ``DIR`` of
+    ``robot.package_dirs``, and as ``PKG/REST`` in a folder named ``PKG`` that holds the URDF or, if
+    it is a ROS package (it has a ``package.xml``), lies beside one of the URDF's parent folders; ``file://`` and
+    other names are taken from the URDF's folder. A mesh that resolves elsewhere, is no mesh, or is
+    too large, is left out with one warning line on stderr (its ``<visual>`` or ``<collision>``).
 
     Raises:
-        ModelError: A mesh file does not exist.
+        ModelError: A mesh file does not exist, or the URDF does not read (:func:`read_robot_xml`).
+    """
+    import xml.etree.ElementTree as ET
+
+    from mirrorkit.robot_xml import read_robot_xml
+
+    checked = read_robot_xml(robot.urdf_path, "URDF")
+    root = ET.fromstring(checked.text)
+    lines = {id(element): e.line for element, e in zip(root.iter(), checked.elements, strict=True)}
+    budget = [MAX_MESHES_BYTES]
+    for link in root.iter("link"):
+        for part in [*link.findall("visual"), *link.findall("collision")]:
+            mesh = part.find("geometry/mesh")
+            if mesh is None:
+                continue
+            uri = mesh.get("filename", "")
+            path, refusal = _mesh_file(robot, uri, budget)
+            if refusal is not None:
+                _warn(f"{robot.urdf_path}:line {lines[id(mesh)]}: mesh {uri!r} {refusal}; left out of the recording")
+                link.remove(part)
+            else:
+                mesh.set("filename", path.as_posix())
+    return ET.tostring(root, encoding="unicode")
+
+
+#: The largest mesh file copied into a recording [bytes] (the Panda's largest: 1.5 MB), and all of
+#: a URDF's together. A binary STL has 50 bytes a triangle, so at most 1.3 million triangles.
+MAX_MESH_BYTES = 64 << 20
+MAX_MESHES_BYTES = 256 << 20
+#: The mesh formats rerun's URDF importer reads, by suffix; each file is checked by its header too.
+MESH_SUFFIXES = (".stl", ".dae", ".obj", ".glb")
+
+
+def _warn(message: str) -> None:
+    import sys
+
+    print(f"mirrorkit: warning: {message}", file=sys.stderr, flush=True)
+
+
+def _mesh_file(robot: Robot, uri: str, budget: list[int]) -> tuple[Path, str | None]:
+    """The mesh file a URDF names, resolved, and why it may not be loaded (None: it may).
+
+    Raises:
+        ModelError: no file by that name, anywhere it is looked for.
     """
     urdf = robot.urdf_path
-    roots = [*robot.package_dirs, *urdf.parents]
-
-    def candidates(uri: str) -> list[Path]:
-        if uri.startswith("package://"):
-            package, _, rest = uri.removeprefix("package://").partition("/")
-            found = []
-            for root in roots:
-                found.append(root / package / rest)
-                if root.name == package:
-                    found.append(root / rest)
-            return found
-        return [urdf.parent / uri.removeprefix("file://")]
-
-    def absolute(match: re.Match[str]) -> str:
-        uri = match.group(3)
-        for path in candidates(uri):
-            if path.is_file():
-                return f"{match.group(1)}{match.group(2)}{path.resolve().as_posix()}{match.group(2)}"
+    allowed = [Path(d).resolve() for d in robot.package_dirs] + [urdf.parent.resolve()]
+    if uri.startswith("package://"):
+        package, _, rest = uri.removeprefix("package://").partition("/")
+        candidates: list[Path] = []
+        if package in ("", ".", "..") or "\\" in package:
+            return Path(uri), "names no package"
+        candidates += [Path(d) / package / rest for d in robot.package_dirs]
+        for parent in urdf.resolve().parents:
+            # The URDF's own package (a folder of that name above it), or a ROS package beside one.
+            for folder in (parent, parent / package):
+                if folder.name == package and (folder == parent or (folder / "package.xml").is_file()):
+                    allowed.append(folder)
+                    candidates.append(folder / rest)
+    else:
+        candidates = [urdf.parent / uri.removeprefix("file://")]
+    existing = [c for c in candidates if c.is_file()]
+    if not existing:
+        if any(c.exists() for c in candidates):
+            return Path(uri), "is not a regular file"
         raise ModelError(
             f"mesh {uri!r} not found",
             path=urdf,
-            hint="looked for " + ", ".join(dict.fromkeys(str(p) for p in candidates(uri))),
+            hint="looked for " + ", ".join(dict.fromkeys(str(p) for p in candidates)),
         )
+    path = existing[0].resolve()
+    if not any(path.is_relative_to(folder) for folder in allowed):
+        return path, "lies outside the URDF's folder and package (docs/reliability.md)"
+    refusal = _refusal(path)
+    if refusal is None:
+        size = path.stat().st_size
+        if size > budget[0]:
+            return path, f"would take the meshes of this URDF over {MAX_MESHES_BYTES >> 20} MiB"
+        budget[0] -= size
+    return path, refusal
 
-    return _MESH_FILENAME.sub(absolute, urdf.read_text(encoding="utf-8"))
+
+def _refusal(path: Path) -> str | None:
+    """Why the file at ``path`` is not a mesh rerun may copy into a recording, or None: its suffix
+    (:data:`MESH_SUFFIXES`), its size (:data:`MAX_MESH_BYTES`), its header."""
+    suffix = path.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        return f"is not a mesh file ({', '.join(MESH_SUFFIXES)})"
+    try:
+        size = path.stat().st_size
+        with path.open("rb") as f:
+            head = f.read(4096)
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror or exc})"
+    if size > MAX_MESH_BYTES:
+        return f"is larger than {MAX_MESH_BYTES >> 20} MiB ({size} bytes)"
+    if suffix == ".stl":
+        if len(head) >= 84 and 84 + 50 * int.from_bytes(head[80:84], "little") == size:
+            return None  # binary: 80-byte header, triangle count, 50 bytes a triangle
+        if head.lstrip().startswith(b"solid") and _is_text(head):
+            return None
+        return "is not an STL (neither binary with a matching triangle count nor ASCII)"
+    if suffix == ".glb":
+        ok = len(head) >= 12 and head[:4] == b"glTF" and int.from_bytes(head[8:12], "little") == size
+        return None if ok else "is not a binary glTF (magic 'glTF' and its length)"
+    if suffix == ".dae":
+        return None if _is_text(head) and b"<COLLADA" in head else "is not a COLLADA file"
+    return None if _is_text(head) else "is not an OBJ (text)"
+
+
+def _is_text(head: bytes) -> bool:
+    """The first bytes of a file are UTF-8 text without control characters but tab and line ends."""
+    text = head.decode("utf-8", errors="ignore")
+    return bool(head) and not any(ord(c) < 32 and c not in "\t\r\n" for c in text) and (
+        len(text.encode()) >= len(head) - 3  # a character cut at the end of the head
+    )
 
 
 class _Recorder:

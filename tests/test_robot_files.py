@@ -1,0 +1,232 @@
+"""What a URDF or SRDF may hold and reference: urdfdom's complaints, encodings, entities, absurd
+limits, and the mesh files a recording may copy (docs/reliability.md, "What a URDF may reference")."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+from conftest import FIXTURES
+from test_cli import assert_one_line_error, run
+
+from mirrorkit.errors import ModelError
+from mirrorkit.robot import example_robot_data_file, load_robot
+
+PANDA = example_robot_data_file("robots/panda_description/urdf/panda.urdf")
+PANDA_SRDF = example_robot_data_file("robots/panda_description/srdf/panda.srdf")
+LOG = FIXTURES / "hand_nexus.csv"
+VERIFY = ("verify-limits", str(LOG), "--subject", "Hand", "--ee-frame", "panda_hand_tcp", "--no-advice")
+
+
+def _panda(tmp_path: Path, text: str | bytes, name: str = "panda.urdf") -> Path:
+    path = tmp_path / name
+    if isinstance(text, str):
+        path.write_text(text, encoding="utf-8")
+    else:
+        path.write_bytes(text)
+    return path
+
+
+def _line_of(text: str, fragment: str) -> int:
+    return text[: text.index(fragment)].count("\n") + 1
+
+
+# ---------------------------------------------------------------------------------------------
+# 1: a URDF that urdfdom reads only in part
+
+
+def test_a_mass_with_a_decimal_comma_is_an_error_naming_the_element_and_its_line(tmp_path: Path) -> None:
+    text = PANDA.read_text()
+    bad = text.replace('mass value="3.228604"', 'mass value="3,228604"')
+    assert bad != text
+    urdf = _panda(tmp_path, bad)
+    config = tmp_path / "limits.toml"
+    config.write_text("[limits]\ntau_max = 50\n")
+    # The same URDF with the point fails the torque check at 50 N·m (51.75 N·m); with the comma
+    # urdfdom leaves panda_link3 without mass and the check passed (46.2 N·m): now it is refused.
+    good = _panda(tmp_path, text, "good.urdf")
+    code, _, err = run(*VERIFY, "--robot", str(good), "--config", str(config), "-q")
+    assert code == 1, err
+    code, _, err = run(*VERIFY, "--robot", str(urdf), "--config", str(config), "-q")
+    line = _line_of(bad, 'mass value="3,228604"')
+    assert_one_line_error(code, err, 3, f"{urdf}:line {line} (<mass> of link panda_link3)", "3,228604", "comma")
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "element"),
+    [
+        ('ixx="0.037242"', 'ixx="0.03x"', "<inertial> of link panda_link3"),
+        ("link1.stl", 'link1.stl" scale="a b c', "of link panda_link1"),
+    ],
+)
+def test_any_element_urdfdom_goes_on_without_is_an_error(tmp_path: Path, old: str, new: str, element: str) -> None:
+    text = PANDA.read_text()
+    assert old in text
+    urdf = _panda(tmp_path, text.replace(old, new, 1))
+    with pytest.raises(ModelError, match="urdfdom does not read this element") as caught:
+        load_robot(urdf, ee_frame="panda_hand_tcp")
+    assert caught.value.exit_code == 3 and element in (caught.value.where or "")
+    assert caught.value.place is not None and caught.value.place.line is not None
+
+
+def test_a_massless_link_of_the_arm_is_in_the_reports_robot_section(tmp_path: Path) -> None:
+    text = PANDA.read_text()
+    # panda_link5's inertial removed: the link is massless, which urdfdom accepts (it is optional).
+    bad = re.sub(r'(<link name="panda_link5">.*?)<inertial>.*?</inertial>', r"\1", text, count=1, flags=re.S)
+    assert bad != text
+    urdf = _panda(tmp_path, bad)
+    report = tmp_path / "r.json"
+    code, _, err = run(*VERIFY, "--robot", str(urdf), "--report", str(report), "-q")
+    assert code in (0, 1), err
+    robot = json.loads(report.read_text())["robot"]
+    # Independently of mirrorkit: the child links of the arm's joints that have no <inertial>.
+    root = ET.fromstring(bad)
+    has_mass = {link.get("name") for link in root.iter("link") if link.find("inertial/mass") is not None}
+    child = {j.get("name"): j.find("child").get("link") for j in root.iter("joint")}  # type: ignore[union-attr]
+    expected = [child[j] for j in robot["joints"] if child[j] not in has_mass]
+    assert robot["massless_links"] == expected == ["panda_link5"]
+    assert load_robot("panda").to_json()["massless_links"] == []
+
+
+# ---------------------------------------------------------------------------------------------
+# from issue 24: encodings, entities, absurd limits
+
+
+def test_a_latin1_urdf_is_one_line_naming_the_line(tmp_path: Path) -> None:
+    text = PANDA.read_text().replace('<robot name="panda"', '<robot name="panda_\u00e9"', 1)
+    urdf = _panda(tmp_path, text.encode("latin-1"))
+    code, _, err = run(*VERIFY, "--robot", str(urdf))
+    assert_one_line_error(code, err, 3, f"{urdf}:line {_line_of(text, '<robot name')}", "not UTF-8")
+    declared = _panda(tmp_path, ('<?xml version="1.0" encoding="ISO-8859-1"?>' + text.split("?>", 1)[1]).encode("latin-1"), "d.urdf")
+    code, _, err = run(*VERIFY, "--robot", str(declared))
+    assert_one_line_error(code, err, 3, "ISO-8859-1", "UTF-8")
+
+
+def test_an_xml_bomb_urdf_is_one_line_exit_3(tmp_path: Path) -> None:
+    entities = '<!ENTITY a0 "lol">' + "".join(
+        f'<!ENTITY a{i} "{f"&a{i - 1};" * 10}">' for i in range(1, 10)
+    )
+    body = PANDA.read_text().split("?>", 1)[1].replace('<robot name="panda"', '<robot name="&a9;"', 1)
+    urdf = _panda(tmp_path, f'<?xml version="1.0"?>\n<!DOCTYPE robot [{entities}]>\n{body}')
+    for command in (VERIFY, ("render", *VERIFY[1:-1], "-o", str(tmp_path / "x.rrd"))):
+        code, _, err = run(*command, "--robot", str(urdf))
+        assert_one_line_error(code, err, 3, f"{urdf}:line 2", "DOCTYPE")
+    assert not (tmp_path / "x.rrd").exists()
+
+
+@pytest.mark.parametrize("attribute", ["velocity", "effort"])
+def test_an_absurd_urdf_limit_is_refused_at_once(tmp_path: Path, attribute: str) -> None:
+    """A velocity limit of 1e300 made the joint-limit brake's arithmetic loop for ever."""
+    text = PANDA.read_text()
+    bad = re.sub(rf'{attribute}="[^"]*"', f'{attribute}="1e300"', text, count=1)
+    urdf = _panda(tmp_path, bad)
+    with pytest.raises(ModelError, match=rf"no usable {attribute} limit \(1e\+300\) \(at most") as caught:
+        load_robot(urdf, ee_frame="panda_hand_tcp")
+    assert caught.value.exit_code == 3
+    ok = load_robot(urdf, ee_frame="panda_hand_tcp", limits={"dq_max": 2.0, "tau_max": 80.0})
+    assert ok.limits.dq_max[0] == 2.0 and ok.limits.tau_max[0] == 80.0
+
+
+def test_srdf_joint_values_are_read_strictly(tmp_path: Path) -> None:
+    text = PANDA_SRDF.read_text()
+    for old, new, fragment in [
+        ('value="-0.785398"', 'value="-0,785398"', "comma"),
+        ('<joint name="panda_joint2" value=', '<joint name="panda_joint22" value=', "not in the URDF"),
+    ]:
+        assert old in text
+        srdf = tmp_path / "panda.srdf"
+        bad = text.replace(old, new, 1)
+        srdf.write_text(bad)
+        with pytest.raises(ModelError, match=fragment) as caught:
+            load_robot(PANDA, ee_frame="panda_hand_tcp", srdf=srdf)
+        assert caught.value.place is not None and caught.value.place.line == _line_of(bad, new)
+
+
+# ---------------------------------------------------------------------------------------------
+# 2: what a URDF's meshes may be
+
+
+def _mesh_urdf(tmp_path: Path, smuggled: str) -> Path:
+    """The Panda's URDF with its meshes left out but two: link1's STL copied beside it (a mesh that
+    belongs) and, on panda_link3, the mesh ``smuggled``."""
+    text = re.sub(r"<(visual|collision)>.*?</\1>", "", PANDA.read_text(), flags=re.S)
+    (tmp_path / "meshes").mkdir(exist_ok=True)
+    shutil.copy(PANDA.parents[1] / "meshes" / "collision" / "link1.stl", tmp_path / "meshes" / "link1.stl")
+
+    def visual(uri: str) -> str:
+        return f'<visual><geometry><mesh filename="{uri}"/></geometry></visual>'
+
+    text = text.replace('<link name="panda_link1">', '<link name="panda_link1">' + visual("meshes/link1.stl"))
+    text = text.replace('<link name="panda_link3">', '<link name="panda_link3">\n' + visual(smuggled))
+    return _panda(tmp_path, text)
+
+
+@pytest.mark.parametrize(
+    "uri",
+    [
+        "/etc/passwd",
+        "file:///etc/passwd",
+        "package://../../../etc/passwd",
+        "package://etc/passwd",
+        "../../../../../../../../../etc/passwd",
+        "{tmp}/passwd.stl",  # a mesh's name, not its header
+        "{tmp}/outside/a.stl",  # a real STL, outside the URDF's folder (a link out of it)
+    ],
+)
+def test_local_files_named_as_meshes_stay_out_of_the_recording(tmp_path: Path, uri: str) -> None:
+    secret = Path("/etc/passwd").read_bytes()
+    assert b"root:x:0:0" in secret
+    (tmp_path / "urdf").mkdir()
+    (tmp_path / "urdf" / "passwd.stl").write_bytes(secret)
+    (tmp_path / "outside").mkdir()
+    outside = tmp_path / "outside" / "a.stl"
+    outside.write_bytes(b"solid root:x:0:0\nendsolid\n")
+    (tmp_path / "urdf" / "linked.stl").symlink_to(outside)
+    uri = uri.replace("{tmp}/outside/a.stl", "linked.stl").replace("{tmp}", str(tmp_path / "urdf"))
+    urdf = _mesh_urdf(tmp_path / "urdf", uri)
+    out = tmp_path / "x.rrd"
+    code, _, err = run("render", *VERIFY[1:-1], "--robot", str(urdf), "-o", str(out), "-q")
+    if uri == "package://etc/passwd":  # no package "etc" beside the URDF: not found, as any mesh
+        assert_one_line_error(code, err, 3, "mesh 'package://etc/passwd' not found")
+        assert not out.exists()
+        return
+    assert code in (0, 1), err
+    blobs = _asset_blobs(out)
+    assert not any(b"root:x:0:0" in blob for blob in blobs) and b"root:x:0:0" not in out.read_bytes()
+    warnings = [line for line in err.splitlines() if line.startswith("mirrorkit: warning:")]
+    line = _line_of(urdf.read_text(), uri)
+    assert len(warnings) == 1 and f"{urdf}:line {line}: mesh {uri!r}" in warnings[0], err
+    # The mesh that belongs is there, byte for byte, and the only one.
+    assert blobs == [(tmp_path / "urdf" / "meshes" / "link1.stl").read_bytes()]
+
+
+def _asset_blobs(path: Path) -> list[bytes]:
+    """Every ``Asset3D`` blob of a recording, read back with rerun's reader."""
+    import rerun as rr
+
+    blobs = []
+    for chunk in rr.chunk.RrdReader(path).stream().to_chunks():
+        batch = chunk.to_record_batch()
+        if "Asset3D:blob" in batch.schema.names:
+            for row in batch.column("Asset3D:blob").to_pylist():
+                blobs += [bytes(b) for b in row or ()]
+    return blobs
+
+
+def test_a_huge_sparse_stl_is_left_out_before_rerun_reads_it(tmp_path: Path) -> None:
+    """rerun's importer aborted (SIGABRT, 3.4 GB) on such a file."""
+    (tmp_path / "urdf").mkdir()
+    huge = tmp_path / "urdf" / "huge.stl"
+    with huge.open("wb") as f:
+        f.write(b"\0" * 80 + (80_000_000).to_bytes(4, "little"))
+        f.truncate(84 + 50 * 80_000_000)  # 4 GB, sparse: no disk used
+    urdf = _mesh_urdf(tmp_path / "urdf", "huge.stl")
+    out = tmp_path / "x.rrd"
+    code, _, err = run("render", *VERIFY[1:-1], "--robot", str(urdf), "-o", str(out), "-q")
+    assert code in (0, 1), err
+    assert "mesh 'huge.stl' is larger than 64 MiB" in err
+    assert out.stat().st_size < 50 << 20
