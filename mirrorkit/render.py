@@ -727,8 +727,8 @@ def resolved_urdf(robot: Robot) -> str:
     and without the meshes that may not go into a recording (:func:`_refusal`): a recording is
     shared, and rerun copies each mesh file into it.
 
-    ``package://PKG/REST`` is looked up as ``DIR/PKG/REST`` for each ``DIR`` of
-    ``robot.package_dirs``, and as ``PKG/REST`` in a folder named ``PKG`` that holds the URDF or, if
+    ``package://PKG/REST`` is looked up as ``DIR/PKG/REST`` (and ``DIR/REST`` when ``DIR`` is named
+    ``PKG``) for each ``DIR`` of ``robot.package_dirs``, and as ``PKG/REST`` in a folder named ``PKG`` that holds the URDF or, if
     it is a ROS package (it has a ``package.xml``), lies beside one of the URDF's parent folders; ``file://`` and
     other names are taken from the URDF's folder. A mesh that resolves elsewhere, is no mesh, or is
     too large, is left out with one warning line on stderr (its ``<visual>`` or ``<collision>``).
@@ -786,7 +786,8 @@ def _mesh_file(robot: Robot, uri: str, budget: list[int]) -> tuple[Path, str | N
         candidates: list[Path] = []
         if package in ("", ".", "..") or "\\" in package:
             return Path(uri), "names no package"
-        candidates += [Path(d) / package / rest for d in robot.package_dirs]
+        for d in map(Path, robot.package_dirs):
+            candidates += [d / package / rest, *([d / rest] if d.name == package else [])]
         for parent in urdf.resolve().parents:
             # The URDF's own package (a folder of that name above it), or a ROS package beside one.
             for folder in (parent, parent / package):

@@ -428,7 +428,9 @@ def test_relative_and_package_mesh_names_become_absolute(run: pipeline.VerifyRun
     (tmp_path / "m").mkdir()
     (tmp_path / "m" / "a.stl").write_bytes(b"solid a\nendsolid a\n")
     urdf.write_text(
-        '<robot name="r"><link name="l"><visual><geometry><mesh filename="m/a.stl"/>', encoding="utf-8"
+        '<robot name="r"><link name="l"><visual><geometry><mesh filename="m/a.stl"/></geometry></visual>'
+        "</link></robot>",
+        encoding="utf-8",
     )
     text = resolved_urdf(dataclasses.replace(run.robot, urdf_path=urdf, package_dirs=()))
     assert f'filename="{(tmp_path / "m" / "a.stl").resolve().as_posix()}"' in text
