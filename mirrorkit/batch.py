@@ -868,7 +868,8 @@ def check_scheduler(address: str, timeout_s: float = 10.0) -> None:
             piece = sock.recv(n - len(data))
             if not piece:
                 raise _unreachable(
-                    address, "what answers is not a Dask scheduler (it closed the connection, no Dask handshake)"
+                    address,
+                    "what answers is not a Dask scheduler (it closed the connection, no Dask handshake)",
                 )
             data += piece
         return data
@@ -877,7 +878,9 @@ def check_scheduler(address: str, timeout_s: float = 10.0) -> None:
         with socket.create_connection((host, int(port)), timeout=timeout_s) as sock:
             (length,) = struct.unpack("<Q", read(sock, 8))
             if not 0 < length <= _HANDSHAKE_MAX_BYTES:
-                raise _unreachable(address, f"what answers is not a Dask scheduler (a first frame of {length} bytes)")
+                raise _unreachable(
+                    address, f"what answers is not a Dask scheduler (a first frame of {length} bytes)"
+                )
             if b"pickle-protocol" not in read(sock, length):
                 raise _unreachable(address, "what answers is not a Dask scheduler (no Dask handshake)")
     except TimeoutError:
@@ -920,7 +923,9 @@ def _dask_job(job: Job, stop: str) -> Row | None:
                     break
         with lock:
             if running[0]:
-                ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(task), ctypes.py_object(_BatchStopped))
+                ctypes.pythonapi.PyThreadState_SetAsyncExc(
+                    ctypes.c_ulong(task), ctypes.py_object(_BatchStopped)
+                )
 
     threading.Thread(target=watch, name=f"mirrorkit-stop-{job.key}", daemon=True).start()
     try:

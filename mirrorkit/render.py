@@ -728,10 +728,10 @@ def resolved_urdf(robot: Robot) -> str:
     shared, and rerun copies each mesh file into it.
 
     ``package://PKG/REST`` is looked up as ``DIR/PKG/REST`` (and ``DIR/REST`` when ``DIR`` is named
-    ``PKG``) for each ``DIR`` of ``robot.package_dirs``, and as ``PKG/REST`` in a folder named ``PKG`` that holds the URDF or, if
-    it is a ROS package (it has a ``package.xml``), lies beside one of the URDF's parent folders; ``file://`` and
-    other names are taken from the URDF's folder. A mesh that resolves elsewhere, is no mesh, or is
-    too large, is left out with one warning line on stderr (its ``<visual>`` or ``<collision>``).
+    ``PKG``) for each ``DIR`` of ``robot.package_dirs``, and as ``PKG/REST`` in a folder named
+    ``PKG`` that holds the URDF or, if it is a ROS package (it has a ``package.xml``), lies beside
+    one of the URDF's parent folders; ``file://`` and other names are taken from the URDF's folder.
+    A mesh that resolves elsewhere, is no mesh, or is too large, is left out with one warning line on stderr (its ``<visual>`` or ``<collision>``).
 
     Raises:
         ModelError: A mesh file does not exist, or the URDF does not read (:func:`read_robot_xml`).
@@ -752,7 +752,8 @@ def resolved_urdf(robot: Robot) -> str:
             uri = mesh.get("filename", "")
             path, refusal = _mesh_file(robot, uri, budget)
             if refusal is not None:
-                _warn(f"{robot.urdf_path}:line {lines[id(mesh)]}: mesh {uri!r} {refusal}; left out of the recording")
+                where = f"{robot.urdf_path}:line {lines[id(mesh)]}"
+                _warn(f"{where}: mesh {uri!r} {refusal}; left out of the recording")
                 link.remove(part)
             else:
                 mesh.set("filename", path.as_posix())
@@ -848,8 +849,12 @@ def _refusal(path: Path) -> str | None:
 def _is_text(head: bytes) -> bool:
     """The first bytes of a file are UTF-8 text without control characters but tab and line ends."""
     text = head.decode("utf-8", errors="ignore")
-    return bool(head) and not any(ord(c) < 32 and c not in "\t\r\n" for c in text) and (
-        len(text.encode()) >= len(head) - 3  # a character cut at the end of the head
+    return (
+        bool(head)
+        and not any(ord(c) < 32 and c not in "\t\r\n" for c in text)
+        and (
+            len(text.encode()) >= len(head) - 3  # a character cut at the end of the head
+        )
     )
 
 

@@ -136,7 +136,7 @@ def _elements(data: bytes, path: Path, kind: str) -> tuple[XmlElement, ...]:
             f"the {kind} has a DOCTYPE (entity declarations), which urdfdom does not expand",
             path=path,
             where=Place(line=parser.CurrentLineNumber),
-            hint=f"remove the <!DOCTYPE ...> and write the values out (xacro expands macros into a plain {kind})",
+            hint=f"remove the <!DOCTYPE ...> and write the values out (xacro makes a plain {kind})",
         ) from None
     except xml.parsers.expat.ExpatError as exc:
         raise ModelError(
@@ -180,7 +180,10 @@ def urdfdom_complaint(urdf: RobotXml, printed: Sequence[str]) -> ModelError | No
     where: Place | None = None
     if found is not None:
         e = urdf.elements[found]
-        where = Place(line=e.line, text=f"<{e.tag}>" + ("" if owner is None else f" of {owner.group(1).lower()} {owner.group(2)}"))
+        where = Place(
+            line=e.line,
+            text=f"<{e.tag}>" + ("" if owner is None else f" of {owner.group(1).lower()} {owner.group(2)}"),
+        )
     comma = any(re.fullmatch(r"[-+]?\d+,\d*", q.strip()) for q in quoted)
     return ModelError(
         f"urdfdom does not read this element and would go on without it ({detail})",

@@ -4,6 +4,7 @@ bounded in time)."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -20,7 +21,9 @@ from test_cli import assert_one_line_error, run
 
 from mirrorkit import batch
 
-distributed = pytest.importorskip("distributed", reason="the cluster extra (dask[distributed]) is not installed")
+distributed = pytest.importorskip(
+    "distributed", reason="the cluster extra (dask[distributed]) is not installed"
+)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -63,10 +66,8 @@ def server(request: pytest.FixtureRequest) -> Iterator[str]:
                 continue
             with conn:
                 conn.settimeout(2.0)
-                try:
+                with contextlib.suppress(OSError):
                     answer(conn)
-                except OSError:
-                    pass
 
     thread = threading.Thread(target=serve, daemon=True)
     thread.start()
@@ -118,7 +119,9 @@ def _listing(out: Path) -> list[str]:
     return sorted(p.name for p in out.iterdir()) if out.exists() else []
 
 
-def _wait(condition: Callable[[], bool], proc: subprocess.Popen[str], what: str, timeout_s: float = 180) -> None:
+def _wait(
+    condition: Callable[[], bool], proc: subprocess.Popen[str], what: str, timeout_s: float = 180
+) -> None:
     deadline = time.monotonic() + timeout_s
     while not condition():
         assert proc.poll() is None, f"the batch ended before {what}"
@@ -154,9 +157,12 @@ def test_ctrl_c_stops_the_tasks_on_the_cluster(logs: Path, tmp_path: Path) -> No
 
 def test_a_killed_dask_worker_leaves_no_temporary_file(logs: Path, tmp_path: Path) -> None:  # noqa: F811
     out = tmp_path / "out"
-    with distributed.LocalCluster(
-        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
-    ) as cluster, distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         (pid,) = client.run(os.getpid).values()
         proc = _start(logs, out, cluster.scheduler_address)
         try:

@@ -53,7 +53,9 @@ def test_a_mass_with_a_decimal_comma_is_an_error_naming_the_element_and_its_line
     assert code == 1, err
     code, _, err = run(*VERIFY, "--robot", str(urdf), "--config", str(config), "-q")
     line = _line_of(bad, 'mass value="3,228604"')
-    assert_one_line_error(code, err, 3, f"{urdf}:line {line} (<mass> of link panda_link3)", "3,228604", "comma")
+    assert_one_line_error(
+        code, err, 3, f"{urdf}:line {line} (<mass> of link panda_link3)", "3,228604", "comma"
+    )
 
 
 @pytest.mark.parametrize(
@@ -63,7 +65,9 @@ def test_a_mass_with_a_decimal_comma_is_an_error_naming_the_element_and_its_line
         ("link1.stl", 'link1.stl" scale="a b c', "of link panda_link1"),
     ],
 )
-def test_any_element_urdfdom_goes_on_without_is_an_error(tmp_path: Path, old: str, new: str, element: str) -> None:
+def test_any_element_urdfdom_goes_on_without_is_an_error(
+    tmp_path: Path, old: str, new: str, element: str
+) -> None:
     text = PANDA.read_text()
     assert old in text
     urdf = _panda(tmp_path, text.replace(old, new, 1))
@@ -101,15 +105,17 @@ def test_a_latin1_urdf_is_one_line_naming_the_line(tmp_path: Path) -> None:
     urdf = _panda(tmp_path, text.encode("latin-1"))
     code, _, err = run(*VERIFY, "--robot", str(urdf))
     assert_one_line_error(code, err, 3, f"{urdf}:line {_line_of(text, '<robot name')}", "not UTF-8")
-    declared = _panda(tmp_path, ('<?xml version="1.0" encoding="ISO-8859-1"?>' + text.split("?>", 1)[1]).encode("latin-1"), "d.urdf")
+    declared = _panda(
+        tmp_path,
+        ('<?xml version="1.0" encoding="ISO-8859-1"?>' + text.split("?>", 1)[1]).encode("latin-1"),
+        "d.urdf",
+    )
     code, _, err = run(*VERIFY, "--robot", str(declared))
     assert_one_line_error(code, err, 3, "ISO-8859-1", "UTF-8")
 
 
 def test_an_xml_bomb_urdf_is_one_line_exit_3(tmp_path: Path) -> None:
-    entities = '<!ENTITY a0 "lol">' + "".join(
-        f'<!ENTITY a{i} "{f"&a{i - 1};" * 10}">' for i in range(1, 10)
-    )
+    entities = '<!ENTITY a0 "lol">' + "".join(f'<!ENTITY a{i} "{f"&a{i - 1};" * 10}">' for i in range(1, 10))
     body = PANDA.read_text().split("?>", 1)[1].replace('<robot name="panda"', '<robot name="&a9;"', 1)
     urdf = _panda(tmp_path, f'<?xml version="1.0"?>\n<!DOCTYPE robot [{entities}]>\n{body}')
     for command in (VERIFY, ("render", *VERIFY[1:-1], "-o", str(tmp_path / "x.rrd"))):
