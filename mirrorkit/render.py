@@ -731,7 +731,8 @@ def resolved_urdf(robot: Robot) -> str:
     ``PKG``) for each ``DIR`` of ``robot.package_dirs``, and as ``PKG/REST`` in a folder named
     ``PKG`` that holds the URDF or, if it is a ROS package (it has a ``package.xml``), lies beside
     one of the URDF's parent folders; ``file://`` and other names are taken from the URDF's folder.
-    A mesh that resolves elsewhere, is no mesh, or is too large, is left out with one warning line on stderr (its ``<visual>`` or ``<collision>``).
+    A mesh that resolves elsewhere, is no mesh, or is too large, is left out (its ``<visual>`` or
+    ``<collision>``) with one warning line on stderr.
 
     Raises:
         ModelError: A mesh file does not exist, or the URDF does not read (:func:`read_robot_xml`).
