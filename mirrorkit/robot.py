@@ -456,7 +456,11 @@ def _srdf_states(full: Any, srdf_path: Path | None) -> dict[str, FloatArray]:
     if srdf_path is not None:
         if not srdf_path.is_file():
             raise ModelError("no such SRDF file", path=srdf_path, hint="check the --srdf path")
-        joints = {full.names[j]: int(full.joints[j].nq) for j in range(1, full.njoints)}
+        # The values a state gives a joint: one angle for a continuous joint (cos, sin in q), else nq.
+        joints = {
+            full.names[j]: 1 if (full.joints[j].nq, full.joints[j].nv) == (2, 1) else int(full.joints[j].nq)
+            for j in range(1, full.njoints)
+        }
         check_srdf_states(read_robot_xml(srdf_path, "SRDF"), joints)
         try:
             with native_stderr():

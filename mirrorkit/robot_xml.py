@@ -195,7 +195,7 @@ def urdfdom_complaint(urdf: RobotXml, printed: Sequence[str]) -> ModelError | No
 
 def check_srdf_states(srdf: RobotXml, joints: dict[str, int]) -> None:
     """Read each ``<group_state>``'s ``<joint value="...">`` as Pinocchio does not: every value a
-    number (Pinocchio reads ``0,5`` as 0), as many as the joint has (``joints``: name → nq), and
+    number (Pinocchio reads ``0,5`` as 0), as many as the joint takes (``joints``: name → count), and
     every joint in the model (Pinocchio leaves one it does not know at its neutral value).
 
     Raises:

@@ -722,7 +722,9 @@ def test_urdf_parse_errors_are_one_line(tmp_path: Path) -> None:
     )
     assert done.returncode == 3
     assert len(done.stderr.strip().splitlines()) == 1, done.stderr
-    assert done.stderr.startswith(f"mirrorkit: error: {urdf}: cannot parse the URDF")
+    # Read as XML before urdfdom: the place is named (docs/reliability.md).
+    assert done.stderr.startswith(f"mirrorkit: error: {urdf}:line 1, column ")
+    assert "the URDF is not well-formed XML" in done.stderr
 
 
 def test_srdf_errors_name_the_srdf(tmp_path: Path) -> None:
@@ -730,7 +732,7 @@ def test_srdf_errors_name_the_srdf(tmp_path: Path) -> None:
     log = tracker_csv(tmp_path / "t.csv")
     garbage = write(tmp_path / "bad.srdf", "garbage")
     base = ("verify-limits", log, "--robot", urdf, "--ee-frame", "tool")
-    mirrorkit(*base, "--srdf", garbage).error(3, f"{garbage}: cannot read the SRDF")
+    mirrorkit(*base, "--srdf", garbage).error(3, f"{garbage}:line 1, column 1: the SRDF is not well-formed XML")
     states = write(tmp_path / "s.srdf", "<robot name='chain'><group_state name='up' group='g'>"
                    "<joint name='j1' value='0.5'/></group_state></robot>")  # fmt: skip
     mirrorkit(*base, "--srdf", states, "--home", "nope").error(
