@@ -732,7 +732,7 @@ def test_srdf_errors_name_the_srdf(tmp_path: Path) -> None:
     log = tracker_csv(tmp_path / "t.csv")
     garbage = write(tmp_path / "bad.srdf", "garbage")
     base = ("verify-limits", log, "--robot", urdf, "--ee-frame", "tool")
-    mirrorkit(*base, "--srdf", garbage).error(3, f"{garbage}:line 1, column 1: the SRDF is not well-formed XML")
+    mirrorkit(*base, "--srdf", garbage).error(3, f"{garbage}:line 1, column 1: the SRDF is not well-formed")
     states = write(tmp_path / "s.srdf", "<robot name='chain'><group_state name='up' group='g'>"
                    "<joint name='j1' value='0.5'/></group_state></robot>")  # fmt: skip
     mirrorkit(*base, "--srdf", states, "--home", "nope").error(
