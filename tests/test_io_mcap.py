@@ -498,7 +498,9 @@ def test_a_zstd_frame_claiming_exabytes_is_refused_not_allocated(tmp_path: Path)
     raw[at + 4] = 0xE0  # frame header: single segment, an 8-byte content size (the next 8 bytes)
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(raw))
-    with pytest.raises(InputError, match=r"a chunk's zstd frame claims \d+ bytes, its record \d+"):
+    with pytest.raises(
+        InputError, match=r"a zstd chunk inflates to more than the [\d,]+ bytes its header declares"
+    ):
         read_log(bad, Selection(frame="hand"))
 
 

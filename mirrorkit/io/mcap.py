@@ -8,18 +8,19 @@ Channels read:
 - ``message_encoding == "json"`` with schema ``foxglove.PoseInFrame`` (a pose topic),
   ``foxglove.FrameTransform`` or ``foxglove.FrameTransforms`` (``parent->child`` pairs, like TF).
 
-Counts come from the summary's statistics. Messages are cut out of the chunks with the message
-indexes and numpy; a file without chunk or message indexes (or without a summary) is read once with
-``mcap``'s own iterator. Order: log time, as ``mcap`` and rosbags give it. Every length a damaged
-file claims is checked against its size before anything is read.
+Counts come from the summary's statistics, else from the message indexes (no chunk is inflated to
+count). Messages are cut out of the chunks with the message indexes and numpy; a file without chunk
+or message indexes (or without a summary) is read once, record by record. Order: log time, as
+``mcap`` and rosbags give it. Every length a damaged file claims is checked against its size before
+anything is read; every chunk is inflated within the bounds of :mod:`mirrorkit.io.bounds` and
+checked against its CRC.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
-import json
-import re
 import struct
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -30,13 +31,13 @@ import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, ChunkIndex, Schema
-from mcap.stream_reader import get_chunk_data_stream
+from mcap.records import Channel, Chunk, ChunkIndex, Message, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.summary import Summary
 from mcap_ros2._vendor.rosidl_adapter.parser import InvalidSpecification
 
 from mirrorkit.errors import InputError
-from mirrorkit.io import damage, rosmsg
+from mirrorkit.io import bounds, damage, rosmsg
 from mirrorkit.stream import T_NS_LIMIT, IntArray, LogContents, Selection
 
 FOXGLOVE_KINDS = {
@@ -48,7 +49,6 @@ _ROS2_SCHEMAS = ("ros2msg", "ros2idl")
 _OP_MESSAGE = 0x05
 _OP_CHUNK = 0x06
 _OP_MESSAGE_INDEX = 0x07
-_MAX_CHUNK_BYTES = 1 << 30  # an uncompressed chunk claiming more is damaged (writers use ~1 MiB)
 _RECORD_HEAD = 9  # opcode u8 + length u64
 _MAGIC = b"\x89MCAP0\r\n"
 _MAGIC_BYTES = len(_MAGIC)
@@ -190,6 +190,7 @@ class _Log:
         self.reader = reader
         self.summary = summary
         self.size = path.stat().st_size
+        self.inflation = bounds.Inflation(path, self.size)
         self.scanned: dict[int, tuple[list[int], list[bytes]]] | None = None
         self.channels: dict[int, Channel] = {}
         self.schemas: dict[int, Schema] = {}
@@ -199,18 +200,33 @@ class _Log:
             self._scan()
 
     def _scan(self) -> None:
-        """Read every message once with ``mcap``'s iterator (no summary, or no usable index)."""
+        """Read every message once, record by record (no summary, or no usable index); chunks are
+        inflated within the file's bounds, not by ``mcap``'s iterator, which inflates what they claim."""
         scanned: dict[int, tuple[list[int], list[bytes]]] = {}
         count = 0
-        try:
-            for schema, channel, message in self.reader.iter_messages():
-                self.channels.setdefault(channel.id, channel)
-                if schema is not None:
-                    self.schemas.setdefault(schema.id, schema)
-                log, data = scanned.setdefault(channel.id, ([], []))
-                log.append(message.log_time)
-                data.append(message.data)
+
+        def take(record: object) -> None:
+            nonlocal count
+            if isinstance(record, Schema):
+                self.schemas.setdefault(record.id, record)
+            elif isinstance(record, Channel):
+                self.channels.setdefault(record.id, record)
+            elif isinstance(record, Message):
+                log, data = scanned.setdefault(record.channel_id, ([], []))
+                log.append(record.log_time)
+                data.append(record.data)
                 count += 1
+
+        try:
+            self.f.seek(0)
+            for record in StreamReader(self.f, emit_chunks=True, record_size_limit=self.size).records:
+                if isinstance(record, Chunk):
+                    at = self.f.tell()  # after the chunk: a name for it
+                    inner = dataclasses.replace(record, compression="", data=self._inflate(record, at))
+                    for r in breakup_chunk(inner):
+                        take(r)
+                else:
+                    take(record)
         except _DAMAGE as exc:
             raise damage.error(
                 f"cannot read message {count}",
@@ -219,13 +235,42 @@ class _Log:
                 where=f"message {count}",
                 hint=_DAMAGE_HINT,
             ) from None
+        unknown = set(scanned) - set(self.channels)
+        if unknown:
+            raise InputError(
+                f"a message of channel {min(unknown)}, which the file never defines",
+                path=self.path,
+                where=f"channel {min(unknown)}",
+                hint=_DAMAGE_HINT,
+            )
         self.scanned = scanned
 
     def _count(self, channel: Channel) -> int | None:
         if self.scanned is not None:
             return len(self.scanned.get(channel.id, ((), ()))[0])
         stats = self.summary.statistics if self.summary is not None else None
-        return None if stats is None else stats.channel_message_counts.get(channel.id, 0)
+        if stats is not None:
+            return stats.channel_message_counts.get(channel.id, 0)
+        return self._indexed_count(channel)
+
+    def _indexed_count(self, channel: Channel) -> int | None:
+        """The channel's messages counted in its message indexes (a file without statistics),
+        without inflating a chunk; None without such indexes."""
+        indexes = self.summary.chunk_indexes if self.summary is not None else []
+        if not indexes or not all(c.message_index_offsets for c in indexes):
+            return None
+        total = 0
+        for chunk_index in indexes:
+            offset = chunk_index.message_index_offsets.get(channel.id)
+            if offset is None:
+                continue
+            self.f.seek(offset)
+            head = self.f.read(_RECORD_HEAD + 6)
+            if len(head) < _RECORD_HEAD + 6 or head[0] != _OP_MESSAGE_INDEX:
+                return None
+            (nbytes,) = struct.unpack_from("<I", head, _RECORD_HEAD + 2)
+            total += nbytes // 16
+        return total
 
     def groups(self) -> list[_Group]:
         grouped: dict[tuple[str, str, str], list[Channel]] = {}
@@ -316,11 +361,10 @@ class _Log:
         return self._cut(b"".join(pieces), base + at, base + piece_size, index[:, 0], ids)
 
     def _chunk(self, chunk_index: ChunkIndex) -> bytes:
-        """The uncompressed records of a chunk; every length is checked against the file's size."""
+        """The uncompressed records of a chunk; every length is checked against the file's size,
+        what it inflates to against :mod:`mirrorkit.io.bounds`, and its CRC."""
         if chunk_index.chunk_start_offset + chunk_index.chunk_length > self.size:
             raise McapError("chunk beyond the end of the file")
-        if chunk_index.uncompressed_size > _MAX_CHUNK_BYTES:
-            raise McapError(f"implausible chunk size {chunk_index.uncompressed_size}")
         self.f.seek(chunk_index.chunk_start_offset)
         blob = self.f.read(chunk_index.chunk_length)
         if len(blob) < _RECORD_HEAD or blob[0] != _OP_CHUNK:
@@ -328,19 +372,27 @@ class _Log:
         chunk = Chunk.read(ReadDataStream(io.BytesIO(blob[_RECORD_HEAD:])))
         if chunk.uncompressed_size != chunk_index.uncompressed_size:
             raise McapError("chunk and chunk index disagree on its size")
-        if chunk.compression == "zstd" and zstandard is not None:
-            # zstandard allocates what the frame header claims, whatever the record says: a damaged
-            # header would ask for exabytes (MemoryError) or more than the chunk holds.
-            try:
-                claimed = zstandard.frame_content_size(chunk.data)
-            except zstandard.ZstdError as exc:
-                raise McapError(f"damaged zstd frame in a chunk ({exc})") from None
-            if claimed > chunk.uncompressed_size:
-                raise McapError(
-                    f"a chunk's zstd frame claims {claimed} bytes, its record {chunk.uncompressed_size}"
-                )
-        stream, size = get_chunk_data_stream(chunk)
-        return stream.read(size) if size else b""
+        return self._inflate(chunk, chunk_index.chunk_start_offset)
+
+    def _inflate(self, chunk: Chunk, at: int) -> bytes:
+        """The records of ``chunk`` (at byte ``at``), inflated within the file's bounds and checked
+        against the chunk's CRC.
+
+        Raises:
+            InputError: a bound exceeded, or the CRC does not match (the chunk is damaged).
+        """
+        if chunk.compression not in ("", "zstd", "lz4"):
+            raise McapError(f"unsupported chunk compression {chunk.compression!r}")
+        where = f"chunk at byte {at}"
+        data = self.inflation.inflate(at, chunk.compression, chunk.data, chunk.uncompressed_size, where)
+        if not bounds.crc_matches(data, chunk.uncompressed_crc):
+            raise InputError(
+                f"the chunk's bytes do not match its CRC-32 (0x{chunk.uncompressed_crc:08x}): they are damaged",
+                path=self.path,
+                where=where,
+                hint=_DAMAGE_HINT,
+            )
+        return data
 
     def _message_index(self, offset: int) -> IntArray:
         """(log_time, offset) pairs of a MessageIndex record, shape (K, 2)."""
@@ -439,29 +491,6 @@ def _le(u8: np.ndarray, at: IntArray, nbytes: int) -> IntArray:
     return out.astype(np.int64)
 
 
-#: A Foxglove JSON message nested deeper than this is refused before it is parsed (the schemas
-#: need 4 levels; Python's parser would recurse until RecursionError on 100,000).
-MAX_JSON_DEPTH = 32
-_JSON_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"')
-
-
-def _loads(payload: bytes) -> Any:
-    """``json.loads`` with a nesting limit of :data:`MAX_JSON_DEPTH`.
-
-    Raises:
-        ValueError: not JSON, or nested too deeply.
-    """
-    bare = np.frombuffer(_JSON_STRING.sub(b'""', payload), dtype=np.uint8)
-    step = np.isin(bare, _OPEN).astype(np.int64) - np.isin(bare, _CLOSE)
-    if bare.size and int(np.cumsum(step).max()) > MAX_JSON_DEPTH:
-        raise ValueError(f"JSON nested deeper than {MAX_JSON_DEPTH} levels")
-    return json.loads(payload)
-
-
-_OPEN = np.frombuffer(b"[{", dtype=np.uint8)
-_CLOSE = np.frombuffer(b"]}", dtype=np.uint8)
-
-
 def _whole(value: Any, name: str, low: int, high: int) -> int:
     """A JSON integer within [low, high) (not a float, a string or a bool)."""
     if isinstance(value, bool) or not isinstance(value, int):
@@ -531,7 +560,7 @@ def _foxglove_poses(path: Path, topic: rosmsg.Topic, raw: rosmsg.Raw) -> rosmsg.
     rows: list[tuple[int, int, str, str | None, Sequence[float]]] = []
     for i in range(len(raw)):
         try:
-            rows.extend(_foxglove_rows(topic.type, i, _loads(raw.payload(i))))
+            rows.extend(_foxglove_rows(topic.type, i, bounds.loads_json(raw.payload(i))))
         except (ValueError, KeyError, TypeError, AttributeError) as exc:
             raise damage.error(
                 f"not a {topic.type} message",

@@ -13,6 +13,7 @@ directly is read through its directory when ``metadata.yaml`` is beside it, else
 
 from __future__ import annotations
 
+import functools
 import itertools
 import struct
 import tempfile
@@ -33,7 +34,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 
 from mirrorkit.errors import InputError
-from mirrorkit.io import damage, rosmsg
+from mirrorkit.io import bounds, damage, rosmsg
 from mirrorkit.stream import IntArray, LogContents, Selection
 
 _ROS1_MAGIC = b"#ROSBAG V"
@@ -84,6 +85,8 @@ def read(path: Path, selection: Selection) -> LogContents:
                 where=where,
                 hint=_HINT_ROS1 if ros1 else _HINT_ROS2,
             ) from None
+        if isinstance(reader, Reader1):
+            _bound_chunks(reader, path)
         try:
             groups: dict[tuple[str, str], list[Connection]] = {}
             for conn in reader.connections:
@@ -159,6 +162,46 @@ def _located(path: Path) -> Iterator[tuple[Path, bool]]:
         link = Path(tmp) / f"storage{suffix}"
         link.symlink_to(path.resolve())
         yield link, False
+
+
+def _bound_chunks(reader: Reader1, path: Path) -> None:
+    """Make every chunk of the bag inflate within :mod:`mirrorkit.io.bounds`: at most the size its
+    header declares, that size claimed first (rosbags' own decompressors inflate whatever is there)."""
+    chunks = getattr(reader, "chunks", None)
+    bio = getattr(reader, "bio", None)
+    if not isinstance(chunks, dict) or bio is None:
+        return
+    inflation = bounds.Inflation(path, path.stat().st_size)
+    for pos, chunk in list(chunks.items()):
+        compression, size = _chunk_header(bio, path, pos)
+        chunks[pos] = chunk._replace(
+            decompressor=functools.partial(
+                inflation.inflate, pos, compression, declared=size, where=f"chunk at byte {pos}"
+            )
+        )
+
+
+def _chunk_header(bio: Any, path: Path, pos: int) -> tuple[str, int]:
+    """(compression, declared uncompressed size) of the chunk record at byte ``pos``."""
+    bio.seek(pos)
+    raw = bio.read(4)
+    (length,) = struct.unpack("<I", raw) if len(raw) == 4 else (-1,)
+    head = bio.read(length) if 0 < length <= _ROS1_HEADER_BYTES else b""
+    fields, at = {}, 0
+    while at + 4 <= len(head):
+        (n,) = struct.unpack_from("<I", head, at)
+        name, _, value = head[at + 4 : at + 4 + n].partition(b"=")
+        fields[name] = value
+        at += 4 + n
+    size = fields.get(b"size", b"")
+    if len(size) != 4 or b"compression" not in fields:
+        raise InputError(
+            "a chunk header without its compression or size",
+            path=path,
+            where=f"byte {pos}",
+            hint=_HINT_ROS1,
+        )
+    return fields[b"compression"].decode("ascii", errors="replace"), struct.unpack("<I", size)[0]
 
 
 def _ros1_damage(path: Path) -> tuple[str | None, str | None]:

@@ -33,10 +33,11 @@ def choose(
         wanted: The user's words, for the message.
 
     Raises:
-        SelectionError: none or several candidates match; the message lists them all.
+        SelectionError: none or several candidates match; the message lists them (the first
+            :data:`MAX_LISTED`).
     """
     names = [name_of(c) for c in candidates]
-    listing = ", ".join(names) if names else "none"
+    listing = _listing(names)
     if not candidates:
         raise SelectionError(f"no {kind} found", path=path, candidates=names, hint="is this the right file?")
     if matches is None:
@@ -58,13 +59,25 @@ def choose(
             candidates=names,
             hint=f"pass one of them to {option}",
         )
-    chosen_names = ", ".join(name_of(c) for c in chosen)
+    chosen_names = _listing([name_of(c) for c in chosen])
     raise SelectionError(
         f"{option} {wanted} matches several {kind}: {chosen_names}",
         path=path,
         candidates=names,
         hint="name it exactly",
     )
+
+
+#: A message names at most this many candidates (a hostile file may hold thousands).
+MAX_LISTED = 20
+
+
+def _listing(names: Sequence[str]) -> str:
+    """The names for a message, the first :data:`MAX_LISTED` of them and how many more there are."""
+    if not names:
+        return "none"
+    more = len(names) - MAX_LISTED
+    return ", ".join(names[:MAX_LISTED]) + (f" and {more:,} more" if more > 0 else "")
 
 
 def split_name(name: str) -> tuple[str, str]:

@@ -8,6 +8,7 @@ repeats one pose and is *held*, not a gap (:mod:`mirrorkit.rate`).
 from __future__ import annotations
 
 import json
+import math
 import re
 import zipfile
 from collections.abc import Callable
@@ -19,6 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mirrorkit.errors import InputError, Place
+from mirrorkit.io import bounds
 from mirrorkit.io.csvtext import comma_separated
 from mirrorkit.io.outputs import CSV_HEADER
 from mirrorkit.stream import T_NS_LIMIT, LogContents, PoseStream, Selection, Source, StreamInfo
@@ -126,6 +128,7 @@ def read_npz_table(path: Path) -> tuple[TrajectoryTable, dict[str, Any]]:
     """
     hint = "pass an .npz written by mirrorkit upsample (arrays t_ns, p, q, v, w)"
     try:
+        _check_members(path, hint)
         with np.load(path, allow_pickle=False) as z:
             missing = [name for name in NPZ_ARRAYS if name not in z.files]
             if missing:
@@ -137,7 +140,14 @@ def read_npz_table(path: Path) -> tuple[TrajectoryTable, dict[str, Any]]:
                 )
             arrays = {name: z[name] for name in NPZ_ARRAYS}
             meta_text = str(z["meta"]) if "meta" in z.files else "{}"
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+    except (
+        OSError,
+        ValueError,
+        zipfile.BadZipFile,
+        zipfile.LargeZipFile,
+        EOFError,
+        NotImplementedError,
+    ) as exc:
         raise InputError(f"cannot read the NPZ: {exc}".replace("\n", " "), path=path, hint=hint) from None
     m = arrays["t_ns"].shape[0] if arrays["t_ns"].ndim == 1 else -1
     for name, width in NPZ_ARRAYS.items():
@@ -158,10 +168,48 @@ def read_npz_table(path: Path) -> tuple[TrajectoryTable, dict[str, Any]]:
     values = np.hstack([arrays[name].astype(np.float64) for name in ("p", "q", "v", "w")])
     _check(path, t_ns, values, lambda row: Place(sample=row))
     try:
-        meta = json.loads(meta_text)
+        meta = bounds.loads_json(meta_text)
     except json.JSONDecodeError:
         meta = {}
+    except ValueError as exc:
+        raise InputError(f"its meta is not plain JSON: {exc}", path=path, where="meta", hint=hint) from None
     return TrajectoryTable.from_columns(t_ns, values), meta if isinstance(meta, dict) else {}
+
+
+def _check_members(path: Path, hint: str) -> None:
+    """Check what each member of the NPZ declares before anything is inflated or allocated: its
+    size within :mod:`mirrorkit.io.bounds`, and for an array, that its header's shape and type
+    take exactly the bytes the member holds.
+
+    Raises:
+        InputError: a member beyond the bounds, or an array header that does not fit its member.
+        OSError, ValueError, zipfile.BadZipFile, EOFError: not a readable NPZ (the caller's message).
+    """
+    inflation = bounds.Inflation(path, path.stat().st_size, unit="member")
+    with zipfile.ZipFile(path) as z:
+        for info in z.infolist():
+            where = info.filename.removesuffix(".npy")
+            if info.compress_type != zipfile.ZIP_STORED:
+                inflation.claim(info.filename, info.file_size, where)
+            if not info.filename.endswith(".npy"):
+                continue
+            with z.open(info) as f:
+                version = np.lib.format.read_magic(f)
+                read_header = (
+                    np.lib.format.read_array_header_1_0
+                    if version == (1, 0)
+                    else np.lib.format.read_array_header_2_0
+                )
+                shape, _, dtype = read_header(f)
+                need = math.prod(shape) * dtype.itemsize
+                held = info.file_size - f.tell()
+            if not dtype.hasobject and need != held:
+                raise InputError(
+                    f"array {where} declares shape {shape} of {dtype} ({need:,} bytes) but holds {held:,} bytes",
+                    path=path,
+                    where=where,
+                    hint=hint,
+                )
 
 
 def _stamps(path: Path, lines: list[str]) -> npt.NDArray[np.int64]:
