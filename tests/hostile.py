@@ -373,7 +373,7 @@ def ros1_bomb(
     moved[len(src)] = len(out)
     assert index_pos_at is not None
     # Record positions moved: the bag header's index_pos and each chunk info's chunk_pos follow.
-    for start, fields, data, end in list(_ros1_records(bytes(out), line)):
+    for start, fields, _, end in list(_ros1_records(bytes(out), line)):
         for name, value in fields:
             if name in (b"index_pos", b"chunk_pos"):
                 (old,) = struct.unpack("<Q", value)

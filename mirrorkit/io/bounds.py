@@ -86,8 +86,8 @@ class Inflation:
         if self.used + declared > self.limit:
             raise InputError(
                 f"its {self.unit}s inflate to more than {self.limit:,} bytes, the most a file of "
-                f"{self.file_bytes:,} bytes may ({INFLATE_RATIO}x its size + {INFLATE_FLOOR_BYTES >> 20} MiB, "
-                f"at most {MAX_INFLATED_BYTES >> 30} GiB)",
+                f"{self.file_bytes:,} bytes may ({INFLATE_RATIO}x its size + "
+                f"{INFLATE_FLOOR_BYTES >> 20} MiB, at most {MAX_INFLATED_BYTES >> 30} GiB)",
                 path=self.path,
                 where=where,
                 hint=_HINT,

@@ -387,7 +387,8 @@ class _Log:
         data = self.inflation.inflate(at, chunk.compression, chunk.data, chunk.uncompressed_size, where)
         if not bounds.crc_matches(data, chunk.uncompressed_crc):
             raise InputError(
-                f"the chunk's bytes do not match its CRC-32 (0x{chunk.uncompressed_crc:08x}): they are damaged",
+                f"the chunk's bytes do not match its CRC-32 (0x{chunk.uncompressed_crc:08x}): "
+                "they are damaged",
                 path=self.path,
                 where=where,
                 hint=_DAMAGE_HINT,

@@ -205,7 +205,8 @@ def _check_members(path: Path, hint: str) -> None:
                 held = info.file_size - f.tell()
             if not dtype.hasobject and need != held:
                 raise InputError(
-                    f"array {where} declares shape {shape} of {dtype} ({need:,} bytes) but holds {held:,} bytes",
+                    f"array {where} declares shape {shape} of {dtype} ({need:,} bytes) "
+                    f"but holds {held:,} bytes",
                     path=path,
                     where=where,
                     hint=hint,
