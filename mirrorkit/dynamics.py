@@ -294,16 +294,32 @@ def _gains(robot: Robot, params: ImpedanceParams) -> tuple[FloatArray, FloatArra
     return K, D, m_eff
 
 
+#: The most substeps per command sample (the range of ``[dynamics] substeps``): gains that need
+#: more would make the simulation take hours.
+MAX_SUBSTEPS = 100
+
+
 def _substeps(t: IntArray, K: FloatArray, D: FloatArray, m_eff: FloatArray) -> int:
-    """Fewest substeps with h²K/m + 2hD/m ≤ 1 per joint, h the substep of the longest sample."""
+    """Fewest substeps with h²K/m + 2hD/m ≤ 1 per joint, h the substep of the longest sample.
+
+    Raises:
+        ConfigError: the gains would need more than :data:`MAX_SUBSTEPS`.
+    """
     if t.shape[0] < 2:
         return 1
     dt = float(np.max(np.diff(t))) * 1e-9
     k, d = K / m_eff, D / m_eff
     # Positive root of k h² + 2 d h − 1 = 0 (h = 1/(2d) when k = 0).
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         h_max = np.where(k > 0.0, (np.sqrt(d * d + k) - d) / k, np.where(d > 0.0, 0.5 / d, np.inf))
-    return max(1, math.ceil(dt / float(np.min(h_max)) - 1e-9))
+    need = dt / float(np.min(h_max))
+    if not need <= MAX_SUBSTEPS:
+        raise ConfigError(
+            f"the impedance gains are too stiff for the arm's inertia: integrating samples of "
+            f"{dt * 1e3:.6g} ms stably would take {need:.3g} substeps each, more than {MAX_SUBSTEPS}",
+            hint="lower [dynamics] stiffness, damping or natural_frequency_rad_s (docs/cli.md)",
+        )
+    return max(1, math.ceil(need - 1e-9))
 
 
 class VelocityLag:

@@ -409,3 +409,20 @@ def npz_member(
                 for piece in _zeros(inflate):
                     f.write(piece)
     return path
+
+
+def ros1_nsec(path: Path, nsec: int, message: int = 3) -> Path:
+    """The fixture bag with ``header.stamp.nsec`` of pose message ``message`` set to ``nsec``."""
+    from rosbags.rosbag1 import Reader
+
+    seed = Path(__file__).resolve().parent.parent / "fixtures" / "hand_ros1.bag"
+    raw = bytearray(seed.read_bytes())
+    with Reader(seed) as reader:
+        conn = next(c for c in reader.connections if c.topic == "/vicon/hand/pose")
+        entry = sorted(reader.indexes[conn.id])[message]
+        at = reader.chunks[entry.chunk_pos].datapos + entry.offset  # the chunk is stored as it is
+    (head_len,) = struct.unpack_from("<I", raw, at)
+    data_at = at + 4 + head_len + 4
+    raw[data_at + 8 : data_at + 12] = struct.pack("<I", nsec)  # after seq and sec
+    path.write_bytes(bytes(raw))
+    return path

@@ -82,6 +82,24 @@ class LayoutError(ValueError):
     """The bytes do not have the standard layout of the type; the caller falls back to a library."""
 
 
+#: A stamp's nanoseconds are below this (ROS 1 ``time``, ROS 2 ``builtin_interfaces/Time``).
+NSEC_PER_SEC = 1_000_000_000
+
+
+class StampError(ValueError):
+    """A header stamp whose nanoseconds are not below a second: a corrupt stamp.
+
+    Attributes:
+        index: The message it is in.
+        nsec: Its nanoseconds.
+    """
+
+    def __init__(self, index: int, nsec: int) -> None:
+        super().__init__(f"header stamp nsec = {nsec:,} is not below {NSEC_PER_SEC:,}")
+        self.index = index
+        self.nsec = nsec
+
+
 @dataclass(frozen=True)
 class Topic:
     """A topic (channel) of a log, as listed by a reader.
@@ -187,10 +205,12 @@ class _Cursor:
         self.origin = start + 4 if cdr else start
         self.pos = self.origin.copy()
         self.end = end
+        self.rows = np.arange(start.shape[0])  # the message each position reads
 
     def subset(self, index: IntArray) -> _Cursor:
         sub = copy.copy(self)
         sub.origin, sub.pos, sub.end = self.origin[index], self.pos[index], self.end[index]
+        sub.rows = self.rows[index]
         return sub
 
     def _align(self, size: int) -> None:
@@ -246,7 +266,10 @@ class _Cursor:
             self.uint32()  # seq, ROS 1 only
         sec = self.int32() if self.cdr else self.uint32()
         nsec = self.uint32()
-        return sec * 1_000_000_000 + nsec, self.string()
+        bad = np.flatnonzero(nsec >= NSEC_PER_SEC)
+        if bad.size:
+            raise StampError(int(self.rows[bad[0]]), int(nsec[bad[0]]))
+        return sec * NSEC_PER_SEC + nsec, self.string()
 
     def finish(self) -> None:
         """Check that every message ended where its layout does (CDR may pad to 8 bytes)."""
@@ -407,7 +430,11 @@ def _empty_poses() -> Poses:
 
 
 def _stamp_ns(stamp: Any) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    """A deserialized stamp [ns]; a :class:`StampError` (its index unknown here: -1) when corrupt."""
+    nsec = int(stamp.nanosec)
+    if not 0 <= nsec < NSEC_PER_SEC:
+        raise StampError(-1, nsec)
+    return int(stamp.sec) * NSEC_PER_SEC + nsec
 
 
 def _xyz_qwxyz(position: Any, orientation: Any) -> tuple[float, ...]:
@@ -469,6 +496,8 @@ def poses_from_objects(msgtype: str, messages: Iterable[Any]) -> Poses:
                             _xyz_qwxyz(pose.position, pose.orientation),
                         )
                     )
+    except StampError as exc:
+        raise StampError(i, exc.nsec) from None
     except (AttributeError, TypeError) as exc:
         raise LayoutError(f"message {i} is not a {msgtype}: {exc}") from None
     return Poses.from_rows(rows)
@@ -495,11 +524,15 @@ def decode_topic(
         InputError: a message cannot be decoded.
     """
     try:
-        return decode_raw(topic.type, raw, cdr=cdr)
-    except LayoutError:
-        pass
-    try:
+        try:
+            return decode_raw(topic.type, raw, cdr=cdr)
+        except LayoutError:
+            pass
         return poses_from_objects(topic.type, (deserialize(i, raw.payload(i)) for i in range(len(raw))))
+    except StampError as exc:
+        raise InputError(
+            str(exc), path=path, where=f"{topic.name} message {exc.index}", hint="the stamp is corrupt: its nanoseconds run from 0 to 999,999,999"
+        ) from None
     except LayoutError as exc:
         raise InputError(
             f"cannot decode {topic.type}: {exc}",

@@ -95,6 +95,13 @@ def read_table(path: Path) -> TrajectoryTable:
 QUATERNION_NORM_TOLERANCE = 1e-3
 
 
+#: The steps between a command's samples: those of ``--rate`` 100 kHz and 1 Hz [ns]. A step outside
+#: them is not one mirrorkit wrote, and would make the simulation of the arm take memory or time
+#: beyond bounds (a lag search of 1 s over 1 ns steps, a rollout over 100 s steps).
+MIN_STEP_NS = 10_000
+MAX_STEP_NS = 1_000_000_000
+
+
 def _check(
     path: Path, t_ns: npt.NDArray[np.int64], values: npt.NDArray[np.float64], where: Callable[[int], Place]
 ) -> None:
@@ -103,9 +110,20 @@ def _check(
     if not np.isfinite(values).all():
         row = int(np.argmax(~np.isfinite(values).all(axis=1)))
         raise InputError("non-finite value", path=path, where=where(row), hint="re-run mirrorkit upsample")
-    if np.any(np.diff(t_ns) <= 0):
-        row = int(np.argmax(np.diff(t_ns) <= 0)) + 1
+    step = np.diff(t_ns)
+    if np.any(step <= 0):
+        row = int(np.argmax(step <= 0)) + 1
         raise InputError("t_ns not increasing", path=path, where=where(row), hint="re-run mirrorkit upsample")
+    off_grid = (step < MIN_STEP_NS) | (step > MAX_STEP_NS)
+    if np.any(off_grid):
+        row = int(np.argmax(off_grid))
+        raise InputError(
+            f"t_ns steps by {int(step[row]):,} ns, outside the {MIN_STEP_NS:,} ns to {MAX_STEP_NS:,} ns "
+            "of a command mirrorkit upsample writes (--rate 1 Hz to 100 kHz)",
+            path=path,
+            where=where(row + 1),
+            hint="re-run mirrorkit upsample on the original log",
+        )
     norm = np.linalg.norm(values[:, 3:7], axis=1)
     off = np.abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE
     if np.any(off):
