@@ -191,6 +191,7 @@ class McapPlan:
         declare: The uncompressed size each chunk and its index claim (None: the truth).
         statistics: Write a Statistics record (message counts) in the summary.
         tamper: Change a digit of one message after its chunk's CRC was computed.
+        indexes: Write message and chunk indexes (without them a reader walks the records).
     """
 
     channels: int = 1
@@ -201,6 +202,7 @@ class McapPlan:
     declare: int | None = None
     statistics: bool = True
     tamper: bool = False
+    indexes: bool = True
 
 
 def mcap_file(path: Path, plan: McapPlan) -> Path:
@@ -276,6 +278,8 @@ def mcap_file(path: Path, plan: McapPlan) -> Path:
             start = f.tell()
             f.write(struct.pack("<BQ", 0x06, len(fields) + len(blob)) + fields + blob)
             chunk_length = f.tell() - start
+            if not plan.indexes:
+                continue
             offsets = {}
             for c in channels:
                 offsets[c.id] = f.tell()

@@ -1,0 +1,251 @@
+"""Small files that would take gigabytes or hours, bytes nobody checked, and hostile NPZ members
+(issues 24 and 25): each hostile file is made by tests/hostile.py as the test runs (the bombs are
+compressed as they are made, never whole in memory, and never committed), and the exit code and the
+one line are asserted. A bomb runs in a subprocess under RLIMIT_AS = 1 GiB, so that taking the
+memory it asks for fails the test instead of the machine."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import FIXTURES
+from hostile import McapPlan, mcap_file, mirrorkit, npz_member, ros1_bomb, ros1_nsec
+
+from mirrorkit.errors import InputError
+from mirrorkit.io import bounds
+
+MIB = 1 << 20
+NEXUS = FIXTURES / "hand_nexus.csv"
+
+LIMITED = """
+import resource, sys
+resource.setrlimit(resource.RLIMIT_AS, (1 << 30, 1 << 30))
+from mirrorkit.cli.main import main
+sys.argv = ["mirrorkit", *sys.argv[1:]]
+main()
+"""
+
+
+def limited(*args: str | Path, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    """The command line in a subprocess whose address space is capped at 1 GiB."""
+    return subprocess.run(
+        [sys.executable, "-c", LIMITED, *map(str, args)], capture_output=True, text=True, timeout=timeout
+    )
+
+
+def one_line(done: subprocess.CompletedProcess[str], code: int, *fragments: str) -> str:
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    assert done.returncode == code, done.stderr[-3000:]
+    assert len(lines) == 1 and lines[0].startswith("mirrorkit: error: "), done.stderr[-3000:]
+    for fragment in fragments:
+        assert fragment in lines[0], (fragment, lines[0])
+    return lines[0]
+
+
+# --- compression bombs: bounded per chunk and per file ---------------------------------------------
+
+BOMBS = {
+    # one zstd chunk of 300 MiB (the bound of a chunk is 256 MiB)
+    "mcap-zstd-big-chunk": lambda p: mcap_file(p, McapPlan(padding=300 * MIB)),
+    # three lz4 chunks of 40 MiB each: 120 MiB from a file of ~0.5 MB (64 MiB + 64x the file)
+    "mcap-lz4-many-chunks": lambda p: mcap_file(p, McapPlan(compression="lz4", chunks=3, padding=40 * MIB)),
+    # a zstd chunk declaring 200 kB that holds 100 MiB (the frame carries no content size)
+    "mcap-zstd-lying": lambda p: mcap_file(p, McapPlan(padding=100 * MIB, declare=200_000)),
+    # the same in lz4 without any index: read record by record
+    "mcap-lz4-lying-unindexed": lambda p: mcap_file(
+        p, McapPlan(compression="lz4", padding=100 * MIB, declare=200_000, indexes=False, statistics=False)
+    ),
+    # the chunk of the ROS 1 fixture followed by 100 MiB in bz2 (a file of ~30 kB)
+    "ros1-bz2-chunk": lambda p: ros1_bomb(p, "bz2", padding=100 * MIB),
+    # a ROS 1 lz4 chunk declaring 70 kB that holds 100 MiB
+    "ros1-lz4-lying": lambda p: ros1_bomb(p, "lz4", padding=100 * MIB, declare=70_000),
+    # an NPZ member deflated from 300 MiB of zeros
+    "npz-member": lambda p: npz_member(p, inflate=300 * MIB),
+}
+SUFFIX = {"mcap": ".mcap", "ros1": ".bag", "npz": ".npz"}
+REFUSAL = {
+    "mcap-zstd-big-chunk": "beyond the 256 MiB a chunk may inflate to",
+    "mcap-lz4-many-chunks": "its chunks inflate to more than",
+    "mcap-zstd-lying": "a zstd chunk inflates to more than the 200,000 bytes its header declares",
+    "mcap-lz4-lying-unindexed": "a lz4 chunk inflates to more than the 200,000 bytes its header declares",
+    "ros1-bz2-chunk": "its chunks inflate to more than",
+    "ros1-lz4-lying": "a lz4 chunk inflates to more than the 70,000 bytes its header declares",
+    "npz-member": "beyond the 256 MiB a member may inflate to",
+}
+
+
+@pytest.mark.parametrize("name", list(BOMBS))
+def test_a_compression_bomb_is_refused_before_it_inflates(tmp_path: Path, name: str) -> None:
+    bomb = BOMBS[name](tmp_path / f"bomb{SUFFIX[name.split('-')[0]]}")
+    assert bomb.stat().st_size < 2 * MIB
+    began = time.monotonic()
+    one_line(limited("info", bomb), 3, REFUSAL[name], "a compression bomb or a damaged file")
+    assert time.monotonic() - began < 60
+
+
+def test_every_command_meets_the_bound_not_only_info(tmp_path: Path) -> None:
+    bomb = mcap_file(tmp_path / "bomb.mcap", McapPlan(chunks=2, padding=200 * MIB))
+    out = tmp_path / "x.csv"
+    one_line(limited("upsample", bomb, "-o", out, "-q"), 3, "its chunks inflate to more than")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda p: mcap_file(p / "z.mcap", McapPlan(chunks=4, padding=4 * MIB)),
+        lambda p: mcap_file(p / "l.mcap", McapPlan(compression="lz4", chunks=4, padding=4 * MIB)),
+        lambda p: mcap_file(
+            p / "n.mcap", McapPlan(compression="", chunks=3, indexes=False, statistics=False)
+        ),
+        lambda p: ros1_bomb(p / "b.bag", "bz2", padding=2 * MIB),
+        lambda p: ros1_bomb(p / "l.bag", "lz4"),
+    ],
+)
+def test_compressed_logs_within_the_bounds_read_as_before(tmp_path: Path, make: object) -> None:
+    log = make(tmp_path)  # type: ignore[operator]
+    out = mirrorkit("info", log, "--json")
+    assert out.code == 0, out.stderr
+    expected = 255 if log.suffix == ".bag" else 200
+    assert json.loads(out.stdout)["samples"] == expected
+
+
+def test_the_bound_of_a_file_grows_with_it_up_to_the_cap() -> None:
+    assert bounds.total_limit(0) == 64 * MIB
+    assert bounds.total_limit(10 * MIB) == 64 * MIB + 640 * MIB
+    assert bounds.total_limit(1 << 40) == 2 << 30
+    # The real logs of shared/realdata inflate 8:1 at most (zstd ROS 2 messages): far inside.
+    assert bounds.INFLATE_RATIO > 8
+
+
+@pytest.mark.parametrize(
+    ("compression", "pack"),
+    [
+        ("zstd", lambda b: __import__("zstandard").ZstdCompressor().compress(b)),
+        ("lz4", lambda b: __import__("lz4.frame").frame.compress(b)),
+        ("bz2", lambda b: __import__("bz2").compress(b)),
+        ("", lambda b: b),
+    ],
+)
+def test_inflating_gives_the_bytes_or_refuses_beyond_the_declared_size(
+    compression: str, pack: object
+) -> None:
+    rng = np.random.default_rng(7)
+    data = rng.integers(0, 4, 300_000, dtype=np.uint8).tobytes()
+    blob = pack(data)  # type: ignore[operator]
+    budget = bounds.Inflation("x", len(blob))
+    assert budget.inflate(1, compression, blob, len(data), "chunk") == data
+    with pytest.raises(InputError, match="inflates to"):
+        bounds.Inflation("x", len(blob)).inflate(1, compression, blob, len(data) - 1, "chunk")
+
+
+# --- a small MCAP of many channels without statistics (22.9 GB before) -----------------------------
+
+
+def test_many_channels_without_statistics_are_counted_without_inflating(tmp_path: Path) -> None:
+    log = mcap_file(
+        tmp_path / "many.mcap",
+        McapPlan(compression="", channels=3000, messages=2, statistics=False, padding=200_000),
+    )
+    assert log.stat().st_size < 2 * MIB
+    line = one_line(limited("info", log), 3, "3000 pose streams found: /hand0, /hand1", "and 2,980 more")
+    assert "/hand20," not in line and len(line) < 600
+    done = limited("info", log, "--topic", "/hand7", "--json")
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert json.loads(done.stdout)["samples"] == 2
+
+
+# --- bytes nobody checked: MCAP chunk CRCs, ROS stamps (issue 25) -------------------------------------
+
+
+def test_a_damaged_byte_in_an_mcap_chunk_fails_its_crc_naming_the_chunk(tmp_path: Path) -> None:
+    good = mcap_file(tmp_path / "good.mcap", McapPlan(compression=""))
+    assert mirrorkit("info", good).code == 0
+    bad = mcap_file(tmp_path / "bad.mcap", McapPlan(compression="", tamper=True))
+    assert good.read_bytes() != bad.read_bytes()
+    mirrorkit("info", bad).error(3, "bad.mcap:chunk at byte ", "do not match its CRC-32")
+    # A flipped byte read record by record (no index) is caught the same way.
+    unindexed = mcap_file(tmp_path / "u.mcap", McapPlan(compression="", tamper=True, indexes=False))
+    mirrorkit("info", unindexed).error(3, "u.mcap:chunk at byte ", "do not match its CRC-32")
+
+
+@pytest.mark.parametrize(("nsec", "code"), [(1_000_000_000, 3), (4_294_967_295, 3), (999_999_999, 0)])
+def test_ros1_stamp_nanoseconds_must_be_below_a_second(tmp_path: Path, nsec: int, code: int) -> None:
+    bag = ros1_nsec(tmp_path / "n.bag", nsec)
+    out = mirrorkit("info", bag)
+    if code == 0:
+        assert out.code == 0, out.stderr
+    else:
+        out.error(3, "/vicon/hand/pose message 3", f"header stamp nsec = {nsec:,} is not below 1,000,000,000")
+
+
+# --- NPZ: declared shapes, nested meta --------------------------------------------------------------
+
+
+def test_an_npz_declaring_a_shape_of_1e15_is_refused_before_allocating(tmp_path: Path) -> None:
+    npz = npz_member(tmp_path / "shape.npz", shape=(10**15,))
+    mirrorkit("info", npz).error(3, "shape.npz:t_ns", "declares shape (1000000000000000,)", "holds 0 bytes")
+
+
+def test_an_npz_whose_meta_nests_deeply_is_refused(tmp_path: Path) -> None:
+    out = tmp_path / "x.npz"
+    assert mirrorkit("upsample", NEXUS, "--subject", "Hand", "-o", out, "-q").code == 0
+    with np.load(out) as z:
+        arrays = dict(z)
+    deep = tmp_path / "deep.npz"
+    np.savez(deep, **{**arrays, "meta": np.array("[" * 100_000 + "]" * 100_000)})
+    mirrorkit("info", deep).error(3, "deep.npz:meta", "nested deeper than 32 levels")
+    np.savez(deep, **{**arrays, "meta": np.array("[" * 20 + "]" * 20)})
+    assert mirrorkit("info", deep).code == 0
+
+
+# --- timings that would need more samples or substeps than the bounds allow -------------------------
+
+
+def command_csv(path: Path, step_ns: int, rows: int = 150) -> Path:
+    lines = ["t_ns,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz"]
+    lines += [
+        f"{1_000_000_000 + k * step_ns},{0.4 + 1e-5 * k},0,0.5,1,0,0,0,0,0,0,0,0,0" for k in range(rows)
+    ]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("step_ns", "words"), [(1, "steps by 1 ns"), (100_000_000_000, "steps by 100,000,000,000 ns")]
+)
+@pytest.mark.parametrize("command", ["verify-limits", "render"])
+def test_a_command_csv_off_the_rates_mirrorkit_writes_is_refused_at_once(
+    tmp_path: Path, step_ns: int, words: str, command: str
+) -> None:
+    log = command_csv(tmp_path / "c.csv", step_ns)
+    out = ["-o", str(tmp_path / "x.rrd")] if command == "render" else []
+    began = time.monotonic()
+    mirrorkit(command, log, *out, "-q", "--no-advice" if command != "render" else "-q").error(
+        3, "c.csv:line 3", words, "10,000 ns to 1,000,000,000 ns"
+    )
+    assert time.monotonic() - began < 10
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.csv"]
+
+
+def test_a_command_csv_at_the_edges_of_the_rates_is_read(tmp_path: Path) -> None:
+    for step_ns in (10_000, 1_000_000_000):
+        out = mirrorkit("info", command_csv(tmp_path / f"c{step_ns}.csv", step_ns, rows=20), "--json")
+        assert out.code == 0, out.stderr
+
+
+def test_stiff_impedance_gains_are_refused_not_integrated_for_hours(tmp_path: Path) -> None:
+    config = tmp_path / "stiff.toml"
+    gains = ", ".join(["1e9"] * 7)
+    config.write_text(f"[dynamics]\nstiffness = [{gains}]\ndamping = [{gains}]\n")
+    began = time.monotonic()
+    mirrorkit("verify-limits", NEXUS, "--subject", "Hand", "--config", config, "-q", "--no-advice").error(
+        3, "too stiff for the arm's inertia", "more than 100", "lower [dynamics] stiffness"
+    )
+    assert time.monotonic() - began < 60
