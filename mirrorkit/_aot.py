@@ -17,6 +17,11 @@ and the jitted kernel runs (correct, half a second slower) until the next set-up
 So does a machine without a C compiler or Python headers (the build fails and says so), and any run
 with ``MIRRORKIT_AOT=0``. The builds live in ``mirrorkit/_aot/`` (``MIRRORKIT_AOT_DIR`` overrides).
 
+A build is loaded only when its bytes have the SHA-256 recorded beside it when it was built
+(``<module>.so.sha256``): a truncated, replaced or bit-flipped module would otherwise be mapped
+into the process (ImportError, SIGBUS or SIGSEGV). Any other file is not loaded; one line says so
+and the jitted kernel serves until ``python -m mirrorkit._aot`` builds it again.
+
 The compiled functions trust their arguments' types (numba's dispatcher checks them; an extension
 module cannot): :class:`UpsampleKernel` and :class:`CsvKernel` check every array's dtype, layout
 and size before a call and raise ValueError on a mismatch, which is a bug of the caller.
@@ -159,23 +164,62 @@ def path(spec: Spec) -> Path:
     return directory() / f"{module_name(spec)}{sysconfig.get_config_var('EXT_SUFFIX')}"
 
 
+def hash_path(spec: Spec) -> Path:
+    """Where the SHA-256 of the build, recorded when it was built, is."""
+    file = path(spec)
+    return file.with_name(file.name + ".sha256")
+
+
+def verified(spec: Spec) -> bool | None:
+    """Whether the build of the current sources has the hash recorded for it; None if not built."""
+    file = path(spec)
+    try:
+        data = file.read_bytes()
+    except OSError:
+        return None
+    try:
+        recorded = hash_path(spec).read_text(encoding="ascii").strip()
+    except (OSError, UnicodeDecodeError):
+        return False
+    return hashlib.sha256(data).hexdigest() == recorded
+
+
 def _load(spec: Spec) -> ModuleType | None:
-    """The built module for the current sources, or None (not built, built for other sources, or
-    ``MIRRORKIT_AOT=0``)."""
+    """The built module for the current sources, or None (not built, built for other sources, not
+    the bytes that were built, or ``MIRRORKIT_AOT=0``)."""
     if not enabled():
         return None
-    file = path(spec)
-    if not file.is_file():
+    ok = verified(spec)
+    if ok is None:
         return None
-    found = importlib.util.spec_from_file_location(module_name(spec), file)
+    if not ok:
+        _note(spec, "does not have the SHA-256 recorded when it was built (damaged or replaced)")
+        return None
+    found = importlib.util.spec_from_file_location(module_name(spec), path(spec))
     if found is None or found.loader is None:
         return None
-    module = importlib.util.module_from_spec(found)
     try:
+        module = importlib.util.module_from_spec(found)  # dlopen: a library no longer there fails here
         found.loader.exec_module(module)
-    except ImportError:  # built by another interpreter or for a library no longer there
+    except ImportError as exc:  # built by another interpreter or for a library no longer there
+        _note(spec, f"cannot be loaded ({exc})")
         return None
     return module
+
+
+_NOTED: set[str] = set()
+
+
+def _note(spec: Spec, what: str) -> None:
+    """One line, once per process, on a build that is not used."""
+    if spec.name in _NOTED:
+        return
+    _NOTED.add(spec.name)
+    print(
+        f"mirrorkit: note: the ahead-of-time build of {spec.what} ({path(spec)}) {what}; the jitted "
+        "kernel is used (`python -m mirrorkit._aot` builds it again)",
+        file=sys.stderr,
+    )
 
 
 def load() -> UpsampleKernel | None:
@@ -218,7 +262,11 @@ def build(spec: Spec = UPSAMPLE, quiet: bool = False) -> Path | None:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 cc.compile()
-            os.replace(Path(tmp) / out.name, out)
+            built = Path(tmp) / out.name
+            record = Path(tmp) / hash_path(spec).name
+            record.write_text(hashlib.sha256(built.read_bytes()).hexdigest() + "\n", encoding="ascii")
+            os.replace(built, out)
+            os.replace(record, hash_path(spec))
     except Exception as exc:  # noqa: BLE001  (no compiler, headers or numba.pycc: the jitted kernel serves)
         if not quiet:
             print(
@@ -227,7 +275,7 @@ def build(spec: Spec = UPSAMPLE, quiet: bool = False) -> Path | None:
             )
         return None
     for old in target.glob(f"{spec.prefix}*"):
-        if old.name != out.name:
+        if old.name not in (out.name, hash_path(spec).name):
             old.unlink(missing_ok=True)
     return out
 
@@ -376,11 +424,12 @@ class CsvKernel:
 
 
 def main() -> None:
-    """``python -m mirrorkit._aot``: build each kernel unless the current sources' build exists."""
+    """``python -m mirrorkit._aot``: build each kernel unless the current sources' build exists with
+    the hash recorded for it."""
     import time
 
     for spec in SPECS:
-        if path(spec).is_file():
+        if verified(spec):
             continue
         began = time.perf_counter()
         built = build(spec)

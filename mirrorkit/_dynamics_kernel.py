@@ -19,6 +19,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from mirrorkit import _numba_cache  # noqa: F401  (a damaged cache entry is compiled again)
 from mirrorkit._kinematics_kernel import KinematicChain, rodrigues
 
 FloatArray = npt.NDArray[np.float64]

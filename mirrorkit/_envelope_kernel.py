@@ -7,6 +7,8 @@ import math
 import numba as nb
 import numpy as np
 
+from mirrorkit import _numba_cache  # noqa: F401  (a damaged cache entry is compiled again)
+
 
 @nb.njit(cache=True, nogil=True)
 def envelope_indices(y: np.ndarray, k: int) -> np.ndarray:

@@ -18,6 +18,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from mirrorkit import _numba_cache  # noqa: F401  (a damaged cache entry is compiled again)
 from mirrorkit._joint_limits_kernel import FREE, acceleration_bounds
 from mirrorkit._kinematics_kernel import KinematicChain, fk_jacobian, matrix_to_quat
 

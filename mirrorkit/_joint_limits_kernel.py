@@ -34,6 +34,8 @@ import math
 import numba as nb
 import numpy as np
 
+from mirrorkit import _numba_cache  # noqa: F401  (a damaged cache entry is compiled again)
+
 # Which limit bounds a side of the interval (the cause codes of the joint motion).
 FREE = 0
 BY_POSITION = 1

@@ -15,6 +15,7 @@ from typing import Any
 
 import numba as nb
 
+from mirrorkit import _numba_cache  # noqa: F401  (a damaged cache entry is compiled again)
 from mirrorkit._upsample_layout import (  # noqa: F401  (the layout, re-exported)
     FILTER,
     FILTERED_SLERP,

@@ -304,3 +304,58 @@ def test_the_csv_kernel_refuses_arguments_of_the_wrong_type(built_csv: _aot.CsvK
     buf = np.zeros(1000, dtype=np.uint8)
     used = built_csv.render(t, v, n, e, status, buf)
     assert buf[:used].tobytes() == b"0,1,1\n1,1,1\n2,1,1\n"
+
+
+def _damaged(data: bytes, how: str) -> bytes:
+    if how == "truncated":
+        return data[:1000]
+    if how == "not ELF":
+        return b"hello\n"
+    flipped = bytearray(data)
+    for at in np.random.default_rng(1).choice(np.arange(4096, len(data)), 200, replace=False):
+        flipped[at] ^= 0xFF
+    return bytes(flipped)
+
+
+@pytest.mark.parametrize("how", ["truncated", "not ELF", "flipped bytes", "no recorded hash"])
+def test_a_damaged_build_is_not_loaded_and_the_jitted_kernel_serves(
+    folder: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, how: str
+) -> None:
+    """Before, a truncated build died of SIGBUS, one not ELF or with flipped bytes exited 4 (or
+    SIGSEGV): what is loaded is now checked against the hash recorded when it was built."""
+    damaged = tmp_path / "aot"
+    damaged.mkdir()
+    for spec in _aot.SPECS:
+        for file in (_aot.path(spec), _aot.hash_path(spec)):
+            (damaged / file.name).write_bytes(file.read_bytes())
+    monkeypatch.setenv("MIRRORKIT_AOT_DIR", str(damaged))
+    assert _aot.verified(_aot.UPSAMPLE) is True
+    if how == "no recorded hash":
+        _aot.hash_path(_aot.UPSAMPLE).unlink()
+    else:
+        so = _aot.path(_aot.UPSAMPLE)
+        so.write_bytes(_damaged(so.read_bytes(), how))
+    assert _aot.verified(_aot.UPSAMPLE) is False
+    out = tmp_path / "x.csv"
+    done = subprocess.run(
+        [sys.executable, "-c", "from mirrorkit.cli.main import main; main()", "upsample",
+         str(FIXTURES / "hand_nexus.csv"), "--subject", "Hand", "-o", str(out), "-q"],
+        capture_output=True, text=True, timeout=300, env={**os.environ, "MIRRORKIT_AOT_DIR": str(damaged)},
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    (line,) = done.stderr.strip().splitlines()
+    assert line.startswith("mirrorkit: note: the ahead-of-time build of the up-sampler's kernel"), line
+    assert "does not have the SHA-256 recorded when it was built" in line
+    monkeypatch.setenv("MIRRORKIT_AOT", "0")
+    jitted = tmp_path / "j.csv"
+    done = subprocess.run(
+        [sys.executable, "-c", "from mirrorkit.cli.main import main; main()", "upsample",
+         str(FIXTURES / "hand_nexus.csv"), "--subject", "Hand", "-o", str(jitted), "-q"],
+        capture_output=True, text=True, timeout=300, env={**os.environ, "MIRRORKIT_AOT": "0"},
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert out.read_bytes() == jitted.read_bytes()
+    monkeypatch.delenv("MIRRORKIT_AOT")
+    if how == "no recorded hash":  # `python -m mirrorkit._aot` builds it again, and it is loaded
+        subprocess.run([sys.executable, "-m", "mirrorkit._aot"], check=True, timeout=600, capture_output=True)
+        assert _aot.verified(_aot.UPSAMPLE) is True and _aot.load() is not None

@@ -8,6 +8,7 @@ the up-sampler's). Each test runs fresh processes on one small kernel, so that i
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import stat
@@ -115,3 +116,26 @@ def test_a_fresh_numba_cache_dir_is_filled_and_then_used(tmp_path: Path) -> None
     assert first["misses"] == 2 and first["hits"] == 0
     assert second["hits"] == 2 and second["misses"] == 0
     assert any(fresh.rglob("*.nbi")) and not (tmp_path / "cache" / "numba").exists()
+
+
+def test_a_damaged_cache_entry_is_compiled_again_with_one_line(tmp_path: Path) -> None:
+    """A cut index (``.nbi``) and a data file (``.nbc``) of garbage: UnpicklingError on every run
+    before; now the entries are removed, compiled again with one line each, and cached anew."""
+    fresh = tmp_path / "fresh"
+    env = _environment(tmp_path, NUMBA_CACHE_DIR=str(fresh))
+    assert _run(env, tmp_path)["misses"] == 2
+    (index,) = fresh.rglob("_joint_limits_kernel.reach-*.nbi")
+    index.write_bytes(index.read_bytes()[:20])
+    (data,) = fresh.rglob("_upsample_kernel._axis_angle-*.nbc")
+    data.write_bytes(b"garbage\n")
+    done = subprocess.run(
+        [sys.executable, "-c", CHILD], env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 2 and "Traceback" not in done.stderr, done.stderr
+    assert "mirrorkit: note: numba's cache of mirrorkit._joint_limits_kernel.reach is damaged" in lines[0]
+    assert "mirrorkit._upsample_kernel._axis_angle is damaged (" in lines[1]
+    assert json.loads(done.stdout.strip().splitlines()[-1])["misses"] == 2
+    again = _run(env, tmp_path)
+    assert again["hits"] == 2 and again["misses"] == 0

@@ -13,6 +13,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from mirrorkit import _numba_cache  # noqa: F401  (a damaged cache entry is compiled again)
 from mirrorkit.io._csv_layout import DIGITS
 from mirrorkit.io._csv_layout import INF as _INF
 from mirrorkit.io._csv_layout import LOG10_2 as _LOG10_2

@@ -531,7 +531,10 @@ def decode_topic(
         return poses_from_objects(topic.type, (deserialize(i, raw.payload(i)) for i in range(len(raw))))
     except StampError as exc:
         raise InputError(
-            str(exc), path=path, where=f"{topic.name} message {exc.index}", hint="the stamp is corrupt: its nanoseconds run from 0 to 999,999,999"
+            str(exc),
+            path=path,
+            where=f"{topic.name} message {exc.index}",
+            hint="the stamp is corrupt: its nanoseconds run from 0 to 999,999,999",
         ) from None
     except LayoutError as exc:
         raise InputError(
