@@ -28,6 +28,7 @@ $(AOT): $(STAMP) mirrorkit/_upsample_kernel.py mirrorkit/_upsample_layout.py mir
         mirrorkit/io/_csv_layout.py
 	$(BIN)/python -m mirrorkit._aot
 	touch $(AOT)
+$(AOT): mirrorkit/_aot.py  # a build is loaded only with the hash _aot.py records (issue 24)
 
 # Every installed distribution at its locked version (the set-up runs it; `make lock-check` again).
 lock-check: $(STAMP)
