@@ -546,7 +546,6 @@ def verify_limits(
     options = {"report": "--report", "markdown": "--markdown", "html": "--html", "joints": "--joints-out"}
     if plots_dir is not None:
         plots.require("--plots")
-        plots.check_folder(plots_dir, force=force)
     if html_path is not None:
         plots.require("--html")
     # One transaction: every output of the run appears at its end, or none does.
@@ -560,6 +559,10 @@ def verify_limits(
         for role, out in outputs.items():
             if out is not None and role != "figures":
                 outs.add(out, options[role])
+        if plots_dir is not None:
+            outs.add_folder(plots_dir, "--plots")
+            for name, _ in plots.FIGURES:
+                outs.add(plots_dir / name, "--plots")
         if plots_dir is not None or html_path is not None:
             # The figures draw the whole run's arrays.
             run: Any = pipeline.verify(log, selection, config, progress=bar)
@@ -587,9 +590,8 @@ def verify_limits(
             outs.write_text(report_path, report_json(report))
         links: list[tuple[str, str]] = []
         if plots_dir is not None:
-            plots_dir.mkdir(exist_ok=True)
             for name, caption, svg in figures:
-                outs.write_text(outs.add(plots_dir / name, "--plots"), svg)
+                outs.write_text(plots_dir / name, svg)
                 where = markdown_path.parent if markdown_path is not None else Path()
                 links.append((caption, Path(os.path.relpath(plots_dir / name, where)).as_posix()))
         if markdown_path is not None:

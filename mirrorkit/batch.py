@@ -147,6 +147,9 @@ KEY_HASH_DIGITS = 10
 LOG_SUFFIXES = (".csv", ".tsv", ".bag", ".db3", ".mcap", ".npz")
 #: How many of the files passed over an error line or the Markdown summary names.
 PASSED_OVER_SHOWN = 20
+#: A folder search looks at this many entries at most (a LOG of ``/`` would walk every file of the
+#: machine, ``/proc`` included).
+MAX_SEARCHED = 20_000
 
 
 @dataclass(frozen=True)
@@ -234,11 +237,19 @@ def _search(root: Path, exclude: str | None, passed_over: list[tuple[str, str]])
     seen.add((st.st_dev, st.st_ino))
     entries = _entries(root, passed_over, top=True)
     stack = [(iter(entries), os.path.realpath(root))]
+    searched = 0
     while stack:
         entry = next(stack[-1][0], None)
         if entry is None:
             stack.pop()
             continue
+        searched += 1
+        if searched > MAX_SEARCHED:
+            raise InputError(
+                f"more than {MAX_SEARCHED:,} files and folders to search",
+                path=root,
+                hint="give the folder that holds the logs, or the logs themselves",
+            )
         if entry.name.startswith(".") or (exclude is not None and _real(entry) == exclude):
             continue
         looks_like_log = entry.suffix.lower() in LOG_SUFFIXES
@@ -257,10 +268,14 @@ def _search(root: Path, exclude: str | None, passed_over: list[tuple[str, str]])
             if Path(stack[-1][1]).is_relative_to(real):
                 continue  # a link to a folder that holds this one: a loop
             seen.add(key)
-            if (entry / "metadata.yaml").is_file():
+            if _is_file(entry / "metadata.yaml"):
                 logs.append(entry)
             else:
                 stack.append((iter(_entries(entry, passed_over)), real))
+            continue
+        if st.st_size == 0:  # an empty file, or one of /proc: never opened (some block a reader)
+            if looks_like_log:
+                passed_over.append((str(entry), "file is empty"))
             continue
         try:
             detect_format(entry)
@@ -271,6 +286,14 @@ def _search(root: Path, exclude: str | None, passed_over: list[tuple[str, str]])
         seen.add(key)
         logs.append(entry)
     return logs
+
+
+def _is_file(path: Path) -> bool:
+    """Whether ``path`` is a file; False where it cannot be looked at (a folder of /proc)."""
+    try:
+        return path.is_file()
+    except OSError:
+        return False
 
 
 def _entries(folder: Path, passed_over: list[tuple[str, str]], *, top: bool = False) -> list[Path]:

@@ -88,13 +88,16 @@ _WORDS = {
     "number": "a number",
     "integer": "a whole number",
     "bool": "true or false",
-    "text": "a name",
+    "text": "a name (up to 1,024 printable characters)",
     "numbers": "a list of {n} numbers",
 }
 
 
 #: Longest list a key may hold (joints of an arm).
 MAX_LIST = 64
+#: The longest text value [characters]: a name or a path (PATH_MAX is 4,096 bytes; a longer one
+#: cannot be opened, a shorter one in practice).
+MAX_TEXT = 1024
 
 _POS = 1e-6  # the smallest limit or gain that makes sense, in any of the units below
 
@@ -255,7 +258,10 @@ def check_value(section: str, key: str, value: Any, *, path: str | Path | None =
         ok, out = _as(kind, value, spec)
         if ok:
             return out
-    raise ConfigError(f"{where} must be {spec.describe()}, got {value!r}", path=path)
+    shown = repr(value)
+    if len(shown) > 80:
+        shown = f"{shown[:60]}... ({len(shown):,} characters)"
+    raise ConfigError(f"{where} must be {spec.describe()}, got {shown}", path=path)
 
 
 def _number_ok(x: Any, spec: Key, integer: bool) -> bool:
@@ -271,8 +277,8 @@ def _as(kind: str, value: Any, spec: Key) -> tuple[bool, Any]:
         return _number_ok(value, spec, kind == "integer"), value
     if kind == "bool":
         return isinstance(value, bool), value
-    if kind == "text":
-        return isinstance(value, str) and 0 < len(value) <= 4096, value
+    if kind == "text":  # a name or a path: one a file system can hold (no NUL or control character)
+        return isinstance(value, str) and 0 < len(value) <= MAX_TEXT and value.isprintable(), value
     if kind == "choice":
         return value in spec.choices, value
     if kind == "numbers":

@@ -21,7 +21,6 @@ import io
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -706,26 +705,6 @@ def verify_figures(run: VerifyRun, report: dict[str, Any]) -> list[tuple[str, st
         _pose_error(sig),
     )
     return [(name, caption, svg) for (name, caption), svg in zip(FIGURES, svgs, strict=True)]
-
-
-def check_folder(folder: Path, *, force: bool) -> None:
-    """Refuse a ``--plots`` folder before any work: not a folder, its parent missing, or a figure
-    in it that exists without ``force``.
-
-    Raises:
-        OutputError: as :func:`mirrorkit.io.outputs.check_output`.
-    """
-    from mirrorkit.errors import OutputError
-    from mirrorkit.io.outputs import check_output
-
-    if folder.exists() and not folder.is_dir():
-        raise OutputError("not a folder", path=folder, hint="give --plots a folder for the figures")
-    if not folder.exists():
-        if not folder.parent.is_dir():
-            raise OutputError("output folder does not exist", path=folder.parent, hint="create it first")
-        return
-    for name, _ in FIGURES:
-        check_output(folder / name, force=force)
 
 
 # ---------------------------------------------------------------------------------------------

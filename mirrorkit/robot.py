@@ -392,7 +392,7 @@ def _locate(
         )
     else:
         urdf_path = Path(name_or_urdf)
-        if not urdf_path.is_file():
+        if not _is_file(urdf_path, "URDF"):
             raise ModelError(
                 f"no robot named {str(name_or_urdf)!r} and no such URDF file",
                 candidates=tuple(BUILTIN_ROBOTS),
@@ -433,6 +433,15 @@ def _parse_urdf(urdf_path: Path) -> Any:
         ) from None
 
 
+def _is_file(path: Path, what: str) -> bool:
+    """Whether ``path`` is a file; a name the file system cannot take (ENAMETOOLONG) is a ModelError."""
+    try:
+        return path.is_file()
+    except OSError as exc:
+        hint = "give a shorter path (a link, or a nearer folder)"
+        raise ModelError(f"cannot look up the {what}: {exc.strerror}", hint=hint) from None
+
+
 def _srdf_states(full: Any, srdf_path: Path | None) -> dict[str, FloatArray]:
     """The named configurations of the SRDF (none without one), loaded into ``full``.
 
@@ -440,7 +449,7 @@ def _srdf_states(full: Any, srdf_path: Path | None) -> dict[str, FloatArray]:
         ModelError: no such SRDF file, or it does not parse.
     """
     if srdf_path is not None:
-        if not srdf_path.is_file():
+        if not _is_file(srdf_path, "SRDF"):
             raise ModelError("no such SRDF file", path=srdf_path, hint="check the --srdf path")
         try:
             with native_stderr():

@@ -295,6 +295,7 @@ class Outputs:
         self.force = force
         self._inputs = _protected(inputs)
         self._outs: list[_Output] = []
+        self._made: list[Path] = []  # folders this run created, removed again if it leaves nothing
         self._closed = False
 
     def __enter__(self) -> Outputs:
@@ -344,6 +345,30 @@ class Outputs:
                 raise _os_error(exc, target) from None
         self._outs.append(_Output(target, option, tmp))
         return target
+
+    def add_folder(self, path: str | Path, option: str) -> Path:
+        """Claim a folder for outputs (``--plots``) before the work: refused if it is or lies inside
+        an input, or is something else than a folder; created now if missing (its parent must
+        exist) and removed again if the run leaves no output. Add its files with :meth:`add`.
+
+        Returns:
+            ``path`` as a Path.
+        """
+        folder = Path(path)
+        _check_not_input(folder, self._inputs)
+        _check_not_input(folder / ".", self._inputs)  # inside an input folder, links resolved
+        if os.path.lexists(folder) and not folder.is_dir():
+            raise OutputError("not a folder", path=folder, hint=f"give {option} a folder")
+        if folder.is_dir():
+            return folder
+        if not folder.parent.is_dir():
+            raise OutputError("output folder does not exist", path=folder.parent, hint="create it first")
+        try:
+            folder.mkdir()
+        except OSError as exc:
+            raise _os_error(exc, folder) from None
+        self._made.append(folder)
+        return folder
 
     @contextlib.contextmanager
     def writing(self, path: str | Path) -> Iterator[Path]:
@@ -460,6 +485,9 @@ class Outputs:
         for out in self._outs:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(out.tmp)
+        for folder in reversed(self._made):
+            with contextlib.suppress(OSError):  # not empty: something else was put there meanwhile
+                folder.rmdir()
 
 
 def check_not_input(path: str | Path, inputs: Iterable[str | Path | None]) -> None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+import stat
 import struct
 import tempfile
 from collections.abc import Callable, Iterator
@@ -125,6 +126,7 @@ def _located(path: Path) -> Iterator[tuple[Path, bool]]:
             raise InputError(
                 "is a directory without metadata.yaml", path=path, hint="pass a ROS 2 bag directory"
             )
+        _refuse_special_files(path)
         yield path, False
         return
     try:
@@ -202,6 +204,28 @@ def _chunk_header(bio: Any, path: Path, pos: int) -> tuple[str, int]:
             hint=_HINT_ROS1,
         )
     return fields[b"compression"].decode("ascii", errors="replace"), struct.unpack("<I", size)[0]
+
+
+def _refuse_special_files(folder: Path) -> None:
+    """Refuse a bag folder holding a FIFO, a device or a socket: sqlite3 would wait on it for ever
+    (and retries the open through any signal)."""
+    try:
+        entries = sorted(folder.iterdir())
+    except OSError as exc:
+        hint = "check its permissions"
+        raise InputError(f"cannot list the bag: {exc.strerror}", path=folder, hint=hint) from None
+    for entry in entries:
+        try:
+            mode = entry.stat().st_mode
+        except OSError:
+            continue  # a broken link: rosbags names it if the bag needs it
+        if not (stat.S_ISREG(mode) or stat.S_ISDIR(mode)):
+            kind = "a FIFO" if stat.S_ISFIFO(mode) else "a device or socket"
+            raise InputError(
+                f"the bag holds {entry.name}, {kind}, not a regular file",
+                path=folder,
+                hint="a bag's storage files must be regular files; copy the bag",
+            )
 
 
 def _ros1_damage(path: Path) -> tuple[str | None, str | None]:
