@@ -378,7 +378,7 @@ def run_job(job: Job) -> Row:
     from mirrorkit.io import selection_for
 
     began = time.perf_counter()
-    digest = options_digest(job)
+    digest, identity = options_digest(job), log_identity(job.log)
     try:
         for role, path in job.outputs.items():
             if role != "row":
@@ -393,7 +393,8 @@ def run_job(job: Job) -> Row:
     if "row" in job.outputs and row.exit_code in (0, 1):
         from mirrorkit.io.outputs import write_text
 
-        saved = {**row.to_json(), "options": digest}  # --skip-existing reuses it for these options only
+        # --skip-existing reuses it for these options and this content of the log only
+        saved = {**row.to_json(), "options": digest, "log_identity": identity}
         try:
             write_text(job.outputs["row"], json.dumps(saved, sort_keys=True) + "\n", force=True)
         except MirrorkitError as exc:  # a full disk, say: this log's error, not the batch's end
@@ -554,14 +555,44 @@ def skip_done(jobs: Sequence[Job]) -> tuple[list[Job], dict[int, Row]]:
         if "row" in job.outputs and all(Path(p).exists() for p in job.outputs.values()):
             try:
                 data = json.loads(row_file.read_text(encoding="utf-8"))
-                # Made with the same options (and config values), or the log runs again.
-                if data.pop("options", None) == options_digest(job):
+                # Made with the same options (and config values) of the same log, or it runs again.
+                same_log = data.pop("log_identity", None) == log_identity(job.log)
+                if data.pop("options", None) == options_digest(job) and same_log:
                     done[i] = Row.from_json(data)
                     continue
             except (OSError, ValueError, KeyError, TypeError, AttributeError):
                 pass  # an unreadable row: run the log again
         todo.append(replace(job, force=True) if "row" in job.outputs else job)
     return todo, done
+
+
+#: Of each file of a log, :func:`log_identity` hashes this many bytes at its start and at its end.
+IDENTITY_BYTES = 1 << 20
+
+
+def log_identity(log: str | Path) -> str:
+    """What identifies a log's content for ``--skip-existing``: of the file (or of every file of a
+    bag folder) its name, size, modification time [ns] and the SHA-256 of its first and last
+    :data:`IDENTITY_BYTES`, as 16 hex digits. Reading 2 MiB of a file of any size costs ~10 ms
+    (a full hash of a 1 GB bag would take 2 s; docs/cluster.md); a replaced or rewritten log
+    changes its size, time or ends. A log that cannot be read gets a fresh value (it runs again)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    p = Path(log)
+    try:
+        files = sorted(f for f in p.iterdir() if f.is_file()) if p.is_dir() else [p]
+        for f in files:
+            st = f.stat()
+            h.update(f"{f.name}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
+            with f.open("rb") as handle:
+                h.update(handle.read(IDENTITY_BYTES))
+                if st.st_size > IDENTITY_BYTES:
+                    handle.seek(max(st.st_size - IDENTITY_BYTES, IDENTITY_BYTES))
+                    h.update(handle.read(IDENTITY_BYTES))
+    except OSError:
+        h.update(os.urandom(16))
+    return h.hexdigest()[:16]
 
 
 def options_digest(job: Job) -> str:

@@ -7,6 +7,7 @@ memory it asks for fails the test instead of the machine."""
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 import time
@@ -249,3 +250,60 @@ def test_stiff_impedance_gains_are_refused_not_integrated_for_hours(tmp_path: Pa
         3, "too stiff for the arm's inertia", "more than 100", "lower [dynamics] stiffness"
     )
     assert time.monotonic() - began < 60
+
+
+# --- files: outputs never into a bag; --skip-existing sees the log itself --------------------------
+
+
+def test_an_out_dir_that_resolves_into_a_bag_is_refused(tmp_path: Path) -> None:
+    """The bag's storage is a link to the file given as LOG: the bag folder is not among the
+    inputs by name, yet it is the input; no output may go into it (nor into any bag)."""
+    bag, store = tmp_path / "bag", tmp_path / "store"
+    shutil.copytree(FIXTURES / "hand_ros2_mcap", bag)
+    store.mkdir()
+    storage = store / "hand_ros2_mcap.mcap"
+    (bag / storage.name).rename(storage)
+    (bag / storage.name).symlink_to(storage)
+    (tmp_path / "link").symlink_to(bag)
+    before = sorted(p.name for p in bag.iterdir())
+    for out in (["--out-dir", bag], ["--out-dir", bag / "sub"], ["--report", tmp_path / "link" / "r.json"]):
+        run = mirrorkit("verify-limits", storage, *out, "-q", "--no-advice")
+        line = run.error(3, "inside the ROS 2 bag folder")
+        assert str(bag) in line
+    assert sorted(p.name for p in bag.iterdir()) == before
+
+
+def test_plots_into_a_bag_are_refused_before_the_run_and_leave_nothing(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    shutil.copytree(FIXTURES / "hand_ros2_mcap", bag)
+    before = sorted(p.name for p in bag.iterdir())
+    began = time.monotonic()
+    run = mirrorkit("verify-limits", bag, "--plots", bag / "plots", "-q")
+    run.error(3, "bag/plots", "inside the input folder")
+    assert time.monotonic() - began < 5  # before the run (it takes ~10 s)
+    assert sorted(p.name for p in bag.iterdir()) == before
+
+
+@pytest.mark.parametrize("place", ["/proc/mirrorkit-plots", "/sys/mirrorkit-plots"])
+def test_plots_where_nothing_can_be_written_are_exit_3(tmp_path: Path, place: str) -> None:
+    run = mirrorkit("verify-limits", NEXUS, "--subject", "Hand", "--plots", place, "-q")
+    run.error(3, place, "cannot write")
+
+
+def test_skip_existing_runs_a_log_again_when_the_log_itself_changed(tmp_path: Path) -> None:
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    shutil.copy(FIXTURES / "hand_tracker.csv", logs / "a.csv")
+    shutil.copy(FIXTURES / "hand_odom.mcap", logs / "b.mcap")
+    out = tmp_path / "out"
+    demo = FIXTURES / "demo.toml"
+    args = ("verify-limits", logs, "--out-dir", out, "-j", "1", "--no-advice", "--config", demo)
+    assert mirrorkit(*args).code == 0
+    again = mirrorkit(*args, "--skip-existing")
+    assert again.code == 0 and "(2 skipped: outputs there)" in again.stderr, again.stderr
+    (logs / "a.csv").write_text("Objects\n100\nnot a log any more\n")  # replaced by a failing one
+    changed = mirrorkit(*args, "--skip-existing")
+    assert "(1 skipped: outputs there)" in changed.stderr, changed.stderr
+    assert changed.code == 3
+    rows = {Path(r["log"]).name: r for r in json.loads((out / "summary.json").read_text())["logs"]}
+    assert rows["a.csv"]["verdict"] == "error" and rows["b.mcap"]["verdict"] == "passed", rows

@@ -133,10 +133,32 @@ def _key(path: str | Path) -> tuple[int, int] | None:
     return st.st_dev, st.st_ino
 
 
+def _check_not_in_bag(folder: Path, target: Path) -> None:
+    """Refuse an output whose folder, links resolved, is or lies inside a ROS 2 bag folder, input or
+    not: a bag whose storage is a link to the input is the input too (and no bag is for writing)."""
+    real = Path(os.path.realpath(folder))
+    for d in (real, *real.parents):
+        try:
+            with open(d / "metadata.yaml", "rb") as f:
+                head = f.read(4096)
+        except OSError:
+            continue
+        if b"rosbag2_bagfile_information" in head:
+            raise OutputError(
+                f"output is inside the ROS 2 bag folder {d}",
+                path=target,
+                hint="write outputs outside the bag folder; mirrorkit never writes into a bag",
+            )
+
+
 def _check_not_input(target: Path, inputs: list[_Input]) -> None:
-    """Refuse an output that is an input, or lies inside an input folder (a bag)."""
-    if not inputs:
-        return
+    """Refuse an output that is an input, or lies inside an input folder or any ROS 2 bag."""
+    if inputs:
+        _check_inputs(target, inputs)
+    _check_not_in_bag(target.parent, target)
+
+
+def _check_inputs(target: Path, inputs: list[_Input]) -> None:
     by_key = {i.key: i for i in inputs}
     hit = by_key.get(_key(target) or (-1, -1))
     if hit is not None:
@@ -498,6 +520,8 @@ def check_not_input(path: str | Path, inputs: Iterable[str | Path | None]) -> No
         OutputError: see :class:`Outputs`.
     """
     _check_not_input(Path(path), _protected(inputs))
+    if Path(path).is_dir():
+        _check_not_in_bag(Path(path), Path(path))
 
 
 def check_output(path: str | Path, *, force: bool = False, inputs: Iterable[str | Path | None] = ()) -> None:
