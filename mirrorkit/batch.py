@@ -28,7 +28,7 @@ import os
 import stat
 import time
 from collections import Counter
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -667,6 +667,8 @@ def _init_worker() -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Blocked since its spawn (_spawned_deaf_to_ctrl_c): a Ctrl-C meanwhile is dropped now.
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     for signum in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(signum, _worker_signal)
     import mirrorkit.io.csv_format
@@ -767,11 +769,12 @@ def _pool_round(
     broken: list[int] = []
     try:
         futures = {}
-        for i in todo:
-            try:
-                futures[pool.submit(_worker_job, jobs[i])] = i
-            except BrokenProcessPool:  # a worker died already
-                broken.append(i)
+        with _spawned_deaf_to_ctrl_c():
+            for i in todo:
+                try:
+                    futures[pool.submit(_worker_job, jobs[i])] = i
+                except BrokenProcessPool:  # a worker died already
+                    broken.append(i)
         for future in as_completed(futures):
             i = futures[future]
             try:
@@ -787,6 +790,21 @@ def _pool_round(
         raise
     pool.shutdown(wait=True)
     return sorted(broken)
+
+
+@contextlib.contextmanager
+def _spawned_deaf_to_ctrl_c() -> Iterator[None]:
+    """SIGINT blocked while the pool spawns its workers (they start on submit): a worker inherits
+    the mask, so a Ctrl-C to the process group before its initializer ignores SIGINT waits, and is
+    then dropped, instead of a KeyboardInterrupt traceback from its start-up. The batch's own
+    Ctrl-C of those milliseconds is delivered when the block ends."""
+    import signal
+
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
 
 def _stop(pool: Any) -> None:
