@@ -796,13 +796,18 @@ def _pool_round(
 def _spawned_deaf_to_ctrl_c() -> Iterator[None]:
     """SIGINT blocked while the pool spawns its workers (they start on submit): a worker inherits
     the mask, so a Ctrl-C to the process group before its initializer ignores SIGINT waits, and is
-    then dropped, instead of a KeyboardInterrupt traceback from its start-up. The batch's own
-    Ctrl-C of those milliseconds is delivered when the block ends."""
+    then dropped, instead of a KeyboardInterrupt traceback from its start-up. The batch's own stop
+    signals are held meanwhile (another thread may take the signal for the process), and raised
+    when the block ends: a worker half spawned would otherwise wait for its start-up data and
+    print an EOFError traceback."""
     import signal
+
+    from mirrorkit.signals import held
 
     blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
-        yield
+        with held():
+            yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 

@@ -7,7 +7,9 @@ memory it asks for fails the test instead of the machine."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -307,3 +309,56 @@ def test_skip_existing_runs_a_log_again_when_the_log_itself_changed(tmp_path: Pa
     assert changed.code == 3
     rows = {Path(r["log"]).name: r for r in json.loads((out / "summary.json").read_text())["logs"]}
     assert rows["a.csv"]["verdict"] == "error" and rows["b.mcap"]["verdict"] == "passed", rows
+
+
+# --- signals ---------------------------------------------------------------------------------------
+
+
+def _spawned_workers(pid: int) -> list[int]:
+    found = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        for child in (task / "children").read_text().split():
+            if b"spawn_main" in Path(f"/proc/{child}/cmdline").read_bytes():
+                found.append(int(child))
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux's /proc")
+def test_ctrl_c_while_the_workers_start_prints_no_traceback(tmp_path: Path) -> None:
+    """Ctrl-C to the process group the moment the first worker exists, before its initializer
+    ignores SIGINT: each worker printed a KeyboardInterrupt traceback from spawn_main."""
+    out = tmp_path / "out"
+    args = [sys.executable, "-c", "from mirrorkit.cli.main import main; main()", "verify-limits"]
+    args += [str(FIXTURES), "--out-dir", str(out), "--jobs", "2", "-q", "--no-advice"]
+    proc = subprocess.Popen(args, start_new_session=True, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not _spawned_workers(proc.pid):
+            assert proc.poll() is None and time.monotonic() < deadline, "no worker started"
+            time.sleep(0.002)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "Error" not in err.replace("mirrorkit: error:", ""), err
+    assert err.strip() == "mirrorkit: error: interrupted by SIGINT; no partial output is left"
+
+
+@pytest.mark.parametrize(("name", "code"), [("SIGTERM", 143), ("SIGHUP", 129)])
+def test_render_stopped_after_three_seconds_cleans_up_and_exits_128_plus_n(
+    tmp_path: Path, name: str, code: int
+) -> None:
+    log = FIXTURES / "hand_nexus.csv"
+    args = [sys.executable, "-c", "from mirrorkit.cli.main import main; main()", "render", str(log)]
+    proc = subprocess.Popen(
+        [*args, "--subject", "Hand", "-o", "x.rrd", "-q"], cwd=tmp_path, stderr=subprocess.PIPE, text=True
+    )
+    time.sleep(3)
+    proc.send_signal(getattr(signal, name))
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode in (code, 0), err  # 0: it had finished within the 3 s
+    if proc.returncode == code:
+        assert err.strip() == f"mirrorkit: error: interrupted by {name}; no partial output is left"
+        assert list(tmp_path.iterdir()) == []
