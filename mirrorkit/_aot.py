@@ -29,6 +29,7 @@ and size before a call and raise ValueError on a mismatch, which is a bug of the
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
 import os
@@ -36,7 +37,7 @@ import sys
 import sysconfig
 import tempfile
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -234,6 +235,18 @@ def load_csv() -> CsvKernel | None:
     return None if module is None else CsvKernel(module)
 
 
+@contextlib.contextmanager
+def _temporary_files_in(folder: str) -> Iterator[None]:
+    """Every temporary file of the block in ``folder`` (removed with it): numba.pycc's check of the
+    C compiler leaves its ``temp.c``/``temp.o`` folders in the system's temporary folder."""
+    previous = tempfile.tempdir
+    tempfile.tempdir = folder
+    try:
+        yield
+    finally:
+        tempfile.tempdir = previous
+
+
 def build(spec: Spec = UPSAMPLE, quiet: bool = False) -> Path | None:
     """Compile a kernel ahead of time for the current sources (numba and a C compiler needed) and
     remove its builds for older ones; the module's path, or None if it could not be built (why on
@@ -251,7 +264,7 @@ def build(spec: Spec = UPSAMPLE, quiet: bool = False) -> Path | None:
 
         kernel = importlib.import_module(spec.module)
         target.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(prefix=".build-", dir=target) as tmp:
+        with tempfile.TemporaryDirectory(prefix=".build-", dir=target) as tmp, _temporary_files_in(tmp):
             cc = CC(name, source_module=kernel)
             cc.output_dir = tmp
             for function, args in spec.examples().items():

@@ -357,5 +357,11 @@ def test_a_damaged_build_is_not_loaded_and_the_jitted_kernel_serves(
     assert out.read_bytes() == jitted.read_bytes()
     monkeypatch.delenv("MIRRORKIT_AOT")
     if how == "no recorded hash":  # `python -m mirrorkit._aot` builds it again, and it is loaded
-        subprocess.run([sys.executable, "-m", "mirrorkit._aot"], check=True, timeout=600, capture_output=True)
+        scratch = tmp_path / "tmp"  # and leaves nothing in the temporary folder (temp.c, temp.o before)
+        scratch.mkdir()
+        env = {**os.environ, "TMPDIR": str(scratch)}
+        subprocess.run(
+            [sys.executable, "-m", "mirrorkit._aot"], check=True, timeout=600, env=env, capture_output=True
+        )
         assert _aot.verified(_aot.UPSAMPLE) is True and _aot.load() is not None
+        assert list(scratch.iterdir()) == []

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from conftest import FIXTURES
-from hostile import foxglove_mcap, mirrorkit, pose_json
+from hostile import McapPlan, foxglove_mcap, mcap_file, mirrorkit, npz_member, pose_json, ros1_bomb
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -54,6 +54,58 @@ SELECT = {
     "ros2-bag-sqlite": ["--frame", "hand"],
 }
 TEXT = {"vicon-nexus", "vicon-markers", "vicon-tracker", "mirrorkit-csv"}
+MIB = 1 << 20
+#: Sizes of the zeros hidden in a generated file's chunks or members: nothing, some, and more than
+#: any small file may inflate to (docs/reliability.md, "Bounds").
+PADDING = [0, 0, MIB, 3 * MIB, 70 * MIB]
+
+
+@st.composite
+def generated(draw: st.DrawFn) -> dict[str, Any]:
+    """A file made by tests/hostile.py: an MCAP written record by record (compressed or not, with or
+    without indexes and statistics, lying about its sizes), a compressed ROS 1 bag, or an NPZ."""
+    kind = draw(st.sampled_from(["mcap-records", "ros1-compressed", "npz-member"]))
+    padding = draw(st.sampled_from(PADDING))
+    declare = draw(st.sampled_from([None, None, 0, 100_000, 2**40]))
+    if kind == "mcap-records":
+        plan = McapPlan(
+            channels=draw(st.sampled_from([1, 1, 2, 300])),
+            messages=draw(st.sampled_from([2, 50, 200])),
+            chunks=draw(st.integers(1, 3)),
+            compression=draw(st.sampled_from(["zstd", "lz4", ""])),
+            padding=padding,
+            declare=declare,
+            statistics=draw(st.booleans()),
+            tamper=draw(st.integers(0, 5)) == 0,
+            indexes=draw(st.integers(0, 3)) > 0,
+        )
+        return {"kind": kind, "plan": plan}
+    if kind == "ros1-compressed":
+        size = None if declare is None else min(declare, 2**32 - 1)
+        return {
+            "kind": kind,
+            "compression": draw(st.sampled_from(["bz2", "lz4", ""])),
+            "padding": padding,
+            "declare": size,
+        }
+    shape = draw(st.sampled_from([None, (10**15,), (300, 3), (0,), (2**62,)]))
+    return {
+        "kind": kind,
+        "name": draw(st.sampled_from(["t_ns", "p", "q"])),
+        "shape": shape,
+        "inflate": padding,
+    }
+
+
+def _generate(spec: dict[str, Any], folder: Path) -> Path:
+    if spec["kind"] == "mcap-records":
+        return mcap_file(folder / "g.mcap", spec["plan"])
+    if spec["kind"] == "ros1-compressed":
+        return ros1_bomb(
+            folder / "g.bag", spec["compression"], padding=spec["padding"], declare=spec["declare"]
+        )
+    return npz_member(folder / "g.npz", spec["name"], shape=spec["shape"], inflate=spec["inflate"])
+
 
 #: Cell and JSON values that broke readers before, or might.
 HOSTILE_CELLS = [
@@ -186,7 +238,7 @@ def options(draw: st.DrawFn, command: str) -> list[str]:
 @st.composite
 def cases(draw: st.DrawFn) -> dict[str, Any]:
     """One case: the format, the mutated input and the command line."""
-    fmt = draw(st.sampled_from([*SEEDS, "mirrorkit-csv", "foxglove-json"]))
+    fmt = draw(st.sampled_from([*SEEDS, "mirrorkit-csv", "foxglove-json", "generated"]))
     command = draw(
         st.sampled_from(["info", "info --json", "upsample", "upsample", "upsample", "verify-limits"])
     )
@@ -195,6 +247,9 @@ def cases(draw: st.DrawFn) -> dict[str, Any]:
     case: dict[str, Any] = {"format": fmt, "command": command, "options": draw(options(command.split()[0]))}
     if fmt == "foxglove-json":
         case["payloads"] = draw(foxglove_payloads())
+    elif fmt == "generated":
+        case["generated"] = draw(generated())
+        case["member"] = "data"
     elif fmt in TEXT:
         seed = FIXTURES / SEEDS[fmt] if fmt != "mirrorkit-csv" else None
         text = seed.read_text(encoding="utf-8-sig") if seed else _mirrorkit_text()
@@ -211,6 +266,11 @@ def _materialise(case: dict[str, Any], folder: Path, data: st.DataObject) -> Pat
     fmt = case["format"]
     if fmt == "foxglove-json":
         return foxglove_mcap(folder / "f.mcap", case["payloads"])
+    if fmt == "generated":
+        log = _generate(case["generated"], folder)
+        if log.stat().st_size <= 4 * MIB and data.draw(st.integers(0, 2), label="edit the bytes") == 0:
+            log.write_bytes(data.draw(mutated_bytes(log.read_bytes()), label=f"bytes of {log.name}"))
+        return log
     if fmt == "mirrorkit-csv":
         log = folder / "u.csv"
         log.write_text(_mirrorkit_text())
@@ -299,7 +359,8 @@ def test_hostile_inputs_keep_every_promise(tmp_path: Path) -> None:
             finally:
                 faulthandler.cancel_dump_traceback_later()
             stats[f"exit {result.code}"] += 1
-            stats[f"format {case['format']}"] += 1
+            fmt = case["format"] if case["format"] != "generated" else case["generated"]["kind"]
+            stats[f"format {fmt}"] += 1
             stats[f"command {case['command']}"] += 1
             assert result.code in {0, 1, 2, 3}, result.stderr
             assert "Traceback" not in result.stderr + result.stdout
