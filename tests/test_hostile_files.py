@@ -362,3 +362,54 @@ def test_render_stopped_after_three_seconds_cleans_up_and_exits_128_plus_n(
     if proc.returncode == code:
         assert err.strip() == f"mirrorkit: error: interrupted by {name}; no partial output is left"
         assert list(tmp_path.iterdir()) == []
+
+
+# --- the environment at fault: exit 3, not 4 -------------------------------------------------------
+
+
+def test_a_bag_whose_storage_is_a_fifo_is_refused_at_once(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    shutil.copytree(FIXTURES / "hand_ros2_tf", bag)
+    (storage,) = bag.glob("*.db3")
+    storage.unlink()
+    os.mkfifo(storage)
+    args = [sys.executable, "-c", "from mirrorkit.cli.main import main; main()", "info", str(bag)]
+    proc = subprocess.Popen(args, stderr=subprocess.PIPE, text=True)
+    try:
+        _, err = proc.communicate(timeout=60)  # sqlite3 waited on the FIFO for ever, through SIGTERM
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 3, err
+    assert err.strip().endswith("the bag holds hand_ros2_tf.db3, a FIFO, not a regular file; "
+                                "a bag's storage files must be regular files; copy the bag")  # fmt: skip
+
+
+def test_a_log_of_the_root_folder_ends_within_its_bound() -> None:
+    began = time.monotonic()
+    mirrorkit("info", "/").error(3, "/: more than 20,000 files and folders to search")
+    assert time.monotonic() - began < 120
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "words"),
+    [
+        ("srdf", "a\\u0000b.srdf", "got 'a\\x00b.srdf'"),
+        ("name", "a" * 4096 + ".urdf", "(4,103 characters)"),
+    ],
+)
+def test_config_names_a_file_system_cannot_hold_are_refused(
+    tmp_path: Path, key: str, value: str, words: str
+) -> None:
+    config = tmp_path / "c.toml"
+    config.write_text(f'[robot]\n{key} = "{value}"\n')
+    mirrorkit("verify-limits", NEXUS, "--subject", "Hand", "--config", config, "-q").error(
+        3, f"[robot] {key} must be a name (up to 1,024 printable characters)", words
+    )
+
+
+def test_a_robot_path_longer_than_the_file_system_takes_is_exit_3(tmp_path: Path) -> None:
+    urdf = str(tmp_path / ("x" * 300 + ".urdf"))
+    mirrorkit("verify-limits", NEXUS, "--subject", "Hand", "--robot", urdf, "-q").error(
+        3, "cannot look up the URDF: File name too long"
+    )
