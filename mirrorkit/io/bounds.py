@@ -140,7 +140,7 @@ def _decompress(compression: str, data: bytes, limit: int) -> bytes | None:
             raise ValueError(f"damaged zstd frame ({exc})") from None
         return out if len(out) <= limit else None
     if compression == "lz4":
-        import lz4.frame
+        import lz4.frame  # type: ignore[import-untyped]
 
         d = lz4.frame.LZ4FrameDecompressor()
         out = d.decompress(data, max_length=limit + 1)
