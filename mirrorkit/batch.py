@@ -29,7 +29,7 @@ import stat
 import struct
 import time
 from collections import Counter
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -148,6 +148,9 @@ KEY_HASH_DIGITS = 10
 LOG_SUFFIXES = (".csv", ".tsv", ".bag", ".db3", ".mcap", ".npz")
 #: How many of the files passed over an error line or the Markdown summary names.
 PASSED_OVER_SHOWN = 20
+#: A folder search looks at this many entries at most (a LOG of ``/`` would walk every file of the
+#: machine, ``/proc`` included).
+MAX_SEARCHED = 20_000
 
 
 @dataclass(frozen=True)
@@ -235,11 +238,19 @@ def _search(root: Path, exclude: str | None, passed_over: list[tuple[str, str]])
     seen.add((st.st_dev, st.st_ino))
     entries = _entries(root, passed_over, top=True)
     stack = [(iter(entries), os.path.realpath(root))]
+    searched = 0
     while stack:
         entry = next(stack[-1][0], None)
         if entry is None:
             stack.pop()
             continue
+        searched += 1
+        if searched > MAX_SEARCHED:
+            raise InputError(
+                f"more than {MAX_SEARCHED:,} files and folders to search",
+                path=root,
+                hint="give the folder that holds the logs, or the logs themselves",
+            )
         if entry.name.startswith(".") or (exclude is not None and _real(entry) == exclude):
             continue
         looks_like_log = entry.suffix.lower() in LOG_SUFFIXES
@@ -258,10 +269,14 @@ def _search(root: Path, exclude: str | None, passed_over: list[tuple[str, str]])
             if Path(stack[-1][1]).is_relative_to(real):
                 continue  # a link to a folder that holds this one: a loop
             seen.add(key)
-            if (entry / "metadata.yaml").is_file():
+            if _is_file(entry / "metadata.yaml"):
                 logs.append(entry)
             else:
                 stack.append((iter(_entries(entry, passed_over)), real))
+            continue
+        if st.st_size == 0:  # an empty file, or one of /proc: never opened (some block a reader)
+            if looks_like_log:
+                passed_over.append((str(entry), "file is empty"))
             continue
         try:
             detect_format(entry)
@@ -272,6 +287,14 @@ def _search(root: Path, exclude: str | None, passed_over: list[tuple[str, str]])
         seen.add(key)
         logs.append(entry)
     return logs
+
+
+def _is_file(path: Path) -> bool:
+    """Whether ``path`` is a file; False where it cannot be looked at (a folder of /proc)."""
+    try:
+        return path.is_file()
+    except OSError:
+        return False
 
 
 def _entries(folder: Path, passed_over: list[tuple[str, str]], *, top: bool = False) -> list[Path]:
@@ -356,7 +379,7 @@ def run_job(job: Job) -> Row:
     from mirrorkit.io import selection_for
 
     began = time.perf_counter()
-    digest = options_digest(job)
+    digest, identity = options_digest(job), log_identity(job.log)
     try:
         for role, path in job.outputs.items():
             if role != "row":
@@ -371,7 +394,8 @@ def run_job(job: Job) -> Row:
     if "row" in job.outputs and row.exit_code in (0, 1):
         from mirrorkit.io.outputs import write_text
 
-        saved = {**row.to_json(), "options": digest}  # --skip-existing reuses it for these options only
+        # --skip-existing reuses it for these options and this content of the log only
+        saved = {**row.to_json(), "options": digest, "log_identity": identity}
         try:
             write_text(job.outputs["row"], json.dumps(saved, sort_keys=True) + "\n", force=True)
         except MirrorkitError as exc:  # a full disk, say: this log's error, not the batch's end
@@ -532,14 +556,44 @@ def skip_done(jobs: Sequence[Job]) -> tuple[list[Job], dict[int, Row]]:
         if "row" in job.outputs and all(Path(p).exists() for p in job.outputs.values()):
             try:
                 data = json.loads(row_file.read_text(encoding="utf-8"))
-                # Made with the same options (and config values), or the log runs again.
-                if data.pop("options", None) == options_digest(job):
+                # Made with the same options (and config values) of the same log, or it runs again.
+                same_log = data.pop("log_identity", None) == log_identity(job.log)
+                if data.pop("options", None) == options_digest(job) and same_log:
                     done[i] = Row.from_json(data)
                     continue
             except (OSError, ValueError, KeyError, TypeError, AttributeError):
                 pass  # an unreadable row: run the log again
         todo.append(replace(job, force=True) if "row" in job.outputs else job)
     return todo, done
+
+
+#: Of each file of a log, :func:`log_identity` hashes this many bytes at its start and at its end.
+IDENTITY_BYTES = 1 << 20
+
+
+def log_identity(log: str | Path) -> str:
+    """What identifies a log's content for ``--skip-existing``: of the file (or of every file of a
+    bag folder) its name, size, modification time [ns] and the SHA-256 of its first and last
+    :data:`IDENTITY_BYTES`, as 16 hex digits. Reading 2 MiB of a file of any size costs ~10 ms
+    (a full hash of a 1 GB bag would take 2 s; docs/cluster.md); a replaced or rewritten log
+    changes its size, time or ends. A log that cannot be read gets a fresh value (it runs again)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    p = Path(log)
+    try:
+        files = sorted(f for f in p.iterdir() if f.is_file()) if p.is_dir() else [p]
+        for f in files:
+            st = f.stat()
+            h.update(f"{f.name}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
+            with f.open("rb") as handle:
+                h.update(handle.read(IDENTITY_BYTES))
+                if st.st_size > IDENTITY_BYTES:
+                    handle.seek(max(st.st_size - IDENTITY_BYTES, IDENTITY_BYTES))
+                    h.update(handle.read(IDENTITY_BYTES))
+    except OSError:
+        h.update(os.urandom(16))
+    return h.hexdigest()[:16]
 
 
 def options_digest(job: Job) -> str:
@@ -614,6 +668,8 @@ def _init_worker() -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Blocked since its spawn (_spawned_deaf_to_ctrl_c): a Ctrl-C meanwhile is dropped now.
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     for signum in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(signum, _worker_signal)
     import mirrorkit.io.csv_format
@@ -714,11 +770,12 @@ def _pool_round(
     broken: list[int] = []
     try:
         futures = {}
-        for i in todo:
-            try:
-                futures[pool.submit(_worker_job, jobs[i])] = i
-            except BrokenProcessPool:  # a worker died already
-                broken.append(i)
+        with _spawned_deaf_to_ctrl_c():
+            for i in todo:
+                try:
+                    futures[pool.submit(_worker_job, jobs[i])] = i
+                except BrokenProcessPool:  # a worker died already
+                    broken.append(i)
         for future in as_completed(futures):
             i = futures[future]
             try:
@@ -734,6 +791,26 @@ def _pool_round(
         raise
     pool.shutdown(wait=True)
     return sorted(broken)
+
+
+@contextlib.contextmanager
+def _spawned_deaf_to_ctrl_c() -> Iterator[None]:
+    """SIGINT blocked while the pool spawns its workers (they start on submit): a worker inherits
+    the mask, so a Ctrl-C to the process group before its initializer ignores SIGINT waits, and is
+    then dropped, instead of a KeyboardInterrupt traceback from its start-up. The batch's own stop
+    signals are held meanwhile (another thread may take the signal for the process), and raised
+    when the block ends: a worker half spawned would otherwise wait for its start-up data and
+    print an EOFError traceback."""
+    import signal
+
+    from mirrorkit.signals import held
+
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        with held():
+            yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
 
 def _stop(pool: Any) -> None:

@@ -133,10 +133,32 @@ def _key(path: str | Path) -> tuple[int, int] | None:
     return st.st_dev, st.st_ino
 
 
+def _check_not_in_bag(folder: Path, target: Path) -> None:
+    """Refuse an output whose folder, links resolved, is or lies inside a ROS 2 bag folder, input or
+    not: a bag whose storage is a link to the input is the input too (and no bag is for writing)."""
+    real = Path(os.path.realpath(folder))
+    for d in (real, *real.parents):
+        try:
+            with open(d / "metadata.yaml", "rb") as f:
+                head = f.read(4096)
+        except OSError:
+            continue
+        if b"rosbag2_bagfile_information" in head:
+            raise OutputError(
+                f"output is inside the ROS 2 bag folder {d}",
+                path=target,
+                hint="write outputs outside the bag folder; mirrorkit never writes into a bag",
+            )
+
+
 def _check_not_input(target: Path, inputs: list[_Input]) -> None:
-    """Refuse an output that is an input, or lies inside an input folder (a bag)."""
-    if not inputs:
-        return
+    """Refuse an output that is an input, or lies inside an input folder or any ROS 2 bag."""
+    if inputs:
+        _check_inputs(target, inputs)
+    _check_not_in_bag(target.parent, target)
+
+
+def _check_inputs(target: Path, inputs: list[_Input]) -> None:
     by_key = {i.key: i for i in inputs}
     hit = by_key.get(_key(target) or (-1, -1))
     if hit is not None:
@@ -295,6 +317,7 @@ class Outputs:
         self.force = force
         self._inputs = _protected(inputs)
         self._outs: list[_Output] = []
+        self._made: list[Path] = []  # folders this run created, removed again if it leaves nothing
         self._closed = False
 
     def __enter__(self) -> Outputs:
@@ -344,6 +367,30 @@ class Outputs:
                 raise _os_error(exc, target) from None
         self._outs.append(_Output(target, option, tmp))
         return target
+
+    def add_folder(self, path: str | Path, option: str) -> Path:
+        """Claim a folder for outputs (``--plots``) before the work: refused if it is or lies inside
+        an input, or is something else than a folder; created now if missing (its parent must
+        exist) and removed again if the run leaves no output. Add its files with :meth:`add`.
+
+        Returns:
+            ``path`` as a Path.
+        """
+        folder = Path(path)
+        _check_not_input(folder, self._inputs)
+        _check_not_input(folder / ".", self._inputs)  # inside an input folder, links resolved
+        if os.path.lexists(folder) and not folder.is_dir():
+            raise OutputError("not a folder", path=folder, hint=f"give {option} a folder")
+        if folder.is_dir():
+            return folder
+        if not folder.parent.is_dir():
+            raise OutputError("output folder does not exist", path=folder.parent, hint="create it first")
+        try:
+            folder.mkdir()
+        except OSError as exc:
+            raise _os_error(exc, folder) from None
+        self._made.append(folder)
+        return folder
 
     @contextlib.contextmanager
     def writing(self, path: str | Path) -> Iterator[Path]:
@@ -460,6 +507,9 @@ class Outputs:
         for out in self._outs:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(out.tmp)
+        for folder in reversed(self._made):
+            with contextlib.suppress(OSError):  # not empty: something else was put there meanwhile
+                folder.rmdir()
 
 
 def check_not_input(path: str | Path, inputs: Iterable[str | Path | None]) -> None:
@@ -470,6 +520,8 @@ def check_not_input(path: str | Path, inputs: Iterable[str | Path | None]) -> No
         OutputError: see :class:`Outputs`.
     """
     _check_not_input(Path(path), _protected(inputs))
+    if Path(path).is_dir():
+        _check_not_in_bag(Path(path), Path(path))
 
 
 def check_output(path: str | Path, *, force: bool = False, inputs: Iterable[str | Path | None] = ()) -> None:

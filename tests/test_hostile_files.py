@@ -1,0 +1,415 @@
+"""Small files that would take gigabytes or hours, bytes nobody checked, and hostile NPZ members
+(issues 24 and 25): each hostile file is made by tests/hostile.py as the test runs (the bombs are
+compressed as they are made, never whole in memory, and never committed), and the exit code and the
+one line are asserted. A bomb runs in a subprocess under RLIMIT_AS = 1 GiB, so that taking the
+memory it asks for fails the test instead of the machine."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import FIXTURES
+from hostile import McapPlan, mcap_file, mirrorkit, npz_member, ros1_bomb, ros1_nsec
+
+from mirrorkit.errors import InputError
+from mirrorkit.io import bounds
+
+MIB = 1 << 20
+NEXUS = FIXTURES / "hand_nexus.csv"
+
+LIMITED = """
+import resource, sys
+resource.setrlimit(resource.RLIMIT_AS, (1 << 30, 1 << 30))
+from mirrorkit.cli.main import main
+sys.argv = ["mirrorkit", *sys.argv[1:]]
+main()
+"""
+
+
+def limited(*args: str | Path, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    """The command line in a subprocess whose address space is capped at 1 GiB."""
+    return subprocess.run(
+        [sys.executable, "-c", LIMITED, *map(str, args)], capture_output=True, text=True, timeout=timeout
+    )
+
+
+def one_line(done: subprocess.CompletedProcess[str], code: int, *fragments: str) -> str:
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    assert done.returncode == code, done.stderr[-3000:]
+    assert len(lines) == 1 and lines[0].startswith("mirrorkit: error: "), done.stderr[-3000:]
+    for fragment in fragments:
+        assert fragment in lines[0], (fragment, lines[0])
+    return lines[0]
+
+
+# --- compression bombs: bounded per chunk and per file ---------------------------------------------
+
+BOMBS = {
+    # one zstd chunk of 300 MiB (the bound of a chunk is 256 MiB)
+    "mcap-zstd-big-chunk": lambda p: mcap_file(p, McapPlan(padding=300 * MIB)),
+    # three lz4 chunks of 40 MiB each: 120 MiB from a file of ~0.5 MB (64 MiB + 64x the file)
+    "mcap-lz4-many-chunks": lambda p: mcap_file(p, McapPlan(compression="lz4", chunks=3, padding=40 * MIB)),
+    # a zstd chunk declaring 200 kB that holds 100 MiB (the frame carries no content size)
+    "mcap-zstd-lying": lambda p: mcap_file(p, McapPlan(padding=100 * MIB, declare=200_000)),
+    # the same in lz4 without any index: read record by record
+    "mcap-lz4-lying-unindexed": lambda p: mcap_file(
+        p, McapPlan(compression="lz4", padding=100 * MIB, declare=200_000, indexes=False, statistics=False)
+    ),
+    # the chunk of the ROS 1 fixture followed by 100 MiB in bz2 (a file of ~30 kB)
+    "ros1-bz2-chunk": lambda p: ros1_bomb(p, "bz2", padding=100 * MIB),
+    # a ROS 1 lz4 chunk declaring 70 kB that holds 100 MiB
+    "ros1-lz4-lying": lambda p: ros1_bomb(p, "lz4", padding=100 * MIB, declare=70_000),
+    # an NPZ member deflated from 300 MiB of zeros
+    "npz-member": lambda p: npz_member(p, inflate=300 * MIB),
+}
+SUFFIX = {"mcap": ".mcap", "ros1": ".bag", "npz": ".npz"}
+REFUSAL = {
+    "mcap-zstd-big-chunk": "beyond the 256 MiB a chunk may inflate to",
+    "mcap-lz4-many-chunks": "its chunks inflate to more than",
+    "mcap-zstd-lying": "a zstd chunk inflates to more than the 200,000 bytes its header declares",
+    "mcap-lz4-lying-unindexed": "a lz4 chunk inflates to more than the 200,000 bytes its header declares",
+    "ros1-bz2-chunk": "its chunks inflate to more than",
+    "ros1-lz4-lying": "a lz4 chunk inflates to more than the 70,000 bytes its header declares",
+    "npz-member": "beyond the 256 MiB a member may inflate to",
+}
+
+
+@pytest.mark.parametrize("name", list(BOMBS))
+def test_a_compression_bomb_is_refused_before_it_inflates(tmp_path: Path, name: str) -> None:
+    bomb = BOMBS[name](tmp_path / f"bomb{SUFFIX[name.split('-')[0]]}")
+    assert bomb.stat().st_size < 2 * MIB
+    began = time.monotonic()
+    one_line(limited("info", bomb), 3, REFUSAL[name], "a compression bomb or a damaged file")
+    assert time.monotonic() - began < 60
+
+
+def test_every_command_meets_the_bound_not_only_info(tmp_path: Path) -> None:
+    bomb = mcap_file(tmp_path / "bomb.mcap", McapPlan(chunks=2, padding=200 * MIB))
+    out = tmp_path / "x.csv"
+    one_line(limited("upsample", bomb, "-o", out, "-q"), 3, "its chunks inflate to more than")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda p: mcap_file(p / "z.mcap", McapPlan(chunks=4, padding=4 * MIB)),
+        lambda p: mcap_file(p / "l.mcap", McapPlan(compression="lz4", chunks=4, padding=4 * MIB)),
+        lambda p: mcap_file(
+            p / "n.mcap", McapPlan(compression="", chunks=3, indexes=False, statistics=False)
+        ),
+        lambda p: ros1_bomb(p / "b.bag", "bz2", padding=2 * MIB),
+        lambda p: ros1_bomb(p / "l.bag", "lz4"),
+    ],
+)
+def test_compressed_logs_within_the_bounds_read_as_before(tmp_path: Path, make: object) -> None:
+    log = make(tmp_path)  # type: ignore[operator]
+    out = mirrorkit("info", log, "--json")
+    assert out.code == 0, out.stderr
+    expected = 255 if log.suffix == ".bag" else 200
+    assert json.loads(out.stdout)["samples"] == expected
+
+
+def test_the_bound_of_a_file_grows_with_it_up_to_the_cap() -> None:
+    assert bounds.total_limit(0) == 64 * MIB
+    assert bounds.total_limit(10 * MIB) == 64 * MIB + 640 * MIB
+    assert bounds.total_limit(1 << 40) == 2 << 30
+    # The real logs of shared/realdata inflate 8:1 at most (zstd ROS 2 messages): far inside.
+    assert bounds.INFLATE_RATIO > 8
+
+
+@pytest.mark.parametrize(
+    ("compression", "pack"),
+    [
+        ("zstd", lambda b: __import__("zstandard").ZstdCompressor().compress(b)),
+        ("lz4", lambda b: __import__("lz4.frame").frame.compress(b)),
+        ("bz2", lambda b: __import__("bz2").compress(b)),
+        ("", lambda b: b),
+    ],
+)
+def test_inflating_gives_the_bytes_or_refuses_beyond_the_declared_size(
+    compression: str, pack: object
+) -> None:
+    rng = np.random.default_rng(7)
+    data = rng.integers(0, 4, 300_000, dtype=np.uint8).tobytes()
+    blob = pack(data)  # type: ignore[operator]
+    budget = bounds.Inflation("x", len(blob))
+    assert budget.inflate(1, compression, blob, len(data), "chunk") == data
+    with pytest.raises(InputError, match="inflates to"):
+        bounds.Inflation("x", len(blob)).inflate(1, compression, blob, len(data) - 1, "chunk")
+
+
+# --- a small MCAP of many channels without statistics (22.9 GB before) -----------------------------
+
+
+def test_many_channels_without_statistics_are_counted_without_inflating(tmp_path: Path) -> None:
+    log = mcap_file(
+        tmp_path / "many.mcap",
+        McapPlan(compression="", channels=3000, messages=2, statistics=False, padding=200_000),
+    )
+    assert log.stat().st_size < 2 * MIB
+    line = one_line(limited("info", log), 3, "3000 pose streams found: /hand0, /hand1", "and 2,980 more")
+    assert "/hand20," not in line and len(line) < 600
+    done = limited("info", log, "--topic", "/hand7", "--json")
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert json.loads(done.stdout)["samples"] == 2
+
+
+# --- bytes nobody checked: MCAP chunk CRCs, ROS stamps (issue 25) -------------------------------------
+
+
+def test_a_damaged_byte_in_an_mcap_chunk_fails_its_crc_naming_the_chunk(tmp_path: Path) -> None:
+    good = mcap_file(tmp_path / "good.mcap", McapPlan(compression=""))
+    assert mirrorkit("info", good).code == 0
+    bad = mcap_file(tmp_path / "bad.mcap", McapPlan(compression="", tamper=True))
+    assert good.read_bytes() != bad.read_bytes()
+    mirrorkit("info", bad).error(3, "bad.mcap:chunk at byte ", "do not match its CRC-32")
+    # A flipped byte read record by record (no index) is caught the same way.
+    unindexed = mcap_file(tmp_path / "u.mcap", McapPlan(compression="", tamper=True, indexes=False))
+    mirrorkit("info", unindexed).error(3, "u.mcap:chunk at byte ", "do not match its CRC-32")
+
+
+@pytest.mark.parametrize(("nsec", "code"), [(1_000_000_000, 3), (4_294_967_295, 3), (999_999_999, 0)])
+def test_ros1_stamp_nanoseconds_must_be_below_a_second(tmp_path: Path, nsec: int, code: int) -> None:
+    bag = ros1_nsec(tmp_path / "n.bag", nsec)
+    out = mirrorkit("info", bag)
+    if code == 0:
+        assert out.code == 0, out.stderr
+    else:
+        out.error(3, "/vicon/hand/pose message 3", f"header stamp nsec = {nsec:,} is not below 1,000,000,000")
+
+
+# --- NPZ: declared shapes, nested meta --------------------------------------------------------------
+
+
+def test_an_npz_declaring_a_shape_of_1e15_is_refused_before_allocating(tmp_path: Path) -> None:
+    npz = npz_member(tmp_path / "shape.npz", shape=(10**15,))
+    mirrorkit("info", npz).error(3, "shape.npz:t_ns", "declares shape (1000000000000000,)", "holds 0 bytes")
+
+
+def test_an_npz_whose_meta_nests_deeply_is_refused(tmp_path: Path) -> None:
+    out = tmp_path / "x.npz"
+    assert mirrorkit("upsample", NEXUS, "--subject", "Hand", "-o", out, "-q").code == 0
+    with np.load(out) as z:
+        arrays = dict(z)
+    deep = tmp_path / "deep.npz"
+    np.savez(deep, **{**arrays, "meta": np.array("[" * 100_000 + "]" * 100_000)})
+    mirrorkit("info", deep).error(3, "deep.npz:meta", "nested deeper than 32 levels")
+    np.savez(deep, **{**arrays, "meta": np.array("[" * 20 + "]" * 20)})
+    assert mirrorkit("info", deep).code == 0
+
+
+# --- timings that would need more samples or substeps than the bounds allow -------------------------
+
+
+def command_csv(path: Path, step_ns: int, rows: int = 150) -> Path:
+    lines = ["t_ns,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz"]
+    lines += [
+        f"{1_000_000_000 + k * step_ns},{0.4 + 1e-5 * k},0,0.5,1,0,0,0,0,0,0,0,0,0" for k in range(rows)
+    ]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("step_ns", "words"), [(1, "steps by 1 ns"), (100_000_000_000, "steps by 100,000,000,000 ns")]
+)
+@pytest.mark.parametrize("command", ["verify-limits", "render"])
+def test_a_command_csv_off_the_rates_mirrorkit_writes_is_refused_at_once(
+    tmp_path: Path, step_ns: int, words: str, command: str
+) -> None:
+    log = command_csv(tmp_path / "c.csv", step_ns)
+    out = ["-o", str(tmp_path / "x.rrd")] if command == "render" else []
+    began = time.monotonic()
+    mirrorkit(command, log, *out, "-q", "--no-advice" if command != "render" else "-q").error(
+        3, "c.csv:line 3", words, "10,000 ns to 1,000,000,000 ns"
+    )
+    assert time.monotonic() - began < 10
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.csv"]
+
+
+def test_a_command_csv_at_the_edges_of_the_rates_is_read(tmp_path: Path) -> None:
+    for step_ns in (10_000, 1_000_000_000):
+        out = mirrorkit("info", command_csv(tmp_path / f"c{step_ns}.csv", step_ns, rows=20), "--json")
+        assert out.code == 0, out.stderr
+
+
+def test_stiff_impedance_gains_are_refused_not_integrated_for_hours(tmp_path: Path) -> None:
+    config = tmp_path / "stiff.toml"
+    gains = ", ".join(["1e9"] * 7)
+    config.write_text(f"[dynamics]\nstiffness = [{gains}]\ndamping = [{gains}]\n")
+    began = time.monotonic()
+    mirrorkit("verify-limits", NEXUS, "--subject", "Hand", "--config", config, "-q", "--no-advice").error(
+        3, "too stiff for the arm's inertia", "more than 100", "lower [dynamics] stiffness"
+    )
+    assert time.monotonic() - began < 60
+
+
+# --- files: outputs never into a bag; --skip-existing sees the log itself --------------------------
+
+
+def test_an_out_dir_that_resolves_into_a_bag_is_refused(tmp_path: Path) -> None:
+    """The bag's storage is a link to the file given as LOG: the bag folder is not among the
+    inputs by name, yet it is the input; no output may go into it (nor into any bag)."""
+    bag, store = tmp_path / "bag", tmp_path / "store"
+    shutil.copytree(FIXTURES / "hand_ros2_mcap", bag)
+    store.mkdir()
+    storage = store / "hand_ros2_mcap.mcap"
+    (bag / storage.name).rename(storage)
+    (bag / storage.name).symlink_to(storage)
+    (tmp_path / "link").symlink_to(bag)
+    before = sorted(p.name for p in bag.iterdir())
+    for out in (["--out-dir", bag], ["--out-dir", bag / "sub"], ["--report", tmp_path / "link" / "r.json"]):
+        run = mirrorkit("verify-limits", storage, *out, "-q", "--no-advice")
+        line = run.error(3, "inside the ROS 2 bag folder")
+        assert str(bag) in line
+    assert sorted(p.name for p in bag.iterdir()) == before
+
+
+def test_plots_into_a_bag_are_refused_before_the_run_and_leave_nothing(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    shutil.copytree(FIXTURES / "hand_ros2_mcap", bag)
+    before = sorted(p.name for p in bag.iterdir())
+    began = time.monotonic()
+    run = mirrorkit("verify-limits", bag, "--plots", bag / "plots", "-q")
+    run.error(3, "bag/plots", "inside the input folder")
+    assert time.monotonic() - began < 5  # before the run (it takes ~10 s)
+    assert sorted(p.name for p in bag.iterdir()) == before
+
+
+@pytest.mark.parametrize("place", ["/proc/mirrorkit-plots", "/sys/mirrorkit-plots"])
+def test_plots_where_nothing_can_be_written_are_exit_3(tmp_path: Path, place: str) -> None:
+    run = mirrorkit("verify-limits", NEXUS, "--subject", "Hand", "--plots", place, "-q")
+    run.error(3, place, "cannot write")
+
+
+def test_skip_existing_runs_a_log_again_when_the_log_itself_changed(tmp_path: Path) -> None:
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    shutil.copy(FIXTURES / "hand_tracker.csv", logs / "a.csv")
+    shutil.copy(FIXTURES / "hand_odom.mcap", logs / "b.mcap")
+    out = tmp_path / "out"
+    demo = FIXTURES / "demo.toml"
+    args = ("verify-limits", logs, "--out-dir", out, "-j", "1", "--no-advice", "--config", demo)
+    assert mirrorkit(*args).code == 0
+    again = mirrorkit(*args, "--skip-existing")
+    assert again.code == 0 and "(2 skipped: outputs there)" in again.stderr, again.stderr
+    (logs / "a.csv").write_text("Objects\n100\nnot a log any more\n")  # replaced by a failing one
+    changed = mirrorkit(*args, "--skip-existing")
+    assert "(1 skipped: outputs there)" in changed.stderr, changed.stderr
+    assert changed.code == 3
+    rows = {Path(r["log"]).name: r for r in json.loads((out / "summary.json").read_text())["logs"]}
+    assert rows["a.csv"]["verdict"] == "error" and rows["b.mcap"]["verdict"] == "passed", rows
+
+
+# --- signals ---------------------------------------------------------------------------------------
+
+
+def _spawned_workers(pid: int) -> list[int]:
+    found = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        for child in (task / "children").read_text().split():
+            if b"spawn_main" in Path(f"/proc/{child}/cmdline").read_bytes():
+                found.append(int(child))
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux's /proc")
+def test_ctrl_c_while_the_workers_start_prints_no_traceback(tmp_path: Path) -> None:
+    """Ctrl-C to the process group the moment the first worker exists, before its initializer
+    ignores SIGINT: each worker printed a KeyboardInterrupt traceback from spawn_main."""
+    out = tmp_path / "out"
+    args = [sys.executable, "-c", "from mirrorkit.cli.main import main; main()", "verify-limits"]
+    args += [str(FIXTURES), "--out-dir", str(out), "--jobs", "2", "-q", "--no-advice"]
+    proc = subprocess.Popen(args, start_new_session=True, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not _spawned_workers(proc.pid):
+            assert proc.poll() is None and time.monotonic() < deadline, "no worker started"
+            time.sleep(0.002)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "Error" not in err.replace("mirrorkit: error:", ""), err
+    assert err.strip() == "mirrorkit: error: interrupted by SIGINT; no partial output is left"
+
+
+@pytest.mark.parametrize(("name", "code"), [("SIGTERM", 143), ("SIGHUP", 129)])
+def test_render_stopped_after_three_seconds_cleans_up_and_exits_128_plus_n(
+    tmp_path: Path, name: str, code: int
+) -> None:
+    log = FIXTURES / "hand_nexus.csv"
+    args = [sys.executable, "-c", "from mirrorkit.cli.main import main; main()", "render", str(log)]
+    proc = subprocess.Popen(
+        [*args, "--subject", "Hand", "-o", "x.rrd", "-q"], cwd=tmp_path, stderr=subprocess.PIPE, text=True
+    )
+    time.sleep(3)
+    proc.send_signal(getattr(signal, name))
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode in (code, 0), err  # 0: it had finished within the 3 s
+    if proc.returncode == code:
+        assert err.strip() == f"mirrorkit: error: interrupted by {name}; no partial output is left"
+        assert list(tmp_path.iterdir()) == []
+
+
+# --- the environment at fault: exit 3, not 4 -------------------------------------------------------
+
+
+def test_a_bag_whose_storage_is_a_fifo_is_refused_at_once(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    shutil.copytree(FIXTURES / "hand_ros2_tf", bag)
+    (storage,) = bag.glob("*.db3")
+    storage.unlink()
+    os.mkfifo(storage)
+    args = [sys.executable, "-c", "from mirrorkit.cli.main import main; main()", "info", str(bag)]
+    proc = subprocess.Popen(args, stderr=subprocess.PIPE, text=True)
+    try:
+        _, err = proc.communicate(timeout=60)  # sqlite3 waited on the FIFO for ever, through SIGTERM
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 3, err
+    assert err.strip().endswith("the bag holds hand_ros2_tf.db3, a FIFO, not a regular file; "
+                                "a bag's storage files must be regular files; copy the bag")  # fmt: skip
+
+
+def test_a_log_of_the_root_folder_ends_within_its_bound() -> None:
+    began = time.monotonic()
+    mirrorkit("info", "/").error(3, "/: more than 20,000 files and folders to search")
+    assert time.monotonic() - began < 120
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "words"),
+    [
+        ("srdf", "a\\u0000b.srdf", "got 'a\\x00b.srdf'"),
+        ("name", "a" * 4096 + ".urdf", "(4,103 characters)"),
+    ],
+)
+def test_config_names_a_file_system_cannot_hold_are_refused(
+    tmp_path: Path, key: str, value: str, words: str
+) -> None:
+    config = tmp_path / "c.toml"
+    config.write_text(f'[robot]\n{key} = "{value}"\n')
+    mirrorkit("verify-limits", NEXUS, "--subject", "Hand", "--config", config, "-q").error(
+        3, f"[robot] {key} must be a name (up to 1,024 printable characters)", words
+    )
+
+
+def test_a_robot_path_longer_than_the_file_system_takes_is_exit_3(tmp_path: Path) -> None:
+    urdf = str(tmp_path / ("x" * 300 + ".urdf"))
+    mirrorkit("verify-limits", NEXUS, "--subject", "Hand", "--robot", urdf, "-q").error(
+        3, "cannot look up the URDF: File name too long"
+    )
