@@ -643,6 +643,7 @@ def render(
     from mirrorkit.config import load_config, section
     from mirrorkit.io.outputs import Outputs
     from mirrorkit.render import check_rate_3d
+    from mirrorkit.report import checked_part
 
     config = _verify_config(kwargs, config_path)
     selection = make_selection(kwargs)
@@ -674,6 +675,8 @@ def render(
     if not quiet:
         failing = [c.id for c in run.checks if not c.passed]
         verdict = f"checks failed: {', '.join(failing)}" if failing else "checks passed"
+        part = checked_part(run)
+        verdict += "" if part is None else f" {part['text']}"
         click.echo(
             f"wrote {output} ({stats.size_bytes / 1e6:.1f} MB, {stats.entities} entities); "
             f"{verdict}; open it with: rerun {output}",

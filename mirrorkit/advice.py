@@ -11,6 +11,9 @@ setting                   searched for                                          
 ``--rotation-scale R``    the largest rotation scale (``--orientation scaled``)  [0, R_given)
 ``--time-scale F``        the smallest slow-down that passes                     (F_given, 10]
 ``--place auto``          the placement search of :mod:`mirrorkit.placement`     —
+``--home Q``              the best conditioned home within the limits, when the  —
+                          home in force is near a singularity
+                          (:func:`mirrorkit.robot.conditioned_home`)
 combined                  only when none passes alone: scale, rotation scale     λ ∈ [0, 1]
                           and slow-down moved together (:meth:`_Search.combined`)
 ========================  =====================================================  ================
@@ -245,6 +248,7 @@ def advise(
         search.rotation(argv),
         search.time(argv),
         search.placement(argv),
+        *search.home(argv),
     ]
     if not any(s.passed for s in suggestions):
         suggestions.append(search.combined(argv))
@@ -291,8 +295,9 @@ class _Search:
             self.config, calibration=dataclasses.replace(self.config.calibration, **calibration)
         )
 
-    def run(self, preview: bool, **changes: Any) -> _Trial:
-        """The pipeline with ``changes`` to the calibration, at the preview or the full rate."""
+    def run(self, preview: bool, arm: Robot | None = None, **changes: Any) -> _Trial:
+        """The pipeline with ``changes`` to the calibration (and another ``arm``), at the preview
+        or the full rate."""
         cal = dataclasses.replace(self.config.calibration, **changes)
         up = self.preview_upsample if preview else self.config.upsample
         config = dataclasses.replace(self.config, calibration=cal, upsample=up)
@@ -300,7 +305,7 @@ class _Search:
             self.previews += 1
         else:
             self.full_runs += 1
-        run = verify_inspection(self.inspection, self.robot, config)
+        run = verify_inspection(self.inspection, arm or self.robot, config)
         if self.progress is not None:
             done = self.previews + self.full_runs
             self.progress("advice", min(done / _EXPECTED_RUNS, 0.99))
@@ -472,6 +477,25 @@ class _Search:
         return dataclasses.replace(
             _passing("--place", argv, ("--place", "auto"), f"passes with {where}"), config_lines=lines
         )
+
+    def home(self, argv: Sequence[str]) -> tuple[Suggestion, ...]:
+        """The best conditioned home, when the home in force is near a singularity (above the
+        singularity check's warning level) and was not chosen that way already."""
+        from mirrorkit.robot import condition_number, with_conditioned_home
+
+        warn = self.config.checks.singularity_warn
+        if (
+            self.robot.home_from.startswith("chosen")
+            or condition_number(self.robot, self.robot.q_home) <= warn
+        ):
+            return ()
+        arm = with_conditioned_home(self.robot)
+        values = ",".join(f"{x:g}" for x in arm.q_home)
+        run = self.run(False, arm=arm)
+        if not run.passed:
+            return (_skipped("--home", f"the best conditioned home ({values}) still fails: {_failing(run)}"),)
+        message = f"passes from a well-conditioned home ({values}) instead of the near-singular one given"
+        return (_passing("--home", argv, ("--home", values), message),)
 
     def up(self, argv: Sequence[str], axis: str) -> Suggestion:
         """The other vertical axis, which the log suggests (:func:`_suggested_up`)."""

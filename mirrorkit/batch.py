@@ -49,6 +49,7 @@ COLUMNS = (
     "rate_hz",
     "seconds",
     "error",
+    "part",
 )
 SUMMARY_FILES = ("summary.csv", "summary.md", "summary.json", "summary.html", "summary.svg")
 #: The figure of a verify-limits batch, beside the summaries (linked from summary.md, inline in
@@ -103,6 +104,8 @@ class Row:
         rate_hz: Its estimated rate [Hz], if known.
         seconds: How long the job took [s] (the one column that changes between runs).
         error: The error line (``<file>[:<where>]: <what>; <hint>``), if any.
+        part: The part of the log the verdict is on, when not all of it (``on the first 0.5 s
+            of 5.8 s``, ``max_duration_s``), else empty.
     """
 
     log: str
@@ -115,6 +118,7 @@ class Row:
     rate_hz: float | None = None
     seconds: float = 0.0
     error: str = ""
+    part: str = ""
 
     def to_json(self) -> dict[str, Any]:
         out = asdict(self)
@@ -477,6 +481,7 @@ def row_from_report(log: str, key: str, report: dict[str, Any]) -> Row:
         tuple(_margin_text(c) for c in checks[:WORST_SHOWN]),
         report["input"]["duration_s"],
         report["rate"]["rate_hz"],
+        part=(report.get("part") or {}).get("text", ""),
     )
 
 
@@ -882,7 +887,8 @@ def summary_markdown(rows: Sequence[Row], passed_over: Sequence[tuple[str, str]]
         duration = "—" if r.duration_s is None else f"{r.duration_s:.1f} s"
         rate = "—" if r.rate_hz is None else f"{r.rate_hz:.4g} Hz"
         lines.append(
-            f"| `{esc(r.log)}` | {r.verdict} | {esc(', '.join(r.failing_checks)) or '—'} | "
+            f"| `{esc(r.log)}` | {' '.join(filter(None, (r.verdict, r.part)))} | "
+            f"{esc(', '.join(r.failing_checks)) or '—'} | "
             f"{esc('; '.join(r.worst_margins)) or '—'} | {duration} | {rate} | {r.seconds:.1f} s | "
             f"{esc(r.error) or '—'} |"
         )

@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from mirrorkit.rate import CLOCK_ADVICE
+
 FloatArray = npt.NDArray[np.float64]
 
 #: Relative slack for floating-point round-off when comparing with a limit.
@@ -52,7 +54,7 @@ class Check:
         joint: Joint name of the worst sample (joint checks), else None.
         violations: Number of samples beyond the limit.
         first_violation_t_ns: Time of the first sample beyond the limit, or None.
-        warn: Near the limit (for ``singularity``: above the warning threshold).
+        warn: Near the limit, and passing (for ``singularity``: above the warning threshold).
         details: Further JSON-serialisable numbers.
         kind: ``"max"`` (value must stay at most the limit) or ``"min"`` (at least the limit, e.g.
             the distance to a joint limit).
@@ -73,12 +75,13 @@ class Check:
 
     @property
     def margin(self) -> float | None:
-        """Fraction of the limit left at the worst sample (negative when beyond)."""
+        """Fraction of the limit left at the worst sample (negative when beyond). A check that
+        passes has none beyond: a value past the limit by less than the comparison's tolerance
+        (``REL_TOL``, rounding) is at the limit, margin 0."""
         if self.value is None or self.limit is None or self.limit == 0:
             return None
-        if self.kind == "min":
-            return self.value / self.limit - 1.0
-        return 1.0 - self.value / self.limit
+        left = self.value / self.limit - 1.0 if self.kind == "min" else 1.0 - self.value / self.limit
+        return max(left, 0.0) if self.passed else left
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -293,10 +296,11 @@ def singularity_check(warn_at: float = SINGULARITY_WARN, fail_at: float = SINGUL
 
 
 def singularity_result(check: Bound) -> Check:
-    """The singularity check, with its warning above ``warn_at``."""
+    """The singularity check, with its warning above ``warn_at`` while it passes (a failing check
+    is past its warning level anyway: it says FAIL, not FAIL and warn)."""
     c = check.result()
     warn_at = (check.details or {})["warn_at"]
-    return replace(c, warn=c.value is not None and c.value > warn_at)
+    return replace(c, warn=c.passed and c.value is not None and c.value > warn_at)
 
 
 def singularity(
@@ -405,7 +409,12 @@ def pose_error(
 
 
 def input_coverage(
-    t_ns: npt.NDArray[np.int64], accepted: npt.NDArray[np.bool_], rate_hz: float | None
+    t_ns: npt.NDArray[np.int64],
+    accepted: npt.NDArray[np.bool_],
+    rate_hz: float | None,
+    *,
+    cut_s: float | None = None,
+    clock: str | None = None,
 ) -> Check:
     """The accepted samples cover at least ``COVERAGE_MIN_PERCENT`` of the log's duration, at a
     plausible rate.
@@ -421,6 +430,11 @@ def input_coverage(
         t_ns: (N,) every sample's time, sorted [ns].
         accepted: (N,) samples that reached the up-sampler: valid, not rejected as outliers.
         rate_hz: The estimated rate of the signal's changes, for the report.
+        clock: Where the times come from (:attr:`mirrorkit.stream.Source.clock`), for the
+            problem of stamps that are not sample times.
+        cut_s: Only the first this many seconds were checked (``max_duration_s`` of the config
+            file, not asked for on the command line; the later samples are not accepted): a
+            share below the minimum says so.
     """
     n = int(t_ns.shape[0])
     n_acc = int(np.count_nonzero(accepted))
@@ -440,14 +454,17 @@ def input_coverage(
         gaps = np.diff(t_ns[accepted]).astype(np.float64) * 1e-9
         share = 100.0 * min(float(np.sum(np.minimum(gaps, hold))) / span_s, 1.0)
     if sample_rate is not None and sample_rate > MAX_PLAUSIBLE_RATE_HZ:
-        problem = (
-            f"{n} samples within {span_s * 1e3:.3g} ms ({sample_rate:.0f} Hz): the stamps are not "
-            "sample times (unset header stamps?); try --time log or --time header"
-        )
+        why = CLOCK_ADVICE.get(clock or "", "the stamps are not sample times")
+        problem = f"{n} samples within {span_s * 1e3:.3g} ms ({sample_rate:.0f} Hz): {why}"
     elif n_acc < 2:
         problem = f"only {n_acc} accepted sample{'s' if n_acc != 1 else ''}: nothing to follow"
     elif span_s <= 0.0:
         problem = f"all {n} samples share one time stamp"
+    elif share < COVERAGE_MIN_PERCENT and cut_s is not None:
+        problem = (
+            f"only the first {cut_s:g} s of the {span_s:.3g} s log were checked (max_duration_s "
+            f"in the config); pass --max-duration {cut_s:g} to check that part on purpose"
+        )
     elif share < COVERAGE_MIN_PERCENT:
         problem = (
             f"the {n_acc} accepted of {n} samples cover {share:.1f} % of the {span_s:.3g} s log "

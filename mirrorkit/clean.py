@@ -241,7 +241,7 @@ def _no_valid_sample(
         + (": every orientation is (0, 0, 0, 0), the tracker sends positions only" if no_orientation else "")
         + listing,
         path=src.path,
-        hint="read the positions alone with --orientation off"
+        hint="verify-limits and render read the positions alone with --orientation off"
         if positions_usable
         else "check the selection, or the tracker's export",
     )

@@ -377,7 +377,12 @@ class CheckParams:
 
 @dataclass(frozen=True)
 class VerifyConfig:
-    """Every parameter of ``verify-limits`` (and ``render``)."""
+    """Every parameter of ``verify-limits`` (and ``render``).
+
+    ``part_asked``: ``max_duration_s`` was given as an option (``--max-duration``), not only by the
+    config file: then a check of the log's first part is what the user asked for, and
+    ``input_coverage`` counts against that part; else against the whole log.
+    """
 
     upsample: UpsampleParams
     calibration: Calibration
@@ -386,6 +391,7 @@ class VerifyConfig:
     ik: IKParams
     impedance: ImpedanceParams
     checks: CheckParams
+    part_asked: bool = False
 
     def to_json(self) -> dict[str, Any]:
         return jsonable(
@@ -504,4 +510,5 @@ def load_verify(
         ik=build(IKParams, "ik", config, dict(given.get("ik", {})), path=path),
         impedance=build(ImpedanceParams, "dynamics", config, dict(given.get("dynamics", {})), path=path),
         checks=build(CheckParams, "checks", config, dict(given.get("checks", {})), path=path),
+        part_asked=given.get("upsample", {}).get("max_duration_s") is not None,
     )

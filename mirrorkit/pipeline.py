@@ -20,7 +20,7 @@ from mirrorkit.clean import clean
 from mirrorkit.config import VerifyConfig, jsonable
 from mirrorkit.errors import ConfigError
 from mirrorkit.io import read_log
-from mirrorkit.rate import RateEstimate, estimate_rate, timing_findings
+from mirrorkit.rate import RateEstimate, estimate_rate, require_capture_times, timing_findings
 from mirrorkit.stream import Finding, FloatArray, IntArray, LogContents, PoseStream, Selection
 
 if TYPE_CHECKING:
@@ -174,6 +174,7 @@ def upsample_log(
     report = progress or _no_progress
     report("read", 0.0)
     inspection = inspect(path, selection)
+    require_capture_times(inspection.rate, inspection.stream.source)
     result = upsample(inspection.stream, params, progress=lambda f: report("upsample", 0.1 + 0.9 * f))
     report("upsample", 1.0)
     return UpsampleRun(inspection, result)
@@ -211,6 +212,7 @@ def upsample_to_file(
     report = progress or _no_progress
     report("read", 0.0)
     inspection = inspect(path, selection)
+    require_capture_times(inspection.rate, inspection.stream.source)
     streamed = StreamedUpsample(inspection.stream, params, chunk_samples=chunk_samples)
     # Counted first (the NPZ writer lays out its file from the count); a short output is kept.
     keep = STREAM_KEEP_BYTES if keep_bytes is None else keep_bytes
@@ -755,8 +757,9 @@ def input_coverage(
     inspection: Inspection, upsampled: UpsampleResult | UpsampleSummary | None, fitted: Fitted
 ) -> Check:
     """The ``input_coverage`` check of a log: its accepted samples (valid, not rejected as
-    outliers) cover the duration of the part checked (the first ``max_duration_s``, or all of
-    it), at a plausible rate."""
+    outliers) cover the duration of the log, at a plausible rate. With ``max_duration_s`` given on
+    the command line (:attr:`VerifyConfig.part_asked`), the duration of the part checked; from the
+    config file alone, the whole log's (the samples left out are not accepted)."""
     stream = fitted.log
     # The up-sampler saw the targets: the same samples in the same order, their stamps stretched
     # by ``time_scale``.
@@ -764,4 +767,16 @@ def input_coverage(
     accepted = stream.valid
     if upsampled is not None:
         accepted = accepted & ~np.isin(seen, upsampled.rejected_t_ns)
-    return checks.input_coverage(stream.t_ns, accepted, inspection.rate.rate_hz)
+    whole = inspection.stream
+    clock = whole.source.clock
+    if fitted.config.part_asked or len(whole) == len(stream):
+        return checks.input_coverage(stream.t_ns, accepted, inspection.rate.rate_hz, clock=clock)
+    # The part is the log's first samples (upsample.first_part).
+    left_out = np.zeros(len(whole) - len(stream), dtype=bool)
+    return checks.input_coverage(
+        whole.t_ns,
+        np.concatenate([accepted, left_out]),
+        inspection.rate.rate_hz,
+        cut_s=fitted.config.upsample.max_duration_s,
+        clock=clock,
+    )

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from mirrorkit import quat
+from mirrorkit.errors import InputError
 from mirrorkit.stream import BoolArray, Finding, FloatArray, IntArray, PoseStream, Source
 
 #: A sample counts as a change when it moves more than this [m] or turns more than this [rad].
@@ -374,7 +375,7 @@ def hold_finding(rate: RateEstimate) -> Finding | None:
 #: reaches 2 kHz) [Hz]: the stamps are not capture times.
 MAX_PLAUSIBLE_RATE_HZ = 2000.0
 
-_CLOCK_ADVICE = {
+CLOCK_ADVICE = {
     "header": "the header stamps are not capture times; the recorder's receive times may be: try --time log",
     "mixed": "some header stamps are zero and were replaced by log times, two clocks in one stream: "
     "use one with --time log",
@@ -386,6 +387,31 @@ _CLOCK_ADVICE = {
 }
 
 
+def require_capture_times(rate: RateEstimate, source: Source) -> None:
+    """Refuse to up-sample a log whose times are not capture times (:func:`rate_finding`): the
+    output would be a few samples of a motion squeezed into milliseconds.
+
+    Raises:
+        InputError: naming the samples, their span and where the times came from.
+    """
+    found = rate_finding(rate, source)
+    if found is None:
+        return
+    fastest = found.details["rate_hz"]
+    no_times = source.clock == "log_zero_stamps"
+    raise InputError(
+        f"{rate.samples} samples within {1e3 * rate.duration_s:.1f} ms ({fastest:.0f} Hz): "
+        + ("the file holds no capture times" if no_times else "these times are not capture times")
+        + ", nothing to up-sample",
+        path=source.path,
+        where=source.name,
+        hint="the header stamps are all zero and the recorder wrote the messages in a burst: record "
+        "the tracker's stamps in the headers"
+        if no_times
+        else CLOCK_ADVICE.get(source.clock or "", "check how the file's times were written"),
+    )
+
+
 def rate_finding(rate: RateEstimate, source: Source) -> Finding | None:
     """A finding when the estimated rate is more than :data:`MAX_PLAUSIBLE_RATE_HZ` (None if not).
 
@@ -394,7 +420,7 @@ def rate_finding(rate: RateEstimate, source: Source) -> Finding | None:
     fastest = max((r for r in (rate.rate_hz, rate.message_rate_hz) if r is not None), default=None)
     if fastest is None or fastest <= MAX_PLAUSIBLE_RATE_HZ or source.format.startswith("mirrorkit"):
         return None
-    why = _CLOCK_ADVICE.get(source.clock or "", "check how the file's times were written")
+    why = CLOCK_ADVICE.get(source.clock or "", "check how the file's times were written")
     return Finding(
         "implausible_rate",
         f"{rate.samples} samples within {1e3 * rate.duration_s:.1f} ms ({fastest:.0f} Hz) is faster than "

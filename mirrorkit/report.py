@@ -74,9 +74,42 @@ def build_report(run: VerifyRun | VerifySummary, advice: Advice | None = None) -
         "checks": [c.to_json() for c in run.checks],
         "findings": [f.to_json() for f in run.findings],
     }
+    part = checked_part(run)
+    if part is not None:
+        report["part"] = part
     if advice is not None:
         report["advice"] = advice.to_json()
     return report
+
+
+def checked_part(run: VerifyRun | VerifySummary) -> dict[str, Any] | None:
+    """The part of the log checked, when ``max_duration_s`` left some of it out (None when the
+    whole log was checked): ``checked_s`` and ``log_duration_s`` (from the first valid sample)
+    [s], ``asked`` (given on the command line, not only by the config file) and ``text``, the
+    words the verdict carries (``on the first 0.5 s of 5.8 s``)."""
+    cut_s = run.config.upsample.max_duration_s
+    s = run.inspection.stream
+    if cut_s is None or not s.valid.any():
+        return None
+    # As upsample.first_part cuts: the samples within cut_s of the first valid one.
+    span_ns = int(s.t_ns[-1]) - int(s.t_ns[np.argmax(s.valid)])
+    if span_ns <= round(cut_s * 1e9):
+        return None
+    log_s = span_ns * 1e-9
+    return {
+        "checked_s": round_for_report(cut_s),
+        "log_duration_s": round_for_report(log_s),
+        "asked": run.config.part_asked,
+        "text": f"on the first {cut_s:.3g} s of {log_s:.3g} s",
+    }
+
+
+def verdict_text(report: dict[str, Any]) -> str:
+    """``PASSED`` or ``FAILED``, with the part of the log checked when it is not all of it
+    (``PASSED on the first 0.5 s of 5.8 s``)."""
+    verdict = "PASSED" if report["passed"] else "FAILED"
+    part = report.get("part")
+    return verdict if part is None else f"{verdict} {part['text']}"
 
 
 def _rounded(value: Any) -> Any:
@@ -131,6 +164,8 @@ def _margin(c: dict[str, Any]) -> str:
     if c["kind"] == "min":  # a quantity that must stay at least the limit
         unit = c["unit"].split()[0]
         unit = "percentage points" if unit == "%" else unit
+        if c["passed"] and value < limit:  # within the comparison's tolerance: at the limit
+            value = limit
         side = "above" if value >= limit else "below"
         return f"{abs(value - limit):.4g} {unit} {side} the minimum"
     if limit == 0:
@@ -139,7 +174,15 @@ def _margin(c: dict[str, Any]) -> str:
         # The condition number at an exact singularity: the Jacobian has lost rank.
         return "beyond any limit (rank lost)" if value > 0 else "—"
     ratio = value / limit
+    if c["passed"]:  # beyond the limit by less than the comparison's tolerance: at it
+        ratio = min(ratio, 1.0)
     return f"{100 * (1 - ratio):.1f} %" if ratio <= 1.0 else f"{ratio:.3g}× the limit"
+
+
+def _home(robot: dict[str, Any]) -> str:
+    """The home in force and how it was chosen, e.g. ``(0, -0.785, ...) rad: the SRDF state ...``."""
+    values = ", ".join(f"{x:.3g}" for x in robot["home"])
+    return f"({values}): {robot.get('home_from') or 'as given'}"
 
 
 def _t(t_ns: int | None, t0: int | None) -> str:
@@ -156,15 +199,15 @@ def report_markdown(report: dict[str, Any], figures: Sequence[tuple[str, str]] =
     """
     inp = report["input"]
     t0 = report["summary"]["t0_ns"]
-    verdict = "PASSED" if report["passed"] else "FAILED"
     failing = [c for c in report["checks"] if not c["passed"]]
     lines = [
-        f"# mirrorkit verify-limits: {verdict}",
+        f"# mirrorkit verify-limits: {verdict_text(report)}",
         "",
         f"Input `{inp['file']}` ({inp['format']}, stream `{inp['stream']}`): {inp['samples']} samples "
         f"({inp['valid_samples']} valid), {inp['duration_s']:.3f} s, estimated rate "
         f"{_fmt(report['rate']['rate_hz'], 'Hz')}. Robot `{report['robot']['name']}` "
-        f"(tool `{report['robot']['ee_frame']}`, limits `{report['robot']['limits']['profile']}`). "
+        f"(tool `{report['robot']['ee_frame']}`, limits `{report['robot']['limits']['profile']}`; "
+        f"home {_home(report['robot'])}). "
         f"Command: {report['summary']['command_samples']} samples over "
         f"{report['summary']['command_duration_s']:.3f} s.",
         "",
@@ -294,9 +337,7 @@ def report_html(report: dict[str, Any], figures: Sequence[tuple[str, str, str]] 
         figures: (file name, caption, SVG text) of each figure (``plots.verify_figures``).
     """
     text = report_markdown(report, [(caption, name) for name, caption, _ in figures])
-    title = (
-        f"mirrorkit verify-limits: {'PASSED' if report['passed'] else 'FAILED'} ({report['input']['file']})"
-    )
+    title = f"mirrorkit verify-limits: {verdict_text(report)} ({report['input']['file']})"
     return markdown_html(text, title, {name: svg for name, _, svg in figures})
 
 
@@ -307,7 +348,7 @@ SUMMARY_FINDINGS = ("vertical_axis", "placement", "orientation_unused")
 def summary_text(report: dict[str, Any], paths: dict[str, Path | None]) -> str:
     """The one-screen summary printed at the end of ``verify-limits``."""
     t0 = report["summary"]["t0_ns"]
-    verdict = "PASSED" if report["passed"] else "FAILED"
+    verdict = verdict_text(report)
     lines = [f"verify-limits: {verdict} ({report['input']['file']}, robot {report['robot']['name']})"]
     for c in report["checks"]:
         if c["passed"]:
@@ -331,6 +372,10 @@ def summary_text(report: dict[str, Any], paths: dict[str, Path | None]) -> str:
         if path is not None:
             lines.append(f"  {name}: {path}")
     lines += [f"  {f['code']}: {f['message']}" for f in report["findings"] if f["code"] in SUMMARY_FINDINGS]
+    robot = report["robot"]
+    if (robot.get("home_from") or "").startswith("chosen"):
+        values = ",".join(f"{x:.6g}" for x in robot["home"])
+        lines.append(f"  home: {robot['home_from']}; to keep it: --home {values}")
     lines += advice_summary(report.get("advice"))
     return "\n".join(lines)
 
@@ -344,7 +389,7 @@ def advice_markdown(advice: dict[str, Any] | None) -> list[str]:
         lines.append(f"- `{s['option']}`: {s['message']}.")
         if s["command"]:
             lines += ["", "  ```sh", f"  {s['command']}", "  ```"]
-        if s.get("config"):
+        if s.get("config") and s["passed"]:  # paste-ready only for a setting that passes
             lines += ["", "  ```toml", *(f"  {line}" for line in s["config"]), "  ```"]
     if advice["previews"] + advice["full_runs"]:
         lines += [

@@ -45,6 +45,9 @@ LIMIT_KEYS = ("q_min", "q_max", "dq_max", "ddq_max", "dddq_max", "tau_max", "dta
 
 # Named SRDF states tried, in this order, when no home is given.
 _HOME_STATES = ("default", "home", "ready", "neutral")
+#: Without a home given or named in an SRDF, the home is the best conditioned of this many
+#: configurations within the joint limits (:func:`conditioned_home`).
+HOME_CANDIDATES = 512
 
 
 @dataclass(frozen=True)
@@ -205,6 +208,8 @@ class Robot:
         joint_names: The n joint names, base to tool.
         q_home: (n,) home configuration [rad].
         home_name: The SRDF state it came from, or ``None`` when given as numbers.
+        home_from: How the home was chosen, in words (the SRDF state and file, the values given,
+            or the search of :func:`conditioned_home`), for the report.
         limits: The joint limits in force.
         urdf_path: The URDF file.
         srdf_path: The SRDF file, if any.
@@ -227,6 +232,7 @@ class Robot:
     source: str
     package_dirs: tuple[Path, ...]
     chain: KinematicChain = field(repr=False)
+    home_from: str = ""
 
     @property
     def nq(self) -> int:
@@ -269,8 +275,27 @@ class Robot:
             "joints": list(self.joint_names),
             "home": [float(x) for x in self.q_home],
             "home_name": self.home_name,
+            "home_from": self.home_from,
             "limits": self.limits.to_json(),
         }
+
+
+def condition_number(robot: Robot, q: npt.ArrayLike) -> float:
+    """σ_max/σ_min of the tool Jacobian (6 × n) at one configuration q (n,) [rad]."""
+    n = robot.nq
+    R, p, J = np.empty((3, 3)), np.empty(3), np.empty((6, n))
+    work = np.empty((n, 3)), np.empty((n, 3))
+    _kinematics_kernel.fk_jacobian(robot.chain, np.ascontiguousarray(q, dtype=np.float64), R, p, J, *work)
+    return float(np.linalg.cond(J))
+
+
+def with_conditioned_home(robot: Robot, digits: int = 6) -> Robot:
+    """``robot`` with the home of :func:`conditioned_home` instead of its own, rounded to ``digits``
+    significant digits (as a ``--home`` option would give it)."""
+    q, _ = conditioned_home(robot.chain, robot.limits)
+    q = np.array([float(f"{x:.{digits}g}") for x in q])
+    how = f"chosen: the best conditioned of {HOME_CANDIDATES} configurations within the joint limits"
+    return replace(robot, q_home=q, home_name=None, home_from=how)
 
 
 def forward_kinematics(robot: Robot, q: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -302,8 +327,10 @@ def load_robot(
             (``panda_hand_tcp``, ``link_eef``, ``tool0``).
         srdf: SRDF file with named states (built-in robots bring theirs).
         home: An SRDF state name, or one value per arm joint [rad]. Default: the built-in robot's home;
-            for a URDF file the SRDF state ``default``, ``home``, ``ready`` or ``neutral`` (first found),
-            else the neutral configuration clipped into the joint limits.
+            for a URDF file the SRDF state ``default``, ``home``, ``ready`` or ``neutral`` (first found;
+            without ``srdf``, the SRDF beside the URDF: ``NAME.srdf`` in its folder or in
+            ``../srdf/``), else the best conditioned configuration within the joint limits
+            (:func:`conditioned_home`).
         limits_profile: ``"urdf"`` or ``"franka"`` (libfranka's joint limits, adds acceleration, jerk and
             torque rate; 7 joints only). Default ``"franka"`` for the Panda, ``"urdf"`` otherwise.
         limits: Overrides, e.g. ``{"dq_max": 1.0, "tau_max": [87, 87, 87, 87, 12, 12, 12]}``.
@@ -320,8 +347,19 @@ def load_robot(
     ee_id, ee_frame = _tool_frame(full, where.ee_frame, where.urdf_path, name)
     model, q_home, home_name = _reduce(full, ee_id, states, where)
     joint_limits = _joint_limits(model, where.profile, limits or {}, where.urdf_path)
-    _check_home(model, q_home, joint_limits, where.urdf_path)
     ee_frame_id = _frame_id(model, full.frames[ee_id].name, where.urdf_path, name)
+    chain = _chain(model, ee_frame_id, where.urdf_path)
+    home_from = _home_from(where, home_name, states)
+    if where.home is None and home_name is None:
+        # No home given or named: not the neutral configuration (all zeros, often a stretched,
+        # singular arm) but the best conditioned one within the limits.
+        q_home, cond = conditioned_home(chain, joint_limits)
+        home_from = (
+            f"chosen: the best conditioned of {HOME_CANDIDATES} configurations within the joint "
+            f"limits (condition number {cond:.3g}), as no home was given"
+            + (" and the SRDF names no default, home, ready or neutral state" if states else " nor an SRDF")
+        )
+    _check_home(model, q_home, joint_limits, where.urdf_path)
     _check_inertia(model, q_home, where.urdf_path)
     return Robot(
         name=name,
@@ -336,8 +374,58 @@ def load_robot(
         srdf_path=where.srdf_path,
         source=where.source,
         package_dirs=where.package_dirs,
-        chain=_chain(model, ee_frame_id, where.urdf_path),
+        chain=chain,
+        home_from=home_from,
     )
+
+
+def _home_from(where: _Located, home_name: str | None, states: Mapping[str, FloatArray]) -> str:
+    """How the home came about, in words (a home :func:`conditioned_home` chose says so itself)."""
+    if home_name is not None:
+        assert where.srdf_path is not None
+        how = "named in" if isinstance(where.home, str) else "the first of default, home, ready, neutral in"
+        beside = " (found beside the URDF)" if where.srdf_beside else ""
+        return f"the SRDF state {home_name!r}, {how} {where.srdf_path.name}{beside}"
+    if where.name and where.home is BUILTIN_ROBOTS[where.name].home:
+        return f"mirrorkit's home of the {where.name}"
+    return "the joint values given"
+
+
+def conditioned_home(chain: KinematicChain, limits: JointLimits) -> tuple[FloatArray, float]:
+    """A home within the joint limits where the arm is well conditioned and can move every way.
+
+    The best of :data:`HOME_CANDIDATES` configurations (the middle of each joint's range, then
+    uniform draws over the middle half of each range, from a fixed seed: the same home on every
+    machine): the one whose tool Jacobian (6 × n) has the smallest condition number σ_max/σ_min,
+    among those that put the tool between 35 % and 75 % of the chain's length from the shoulder
+    (the second joint), so that the hand's motion around home has room in every direction. A range
+    wider than ±π (a continuous joint) is taken as ±π.
+
+    Returns:
+        The home (n,) [rad or m] and its condition number.
+    """
+    lo = np.maximum(limits.q_min, -np.pi)
+    hi = np.minimum(limits.q_max, np.pi)
+    mid, half = (lo + hi) / 2, (hi - lo) / 4
+    n = mid.shape[0]
+    rng = np.random.default_rng(0)
+    candidates = np.vstack([mid, mid + half * rng.uniform(-1.0, 1.0, (HOME_CANDIDATES - 1, n))])
+    R, p, J = np.empty((3, 3)), np.empty(3), np.empty((6, n))
+    origins, axes = np.empty((n, 3)), np.empty((n, 3))
+    length = float(np.sum(np.linalg.norm(chain.joint_p[2:], axis=1)) + np.linalg.norm(chain.tool_p))
+    best, best_cond, fallback, fallback_cond = mid, np.inf, mid, np.inf
+    for q in candidates:
+        _kinematics_kernel.fk_jacobian(chain, np.ascontiguousarray(q), R, p, J, origins, axes)
+        cond = float(np.linalg.cond(J))
+        shoulder = origins[min(1, n - 1)]
+        reach = float(np.linalg.norm(p - shoulder)) / length if length > 0 else 0.5
+        if cond < fallback_cond:
+            fallback, fallback_cond = q, cond
+        if 0.35 <= reach <= 0.75 and cond < best_cond:
+            best, best_cond = q, cond
+    if not np.isfinite(best_cond):
+        best, best_cond = fallback, fallback_cond
+    return np.array(best, dtype=np.float64), best_cond
 
 
 @dataclass(frozen=True)
@@ -348,6 +436,7 @@ class _Located:
         name: The built-in robot's name; empty for a URDF file (its robot name is used).
         ee_frame: The tool frame asked for, or the built-in robot's; None: not given.
         home: As :func:`load_robot`'s ``home``, the built-in robot's by default.
+        srdf_beside: The SRDF was not given but found beside the URDF.
         profile: The limits profile (checked).
         package_dirs: Where the URDF's ``package://`` mesh URIs resolve.
         source: Where the model came from, for the report.
@@ -361,6 +450,7 @@ class _Located:
     profile: str
     package_dirs: tuple[Path, ...]
     source: str
+    srdf_beside: bool = False
 
 
 def _locate(
@@ -398,21 +488,36 @@ def _locate(
                 candidates=tuple(BUILTIN_ROBOTS),
                 hint=f"use one of {', '.join(BUILTIN_ROBOTS)} or the path of a .urdf file",
             )
+        numbers = home is not None and not isinstance(home, str)
+        beside = _srdf_beside(urdf_path) if srdf is None and not numbers else None
         where = _Located(
             name="",
             urdf_path=urdf_path,
-            srdf_path=None if srdf is None else Path(srdf),
+            srdf_path=Path(srdf) if srdf is not None else beside,
             ee_frame=ee_frame,
             home=home,
             profile="urdf" if limits_profile is None else limits_profile,
             package_dirs=(urdf_path.parent,),
             source=str(name_or_urdf),
+            srdf_beside=beside is not None,
         )
     if where.profile not in JOINT_PROFILES:
         raise ConfigError(
             f"unknown limits profile {where.profile!r}", hint=f"use one of {', '.join(JOINT_PROFILES)}"
         )
     return where
+
+
+def _srdf_beside(urdf_path: Path) -> Path | None:
+    """The SRDF of a URDF that none was given for: ``NAME.srdf`` beside it, or in ``../srdf/``
+    (the layout of ROS description packages and example-robot-data), or None."""
+    for candidate in (
+        urdf_path.with_suffix(".srdf"),
+        urdf_path.parent.parent / "srdf" / f"{urdf_path.stem}.srdf",
+    ):
+        if candidate.is_file():
+            return candidate
+    return None
 
 
 def _parse_urdf(urdf_path: Path) -> Any:

@@ -236,3 +236,52 @@ def test_a_log_that_does_not_cover_its_duration_gets_no_search(tmp_path: Path) -
         "nothing searched: input_coverage fails (the 25 accepted of 300 samples"
     )
     assert "advice: nothing searched: input_coverage fails" in err
+
+
+def test_a_near_singular_home_is_advised_the_well_conditioned_one(tmp_path: Path) -> None:
+    """Your own URDF and a stretched-out home (the neutral configuration clipped into the limits):
+    every sample near the singularity, no scale, rotation, slow-down or placement helps; the
+    advice tries the best conditioned home and prints the --home that passes."""
+    urdf = tmp_path / "my_arm.urdf"
+    urdf.write_text(load_robot("panda").urdf_path.read_text())
+    stretched = "0,0,0,-0.0698,0,0,0"
+    args = (str(FIXTURES / "hand_nexus.csv"), "--subject", "Hand", "--config", str(FIXTURES / "demo.toml"))
+    args += ("--robot", str(urdf), "--ee-frame", "panda_hand_tcp")
+    code, err = _verify(*args, "--home", stretched, "--report", str(tmp_path / "r.json"))
+    assert code == 1
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["robot"]["home_from"] == "the joint values given"
+    passing = _assert_suggestions_pass(report, err)
+    home = next(s for s in passing if s["option"] == "--home")
+    assert home["options"][0] == "--home" and home["options"][1] != stretched
+    assert "--home " + stretched not in home["command"]  # the given home is replaced, not repeated
+    # Without --home the same URDF is given that home in the first place, and passes.
+    code, err = _verify(*args, "--report", str(tmp_path / "own.json"))
+    assert code == 0, err
+    own = json.loads((tmp_path / "own.json").read_text())["robot"]
+    assert own["home_from"].startswith("chosen") and "to keep it: --home " in err
+
+
+def test_the_markdown_offers_config_lines_only_for_a_placement_that_passes() -> None:
+    from mirrorkit.report import advice_markdown
+
+    lines = ["[retarget]", "q_base_tracker = [0.0, 0.0, 0.9, 0.4]", "anchor_offset_m = [0.1, 0.1, 0.0]"]
+    fails = {
+        "option": "--place",
+        "passed": False,
+        "options": [],
+        "command": None,
+        "message": "--place auto (the tracker turned 165 deg) still fails: singularity 2.1e+04",
+        "config": lines,
+    }
+    advice = {"suggestions": [fails], "previews": 5, "full_runs": 1, "preview_rate_hz": 100}
+    text = "\n".join(advice_markdown(advice))
+    assert "still fails" in text and "```toml" not in text and lines[1] not in text
+    passes = {
+        **fails,
+        "passed": True,
+        "options": ["--place", "auto"],
+        "command": "mirrorkit verify-limits x.csv",
+    }
+    text = "\n".join(advice_markdown({**advice, "suggestions": [passes]}))
+    assert "```toml" in text and lines[1] in text

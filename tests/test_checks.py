@@ -80,6 +80,27 @@ def test_pose_error_fails_on_either_part() -> None:
 def test_singularity_warns_between_thresholds() -> None:
     c = checks.singularity(T, np.array([3.0, 18.0, 5.0, 4.0, 4.0]))
     assert c.passed and c.warn and c.limit == checks.SINGULARITY_FAIL
+    # Past the failing level it fails, and is not a warning as well ("FAIL (warn)").
+    failing = checks.singularity(T, np.array([3.0, 18.0, 50.0, 4.0, 4.0]))
+    assert not failing.passed and not failing.warn and "warn" not in failing.to_json()
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_a_passing_check_never_reports_a_negative_margin(seed: int) -> None:
+    """A value past its limit by less than the comparison's tolerance (a joint held at its limit,
+    rounding) passes, and its margin is 0, not -1.5e-10; a value past the tolerance fails with the
+    margin it has. Randomised limits, the margins recomputed here."""
+    rng = np.random.default_rng(seed)
+    limit = float(rng.uniform(0.1, 100.0))
+    over = float(rng.uniform(0.01, 0.9)) * checks.REL_TOL  # within the tolerance
+    values = rng.uniform(0, limit, 5)
+    values[int(rng.integers(5))] = limit * (1.0 + over)
+    held = checks.bound("joint_velocity", "rad/s", T, values, limit)
+    assert held.passed and held.value > limit
+    assert held.margin == 0.0 and held.to_json()["margin"] == 0.0
+    values[0] = limit * (1.0 + 1e3 * checks.REL_TOL)
+    beyond = checks.bound("joint_velocity", "rad/s", T, values, limit)
+    assert not beyond.passed and beyond.margin == pytest.approx(-1e3 * checks.REL_TOL, rel=1e-3)
 
 
 def test_derivative_is_a_backward_difference() -> None:
@@ -94,3 +115,12 @@ def test_bound_agrees_with_the_obvious_count(values: np.ndarray, limit: float) -
     beyond = (np.abs(values) > limit * (1 + checks.REL_TOL)).any(axis=1)
     assert c.violations == int(beyond.sum()) and c.passed == (not beyond.any())
     assert c.value == np.abs(values).max()
+
+
+def test_the_markdown_margin_of_a_passing_check_at_its_limit_is_zero() -> None:
+    from mirrorkit.report import _margin
+
+    held = checks.bound("joint_velocity", "rad/s", T, [1.0, 2.0 * (1 + 5e-10), 0.0, 0.0, 0.0], 2.0)
+    assert held.passed and _margin(held.to_json()) == "0.0 %"
+    beyond = checks.bound("joint_velocity", "rad/s", T, [1.0, 3.0, 0.0, 0.0, 0.0], 2.0)
+    assert _margin(beyond.to_json()) == "1.5× the limit"

@@ -207,3 +207,51 @@ def test_place_auto_from_the_command_line_reports_its_transform(tmp_path: Path) 
     for a, b in zip(again["checks"], report["checks"], strict=True):
         assert (a["id"], a["passed"], a["violations"]) == (b["id"], b["passed"], b["violations"])
         assert a["value"] == pytest.approx(b["value"], rel=1e-6, abs=1e-9)
+
+
+def test_a_verdict_on_the_first_part_of_a_log_says_so_everywhere(tmp_path: Path) -> None:
+    """--max-duration asks for the first part: the verdict says which part in its first line, in
+    the JSON, the Markdown and a batch summary; the same cut from a config file alone is not what
+    the command asked for, so input_coverage counts it against the whole log and fails."""
+    log = str(FIXTURES / "hand_nexus.csv")
+    demo = (FIXTURES / "demo.toml").read_text()
+    (tmp_path / "demo.toml").write_text(demo)
+    args = (log, "--subject", "Hand", "--no-advice")
+    args = (*args, "--config", str(tmp_path / "demo.toml"))
+    outputs = ("--report", str(tmp_path / "asked.json"), "--markdown", str(tmp_path / "asked.md"))
+    code, err = _run(*args, "--max-duration", "3", *outputs)
+    assert code == 0, err
+    assert err.splitlines()[0].startswith("verify-limits: PASSED on the first 3 s of 8.99 s (")
+    asked = _report(tmp_path / "asked.json")
+    assert asked["passed"] and asked["part"] == {
+        "checked_s": 3.0, "log_duration_s": 8.99, "asked": True, "text": "on the first 3 s of 8.99 s"
+    }  # fmt: skip
+    assert (
+        (tmp_path / "asked.md")
+        .read_text()
+        .startswith("# mirrorkit verify-limits: PASSED on the first 3 s of 8.99 s\n")
+    )
+    config = tmp_path / "cut.toml"
+    config.write_text(demo.replace("[upsample]\n", "[upsample]\nmax_duration_s = 3\n"))
+    code, err = _run(*args[:-2], "--config", str(config), "--report", str(tmp_path / "config.json"))
+    assert code == 1, err
+    assert err.splitlines()[0].startswith("verify-limits: FAILED on the first 3 s of 8.99 s (")
+    cut = _report(tmp_path / "config.json")
+    coverage = next(c for c in cut["checks"] if c["id"] == "input_coverage")
+    assert not coverage["passed"] and cut["part"]["asked"] is False
+    assert 32.0 < coverage["value"] < 35.0  # 3 s of 8.99 s
+    assert "only the first 3 s of the 8.99 s log were checked" in coverage["details"]["problem"]
+    assert "pass --max-duration 3 to check that part on purpose" in coverage["details"]["problem"]
+    # The whole log: no part, the verdict as before.
+    code, err = _run(*args, "--report", str(tmp_path / "whole.json"))
+    assert code == 0 and "part" not in _report(tmp_path / "whole.json")
+    assert err.splitlines()[0].startswith("verify-limits: PASSED (")
+    # A batch summary says it on the log's row.
+    out = tmp_path / "batch"
+    code, err = _run(
+        *args, "--config", str(tmp_path / "demo.toml"), "--max-duration", "3", "--out-dir", str(out), "-q"
+    )
+    assert code == 0, err
+    assert "| passed on the first 3 s of 8.99 s |" in (out / "summary.md").read_text()
+    row = json.loads((out / "summary.json").read_text())["logs"][0]
+    assert row["verdict"] == "passed" and row["part"] == "on the first 3 s of 8.99 s"

@@ -5,7 +5,6 @@ odometry without orientations, bursts of stamps, and ``info --json`` on failure.
 from __future__ import annotations
 
 import json
-import re
 import sys
 from pathlib import Path
 
@@ -180,7 +179,8 @@ def test_odometry_with_zero_quaternions_lists_the_streams_and_points_to_orientat
     assert "stream /odom has no valid sample (40 samples: 40 zero quaternion)" in err
     assert "every orientation is (0, 0, 0, 0)" in err
     assert "the file's streams: /odom (nav_msgs/msg/Odometry, 40 samples)" in err
-    assert err.strip().endswith("read the positions alone with --orientation off")
+    # info takes no --orientation: the hint names the commands that do.
+    assert err.strip().endswith("; verify-limits and render read the positions alone with --orientation off")
 
 
 def test_zero_stamps_written_in_a_burst_give_one_timing_finding(tmp_path: Path) -> None:
@@ -198,13 +198,26 @@ def test_zero_stamps_written_in_a_burst_give_one_timing_finding(tmp_path: Path) 
     message = findings["implausible_rate"]["message"]
     assert "150 samples within 5.9 ms (25253 Hz) is faster than any hand tracker" in message
     assert "header stamps are all zero" in message and "--time log" in message
-    code, _, err = run("upsample", str(bag), "-o", str(tmp_path / "u.csv"))
+    # --time log reads the same times: it says so, and does not send the user back (--time header).
+    code, out, err = run("info", str(bag), "--json", "--time", "log")
     assert code == 0, err
-    lines = [line for line in err.splitlines() if line.startswith("  ")]
-    codes = [line.split(":")[0].strip() for line in lines]
-    assert len(codes) == len(set(codes)) < 12  # one line per kind of finding, not 150
-    outlier = [line for line in lines if line.strip().startswith("outlier:")]
-    assert not outlier or re.search(r"outlier: \d+ times; the first", outlier[0])
+    message = next(f for f in json.loads(out)["findings"] if f["code"] == "implausible_rate")["message"]
+    assert "the file holds no capture times" in message and "--time header" not in message
+    # upsample refuses, rather than write a few motionless samples.
+    for time in ((), ("--time", "log")):
+        code, _, err = run("upsample", str(bag), "-o", str(tmp_path / "u.csv"), *time)
+        assert code == 3, err
+        assert (
+            f"error: {bag}:/odom: 150 samples within 5.9 ms (25253 Hz): the file holds no capture times"
+            in err
+        )
+        assert len(err.strip().splitlines()) == 1 and "--time" not in err
+        assert not (tmp_path / "u.csv").exists()
+    code, _, err = run("verify-limits", str(bag), "--no-advice", "--report", str(tmp_path / "r.json"))
+    assert code == 1, err
+    checks = json.loads((tmp_path / "r.json").read_text())["checks"]
+    problem = next(c for c in checks if c["id"] == "input_coverage")["details"]["problem"]
+    assert "the file holds no capture times" in problem and "try --time" not in problem
 
 
 def test_a_delay_at_the_search_limit_is_printed_as_a_lower_bound(tmp_path: Path) -> None:
@@ -267,3 +280,69 @@ def test_a_stream_of_one_sample_is_named_not_up_sampled_silently(tmp_path: Path)
     two = writers_ros.write_ros2_bag(tmp_path / "two", "/pose", "PoseStamped", *_line(2, 0.1, 50))
     code, _, err = run("upsample", str(two), "-o", str(tmp_path / "y.csv"))
     assert code == 0 and "single_sample" not in err
+
+
+# --- hints name what the command takes ---------------------------------------------------------
+
+#: The commands a hint may send the user to.
+COMMANDS = ("info", "upsample", "verify-limits", "render")
+
+
+def _takes(command: str) -> set[str]:
+    """The long options of a command, as Click knows them."""
+    return {opt for p in cli.commands[command].params for opt in p.opts if opt.startswith("--")}
+
+
+def _refused_options(command: str, text: str) -> list[str]:
+    """The options ``text`` names that ``command`` refuses, unless the clause naming them also
+    names a command that takes them ("verify-limits and render take --up y")."""
+    import re
+
+    refused = []
+    for line in text.splitlines():
+        for m in re.finditer(r"(?<![\w-])--[a-z][a-z0-9-]*", line):
+            option = m.group(0)
+            if option in _takes(command):
+                continue
+            clause = re.split(r"[;:(]", line[: m.start()])[-1]
+            named = [c for c in COMMANDS if re.search(rf"(?<![\w-]){c}(?![\w-])", clause)]
+            if not any(option in _takes(c) for c in named):
+                refused.append(f"{option} in {line.strip()!r}")
+    return refused
+
+
+def test_hints_of_info_and_upsample_name_only_options_they_take(tmp_path: Path) -> None:
+    """Every fixture, the zero-quaternion odometry and the Motive export (Y-up) through info and
+    upsample: an option a message names is one the same command takes, or the message names the
+    command that does."""
+    sys.path.insert(0, str(FIXTURES))
+    import generate
+
+    t, p, _ = _line(40, 0.5, 50)
+    odom = writers_ros.write_ros1_bag(tmp_path / "odom.bag", "/odom", "Odometry", t, p, np.zeros((40, 4)))
+    logs = [(FIXTURES / fx.name, fx.select) for fx in generate.FIXTURES] + [(odom, ())]
+    seen = 0
+    for log, select in logs:
+        for command, extra in (
+            ("info", ("--json",)),
+            ("upsample", ("-o", str(tmp_path / "u.csv"), "--force")),
+        ):
+            code, out, err = run(command, str(log), *select, *extra)
+            assert code in (0, 3), err
+            text = (
+                err
+                + "\n"
+                + "\n".join(
+                    f["message"] for f in (json.loads(out).get("findings", []) if out.strip() else [])
+                )
+            )
+            seen += text.count("--")
+            assert not _refused_options(command, text), (log.name, command)
+    assert seen > 0
+    # The two hints that named what these commands refuse.
+    _, _, err = run("info", str(odom))
+    assert "verify-limits and render read the positions alone with --orientation off" in err
+    _, _, err = run(
+        "upsample", str(FIXTURES / "hand_motive.csv"), "--subject", "Hand", "-o", str(tmp_path / "m.csv")
+    )
+    assert "verify-limits and render take --up y" in err

@@ -155,10 +155,14 @@ def test_any_urdf_with_ee_frame_and_srdf() -> None:
     urdf = _erd_file(PANDA_URDF)
     robot = load_robot(urdf, ee_frame="panda_hand", srdf=_erd_file(PANDA_SRDF))
     assert robot.nq == 7 and robot.name == "panda" and robot.home_name == "default"
-    # Without an SRDF: the neutral configuration clipped into the limits (joint 4 ≤ −0.0698).
-    bare = load_robot(urdf, ee_frame="panda_link8")
-    assert bare.home_name is None
-    assert bare.q_home[3] == pytest.approx(-0.0698)
+    assert (
+        robot.home_from
+        == "the SRDF state 'default', the first of default, home, ready, neutral in panda.srdf"
+    )
+    # Without --srdf: the SRDF beside the URDF (../srdf/panda.srdf), said so.
+    beside = load_robot(urdf, ee_frame="panda_link8")
+    assert beside.home_name == "default" and "(found beside the URDF)" in beside.home_from
+    np.testing.assert_array_equal(beside.q_home, robot.q_home)
     with pytest.raises(ModelError, match="no tool frame") as info:
         load_robot(urdf)
     assert "panda_hand_tcp" in info.value.candidates
@@ -262,3 +266,35 @@ def test_to_json_names_the_robot(panda: robot_module.Robot) -> None:
     version = importlib.metadata.version("example-robot-data")
     assert out["source"] == f"example-robot-data {version}:{PANDA_URDF}"  # no machine-specific path
     assert out["limits"]["profile"] == "franka" and len(out["limits"]["ddq_max"]) == 7
+
+
+def _condition_number(robot: robot_module.Robot, q: np.ndarray) -> float:
+    """σ_max/σ_min of the tool Jacobian, by Pinocchio (not the kernel the home search uses)."""
+    data = robot.model.createData()
+    J = pin.computeFrameJacobian(robot.model, data, q, robot.ee_frame_id, pin.LOCAL_WORLD_ALIGNED)
+    return float(np.linalg.cond(J))
+
+
+def test_a_urdf_without_srdf_or_home_gets_a_well_conditioned_home(tmp_path: Path) -> None:
+    """Not the neutral configuration clipped into the limits (the Panda stretched out, condition
+    number 46, beyond the singularity check's 30): the best conditioned one within the limits, the
+    same on every load, and the robot says how it was chosen."""
+    urdf = tmp_path / "my_arm.urdf"
+    urdf.write_text(_erd_file(PANDA_URDF).read_text())
+    arm = load_robot(urdf, ee_frame="panda_hand_tcp")
+    assert arm.home_name is None and arm.home_from.startswith("chosen: the best conditioned of 512")
+    assert "nor an SRDF" in arm.home_from and arm.to_json()["home_from"] == arm.home_from
+    assert np.all(arm.q_home > arm.limits.q_min) and np.all(arm.q_home < arm.limits.q_max)
+    clipped = np.clip(pin.neutral(arm.model), arm.limits.q_min, arm.limits.q_max)
+    assert _condition_number(arm, clipped) > 30.0  # the singularity check fails it
+    assert _condition_number(arm, arm.q_home) < 17.0  # below the singularity check's warning
+    assert f"{_condition_number(arm, arm.q_home):.3g}" in arm.home_from
+    np.testing.assert_array_equal(load_robot(urdf, ee_frame="panda_hand_tcp").q_home, arm.q_home)
+    # The tool is within reach of the shoulder, not folded onto the base or stretched out.
+    p, _ = forward_kinematics(arm, arm.q_home[None, :])
+    shoulder, radius = arm.reach_sphere()
+    assert 0.3 * radius < np.linalg.norm(p[0] - shoulder) < 0.8 * radius
+    # Given values are taken as they are, and said so.
+    given = load_robot(urdf, ee_frame="panda_hand_tcp", home=list(clipped))
+    assert given.home_from == "the joint values given"
+    np.testing.assert_allclose(given.q_home, clipped)

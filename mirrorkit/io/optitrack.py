@@ -132,8 +132,8 @@ def read(path: Path, selection: Selection) -> LogContents:
     f.findings.append(
         Finding(
             "y_up",
-            "OptiTrack Motive's global frame is Y-up; pass --up y so that the robot's up is the "
-            "tracker's Y axis",
+            "OptiTrack Motive's global frame is Y-up; verify-limits and render take --up y so that "
+            "the robot's up is the tracker's Y axis (upsample keeps the tracker's frame)",
         )
     )
     t_ns = _times(f, table)

@@ -739,7 +739,9 @@ def _log_contents(
     findings: list[Finding] = []
     log_ns = log_ns_per_msg[poses.msg_index]
     if selection.time == "log":
-        t_ns, clock = log_ns, "log"
+        # With every header stamp zero the log times are the only times: the same clock as
+        # without --time log, so that what is said about them does not send the user back.
+        t_ns, clock = log_ns, "log_zero_stamps" if len(poses) and not poses.stamp_ns.any() else "log"
     else:
         unset = poses.stamp_ns == 0
         t_ns = np.where(unset, log_ns, poses.stamp_ns)
