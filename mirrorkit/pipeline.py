@@ -37,7 +37,7 @@ if TYPE_CHECKING:
 VERIFY_PIECE = 8192
 
 #: Formats of commands already up-sampled by ``mirrorkit upsample`` (taken as the command).
-UPSAMPLED_FORMATS = ("mirrorkit-csv", "mirrorkit-npz")
+UPSAMPLED_FORMATS = ("mirrorkit-csv", "mirrorkit-npz", "mirrorkit-mcap")
 
 #: A progress callback: ``progress(stage, fraction_done)``.
 Progress = Callable[[str, float], None]

@@ -388,7 +388,9 @@ class RecordingWriter:
         self._log(out, findings, checks)
         rows_3d, rows = self._rows_3d, out.rows
         blueprint = _blueprint(rrb, self._robot_entity, self._base_frame, self.config, self._top)
-        self._rec.send_blueprint(blueprint, make_active=False, make_default=True)
+        # Active, not only the default: the viewer reads the data first and lays it out by its own
+        # heuristics, and a default arriving later only replaces that on "reset blueprint".
+        self._rec.send_blueprint(blueprint, make_active=True, make_default=True)
         self._rec.flush()
         self._rec.disconnect()  # rerun's sink writes the footer and closes the FIFO
         self._drain.close()

@@ -164,7 +164,7 @@ def _margin(c: dict[str, Any]) -> str:
     if c["kind"] == "min":  # a quantity that must stay at least the limit
         unit = c["unit"].split()[0]
         unit = "percentage points" if unit == "%" else unit
-        if c["passed"] and value < limit:  # within the comparison's tolerance: at the limit
+        if c.get("passed") and value < limit:  # within the comparison's tolerance: at the limit
             value = limit
         side = "above" if value >= limit else "below"
         return f"{abs(value - limit):.4g} {unit} {side} the minimum"
@@ -174,7 +174,7 @@ def _margin(c: dict[str, Any]) -> str:
         # The condition number at an exact singularity: the Jacobian has lost rank.
         return "beyond any limit (rank lost)" if value > 0 else "—"
     ratio = value / limit
-    if c["passed"]:  # beyond the limit by less than the comparison's tolerance: at it
+    if c.get("passed"):  # beyond the limit by less than the comparison's tolerance: at it
         ratio = min(ratio, 1.0)
     return f"{100 * (1 - ratio):.1f} %" if ratio <= 1.0 else f"{ratio:.3g}× the limit"
 

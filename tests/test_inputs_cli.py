@@ -67,7 +67,7 @@ def test_a_db3_beside_its_metadata_is_read_as_the_bag() -> None:
 def outputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     d = tmp_path_factory.mktemp("outputs")
     paths = {}
-    for suffix in ("csv", "npz"):
+    for suffix in ("csv", "npz", "mcap"):
         paths[suffix] = d / f"hand.{suffix}"
         code, _, err = run(
             "upsample", str(FIXTURES / "hand_nexus.csv"), "--subject", "Hand", "-o", str(paths[suffix]), "-q"
@@ -76,7 +76,7 @@ def outputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return paths
 
 
-@pytest.mark.parametrize("suffix", ["csv", "npz"])
+@pytest.mark.parametrize("suffix", ["csv", "npz", "mcap"])
 def test_info_on_mirrorkit_outputs_reads_rest_as_held_not_a_gap(
     outputs: dict[str, Path], suffix: str
 ) -> None:
@@ -90,16 +90,24 @@ def test_info_on_mirrorkit_outputs_reads_rest_as_held_not_a_gap(
     # those repeat one pose, a hold, not missing data.
     assert info["holds"] and info["holds"][0]["start_s"] == 0.0
     assert not [f for f in info["findings"] if f["code"] in ("gaps", "implausible_rate")]
-    if suffix == "npz":
+    if suffix in ("npz", "mcap"):
         assert info["declared_rate_hz"] == 1000.0
 
 
-def test_verify_limits_takes_an_npz_as_the_command(outputs: dict[str, Path], tmp_path: Path) -> None:
-    report = tmp_path / "r.json"
-    code, _, err = run("verify-limits", str(outputs["npz"]), "--quiet", "--report", str(report))
-    assert code in (0, 1), err
-    data = json.loads(report.read_text())
-    assert data["input"]["format"] == "mirrorkit-npz" and data["input"]["upsampled"] is False
+def test_verify_limits_takes_each_output_of_upsample_as_the_command(
+    outputs: dict[str, Path], tmp_path: Path
+) -> None:
+    """The CSV, the NPZ and the MCAP of one up-sampling are the same command: none is up-sampled
+    again, and all three give the same checks."""
+    found = {}
+    for suffix, path in outputs.items():
+        report = tmp_path / f"{suffix}.json"
+        code, _, err = run("verify-limits", str(path), "--quiet", "--no-advice", "--report", str(report))
+        assert code in (0, 1), err
+        data = json.loads(report.read_text())
+        assert data["input"]["format"] == f"mirrorkit-{suffix}" and data["input"]["upsampled"] is False
+        found[suffix] = (data["summary"]["command_samples"], [(c["id"], c["passed"]) for c in data["checks"]])
+    assert found["mcap"] == found["npz"] == found["csv"]
 
 
 def test_an_npz_without_the_arrays_is_refused(tmp_path: Path) -> None:

@@ -125,6 +125,24 @@ def test_rerun_verifies_the_file(rendered: tuple[Path, RecordingInfo]) -> None:
     assert done.returncode == 0, done.stderr
 
 
+def test_the_blueprint_is_the_one_the_viewer_opens_with(rendered: tuple[Path, RecordingInfo]) -> None:
+    """The file activates its blueprint for the recording's application (rerun's
+    BlueprintActivationCommand, make_active): a viewer that has laid the data out by its own
+    heuristics before the blueprint arrives switches to it, not only on "reset blueprint"."""
+    import re
+
+    done = subprocess.run([RERUN, "rrd", "print", rendered[0]], capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr
+    commands = re.findall(
+        r'BlueprintActivationCommand\(StoreId\(Blueprint, "([^"]+)", "[^"]+"\), make_active: (\w+), '
+        r"make_default: (\w+)\)",
+        done.stdout,
+    )
+    assert commands == [("mirrorkit", "true", "true")]
+    recordings = re.findall(r'StoreId\(\s*Recording,\s*"([^"]+)"', done.stdout)
+    assert set(recordings) == {"mirrorkit"}  # the blueprint's application is the recording's
+
+
 def test_the_entities_are_there(recording: Recording, rendered: tuple[Path, RecordingInfo]) -> None:
     joints = [f"/arm/joints/panda_joint{j}" for j in range(1, 8)]
     plots = [f"/plots/orientation/{c}/{s}" for c in "wxyz" for s in ("input", "command")]

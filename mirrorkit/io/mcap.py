@@ -17,6 +17,7 @@ file claims is checked against its size before anything is read.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import json
 import re
@@ -126,7 +127,37 @@ def read(path: Path, selection: Selection) -> LogContents:
             ) from None
         log = _Log(path, f, reader, summary)
         groups = {g.topic: g for g in log.groups()}
-        return rosmsg.contents(path, "mcap", list(groups), lambda t: log.decode(groups[t]), selection)
+        contents = rosmsg.contents(path, "mcap", list(groups), lambda t: log.decode(groups[t]), selection)
+        return _as_command(contents, reader, summary)
+
+
+#: The format of an MCAP written by ``mirrorkit upsample``: a command, taken as it is (as its
+#: CSV and NPZ are).
+FORMAT_COMMAND = "mirrorkit-mcap"
+
+
+def _as_command(contents: LogContents, reader: SeekingReader, summary: Summary | None) -> LogContents:
+    """``contents`` as a command already up-sampled when the file is ``mirrorkit upsample``'s (its
+    ``mirrorkit`` metadata, the pose on its topic, selected), declaring the rate it was written at;
+    else as it is."""
+    from mirrorkit.io.trajectory_csv import declared_rate
+    from mirrorkit.io.trajectory_writers import MCAP_TOPIC
+
+    names = {m.name for m in summary.metadata_indexes} if summary is not None else set()
+    if "mirrorkit" not in names or contents.stream.source.name != MCAP_TOPIC:
+        return contents
+    meta: Any = {}
+    for record in reader.iter_metadata():
+        if record.name == "mirrorkit":
+            try:
+                meta = json.loads(record.metadata.get("parameters", "{}"))
+            except json.JSONDecodeError:
+                meta = {}
+    source = dataclasses.replace(
+        contents.stream.source, format=FORMAT_COMMAND, declared_rate_hz=declared_rate(meta)
+    )
+    stream = dataclasses.replace(contents.stream, source=source)
+    return dataclasses.replace(contents, format=FORMAT_COMMAND, stream=stream)
 
 
 @contextlib.contextmanager

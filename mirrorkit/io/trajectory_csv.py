@@ -206,9 +206,15 @@ def read_npz(path: Path, selection: Selection) -> LogContents:
     """The trajectory of an NPZ as a :class:`LogContents` (one stream, named ``trajectory``); the
     rate it was written at (``meta.upsample.rate_hz``) is its declared rate."""
     table, meta = read_npz_table(path)
-    rate = (meta.get("upsample") or {}).get("rate_hz") if isinstance(meta.get("upsample"), dict) else None
-    declared = float(rate) if isinstance(rate, (int, float)) and not isinstance(rate, bool) else None
-    return _contents(path, table, FORMAT_NPZ, declared)
+    return _contents(path, table, FORMAT_NPZ, declared_rate(meta))
+
+
+def declared_rate(meta: Any) -> float | None:
+    """The rate a file written by ``mirrorkit upsample`` was written at, from its parameters
+    (``meta["upsample"]["rate_hz"]``) [Hz], or None."""
+    upsample = meta.get("upsample") if isinstance(meta, dict) else None
+    rate = upsample.get("rate_hz") if isinstance(upsample, dict) else None
+    return float(rate) if isinstance(rate, (int, float)) and not isinstance(rate, bool) else None
 
 
 def _contents(path: Path, table: TrajectoryTable, fmt: str, declared_rate_hz: float | None) -> LogContents:
