@@ -66,7 +66,7 @@ def wait_for(what: str, probe: Any, timeout_s: float) -> Any:
 
 def _http(url: str) -> bytes | None:
     try:
-        with urllib.request.urlopen(url, timeout=2) as answer:  # noqa: S310 (127.0.0.1 only)
+        with urllib.request.urlopen(url, timeout=2) as answer:
             return bytes(answer.read())
     except OSError:
         return None
@@ -129,7 +129,7 @@ async def _screenshot(
         while (left := end - time.monotonic()) > 0:
             try:
                 message = await asyncio.wait_for(ws.read_message(), left)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 return
             if message is None:
                 return
@@ -169,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
             with process(browser, Path(tmp) / "chromium.log"):
                 port_file = profile / "DevToolsActivePort"
                 port = wait_for(
-                    "chromium", lambda: port_file.is_file() and port_file.read_text().split()[0] or None, 30
+                    "chromium", lambda: (port_file.is_file() and port_file.read_text().split()[0]) or None, 30
                 )
                 pages = json.loads(wait_for("DevTools", lambda: _http(f"http://{HOST}:{port}/json/list"), 30))
                 ws_url = next(p["webSocketDebuggerUrl"] for p in pages if p.get("type") == "page")
@@ -184,7 +184,8 @@ def main(argv: list[str] | None = None) -> int:
             (args.logs / "console.log").write_text("\n".join(console) + "\n")
     args.png.write_bytes(png)
     print(
-        f"wrote {args.png} ({len(png) / 1e3:.0f} kB): {args.recording} in rerun's web viewer after {args.wait:g} s"
+        f"wrote {args.png} ({len(png) / 1e3:.0f} kB): {args.recording} in rerun's web viewer "
+        f"after {args.wait:g} s"
     )
     return 0
 
