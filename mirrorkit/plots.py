@@ -254,7 +254,14 @@ def failing_spans(run: VerifyRun, report: dict[str, Any]) -> tuple[Span, ...]:
         t_ns = run.joints.t_ns
         found = attribution.intervals(np.asarray(beyond.any(axis=1), dtype=bool), t_ns)
         found.sort(key=lambda iv: -(iv.stop - iv.start))
-        for k, iv in enumerate(sorted(found[: attribution.MAX_INTERVALS], key=lambda iv: iv.start)):
+        kept = found[: attribution.MAX_INTERVALS]
+        # The interval of the worst sample is always drawn, however short (a spike of the torque
+        # rate): the report names its time, and the figure must show a bar there.
+        worst = int(np.searchsorted(t_ns, c["t_ns"])) if c["t_ns"] is not None else -1
+        at_worst = [iv for iv in found if iv.start <= worst < iv.stop]
+        if at_worst and at_worst[0] not in kept:
+            kept = [*kept[:-1], at_worst[0]]
+        for k, iv in enumerate(sorted(kept, key=lambda iv: iv.start)):
             causes: tuple[dict[str, Any], ...] = ()
             if c["id"] in _LIMIT_WORDS:
                 per_joint = beyond[iv.start : iv.stop].sum(axis=0)
@@ -594,13 +601,32 @@ def _joint_motion(sig: _Signals, which: str) -> str:
     demand = {d["joint"]: d for d in (sig.check(name).get("details") or {}).get("demand") or []}
 
     def draw(ax: Axes, j: int) -> None:
-        demanded.plot(ax, j, color=DEMAND_COLOR, linewidth=0.7, label="demanded")
-        executed.plot(ax, j, color=EXECUTED_COLOR, label="executed")
         top = executed.peak(j)
         if limits is not None:
-            _hlines(ax, [-limits[j], limits[j]], f"limit ±{limits[j]:g} {unit}")
             top = max(top, float(limits[j]), min(demanded.peak(j), 3.0 * float(limits[j])))
-        ax.set_ylim(-1.1 * top or -1.0, 1.1 * top or 1.0)
+        edge = 1.1 * top or 1.0
+        # A demand beyond the axis (more than 3x the limit) is drawn along its edge, and said so.
+        ax.plot(
+            demanded.t[:, j],
+            np.clip(demanded.y[:, j], -edge, edge),
+            color=DEMAND_COLOR,
+            linewidth=0.7,
+            label="demanded",
+            gid=f"demanded-{j}",
+        )
+        if demanded.peak(j) > edge:
+            ax.text(
+                0.005,
+                0.04,
+                f"demanded beyond the axis, up to {demanded.peak(j):.3g} {unit}",
+                transform=ax.transAxes,
+                fontsize=6.5,
+                color=DEMAND_COLOR,
+            )
+        executed.plot(ax, j, color=EXECUTED_COLOR, label="executed")
+        if limits is not None:
+            _hlines(ax, [-limits[j], limits[j]], f"limit ±{limits[j]:g} {unit}")
+        ax.set_ylim(-edge, edge)
         if j == 0:
             ax.legend(loc="upper right", ncol=3)
 

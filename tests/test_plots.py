@@ -366,3 +366,121 @@ def test_html_of_the_markdown_mirrorkit_writes() -> None:
     assert cells == [["check", "result"], ["ik_residual", "FAIL"], ["a | b", "pass"]]
     assert "".join(body[5].itertext()) == "mirrorkit verify-limits a.csv --scale 0.47"
     assert [e.tag for e in body[6]] == [f"{SVG}svg"]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_strip_labels_cover_neither_each_other_nor_another_bar(seed: int) -> None:
+    """The labels of the failing-interval strip, measured as matplotlib draws them: none overlaps
+    another label or a bar it does not belong to, and each stays within the axis. Randomised
+    intervals of two checks over 20 s, with long labels."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    rng = np.random.default_rng(seed)
+    spans = []
+    for check in ("torque_rate", "ik_residual"):
+        starts = np.sort(rng.uniform(0.0, 19.0, 4))
+        for k, a in enumerate(starts):
+            b = a + float(rng.choice([0.001, 0.05, 0.4, 2.0]))
+            note = "panda_joint4 velocity limit; singularity (81 %)" if k % 2 else "beyond the arm's reach"
+            spans.append(plots.Span(check, k, round(float(a), 3), round(min(float(b), 20.0), 3), (), note))
+    rows = list(dict.fromkeys(s.check for s in spans))
+    with plots.figure_style("strip-test"):
+        fig = Figure(figsize=(plots.WIDTH_IN, 1.5))
+        FigureCanvasAgg(fig)
+        width = 1.0 - (plots.LEFT_IN + plots.RIGHT_IN) / plots.WIDTH_IN
+        ax = fig.add_axes((plots.LEFT_IN / plots.WIDTH_IN, 0.2, width, 0.6))
+        ax.set_xlim(0.0, 20.0)
+        plots._strip(ax, spans, rows, (0.0, 20.0))
+        renderer = fig.canvas.get_renderer()
+        frame = ax.get_window_extent(renderer)
+        labels = [t.get_window_extent(renderer) for t in ax.texts]
+        bars = [(c, c.get_window_extent(renderer)) for c in ax.collections]
+    assert labels
+    for i, a in enumerate(labels):
+        assert frame.x0 - 0.5 <= a.x0 and a.x1 <= frame.x1 + 0.5
+        for b in labels[i + 1 :]:
+            assert not a.overlaps(b), (a, b)
+        # A label overlaps only its own bar (drawn inside it, in white) or none.
+        covered = [bar for _, bar in bars if a.overlaps(bar) and a.y0 < bar.y1 and bar.y0 < a.y1]
+        assert len(covered) <= 1
+
+
+def test_the_strip_has_a_bar_at_the_worst_violation_however_short() -> None:
+    """A torque rate beyond its limit in twelve long stretches and, worst of all, one sample of
+    1 ms: only the longest ten stretches are drawn, and the one of the worst sample as well."""
+    from mirrorkit import checks
+
+    robot = load_robot("panda")
+    lim = robot.limits
+    t_ns = np.arange(20_000, dtype=np.int64) * 1_000_000  # 20 s at 1 kHz
+    n = robot.nq
+    tau = np.zeros((t_ns.size, n))
+    rate = np.zeros(t_ns.size)
+    for k in range(12):  # 12 stretches of 0.3 s at 1.5x the torque-rate limit of joint 1
+        rate[1000 + 1500 * k : 1300 + 1500 * k] = 1.5 * lim.dtau_max[0]
+    spike = 19_500
+    rate[spike] = 40.0 * lim.dtau_max[0]
+    tau[:, 0] = np.cumsum(rate) * 1e-3
+    derivative = checks.derivative(t_ns, tau)
+    worst = int(np.argmax(np.abs(derivative[:, 0]) / lim.dtau_max[0]))
+    assert worst == spike
+    zeros = np.zeros((t_ns.size, n))
+
+    class Joints(SimpleNamespace):
+        def __len__(self) -> int:
+            return int(self.t_ns.size)
+
+    run = SimpleNamespace(
+        robot=robot,
+        joints=Joints(t_ns=t_ns, q=np.tile(robot.q_home, (t_ns.size, 1)), dq=zeros, ddq=zeros, dddq=zeros),
+        trajectory=SimpleNamespace(t_ns=t_ns),
+        tau=tau,
+    )
+    check = {"id": "torque_rate", "passed": False, "t_ns": int(t_ns[spike]), "limit": float(lim.dtau_max[0])}
+    spans = plots.failing_spans(run, {"checks": [check]})  # type: ignore[arg-type]
+    assert len(spans) == 10
+    assert any(s.start_s <= 19.5 <= s.end_s for s in spans), [(s.start_s, s.end_s) for s in spans]
+    assert spans[-1].causes[0]["joint"] == robot.joint_names[0]
+
+
+def _y_extents(element: ET.Element) -> list[tuple[float, float]]:
+    """The vertical extent of each path under an element, in SVG points."""
+    out = []
+    for path in element.iter(f"{SVG}path"):
+        numbers = [float(x) for x in re.findall(r"-?\d+(?:\.\d+)?(?:e-?\d+)?", path.get("d", ""))]
+        ys = numbers[1::2]
+        out.append((min(ys), max(ys)))
+    return out
+
+
+def test_the_demanded_curve_stays_on_its_axis(failing: dict[str, Path], tmp_path: Path) -> None:
+    """The demand can be many times the limit (here with tight joint velocity and acceleration
+    limits); its curve is drawn within its axis, along the edge where the demand is beyond it, and
+    the axis then says how far it goes."""
+    config = tmp_path / "tight.toml"
+    config.write_text("[limits]\ndq_max = 0.1\nddq_max = 1.0\n")
+    tight = ["--config", str(config), "--report", str(tmp_path / "r.json")]
+    result = CliRunner().invoke(cli, [*failing["args"], *tight, "--plots", str(tmp_path / "figures")])
+    assert result.exit_code == 1, result.stderr
+    report = json.loads((tmp_path / "r.json").read_text())
+    beyond = 0
+    for name, check in (
+        ("joint_velocity.svg", "joint_velocity"),
+        ("joint_acceleration.svg", "joint_acceleration"),
+    ):
+        root = _svg(tmp_path / "figures" / name)
+        demand = {d["joint"]: d for d in _check(report, check)["details"]["demand"]}
+        for j, joint in enumerate(demand):
+            axes = _group(root, f"axes-{joint}")
+            (top, bottom) = _y_extents(_group(axes, f"axes-{joint}-frame"))[0]
+            path = _group(axes, f"demanded-{j}").find(f"{SVG}path")
+            assert path is not None
+            if path.get("d", "").split() == ["M", "0", "0"]:  # no sample where it counts
+                continue
+            (lo, hi) = _y_extents(_group(axes, f"demanded-{j}"))[0]
+            assert top - 0.5 <= lo and hi <= bottom + 0.5, (name, joint)
+            said = any(t.startswith("demanded beyond the axis") for t in _texts(axes))
+            assert said == (demand[joint]["ratio"] > 3.3 * 1.0001), (name, joint, demand[joint]["ratio"])
+            beyond += said
+    assert beyond > 0  # the fixture demands more than the axis shows somewhere
