@@ -7,7 +7,7 @@ setting                   searched for                                          
 ========================  =====================================================  ================
 ``--up y`` (or ``z``)     the other vertical axis, when a ``vertical_axis``      —
                           finding suggests it or the reader says Y-up
-``--scale S``             the largest displacement scale that passes             [0.1, S_given)
+``--scale S``             the largest displacement scale that passes             [0.01, S_given)
 ``--rotation-scale R``    the largest rotation scale (``--orientation scaled``)  [0, R_given)
 ``--time-scale F``        the smallest slow-down that passes                     (F_given, 10]
 ``--place auto``          the placement search of :mod:`mirrorkit.placement`     —
@@ -73,7 +73,8 @@ PREVIEW_RATE_HZ = 100
 RATE_BOUND_CHECKS = ("tracking_error", "torque_rate")
 #: Safer values tried at full rate when the preview's best fails there.
 FULL_RATE_RETRIES = 2
-SCALE_MIN = 0.1
+#: The smallest displacement scale searched: a turtlebot's or a room-sized capture may need 0.02.
+SCALE_MIN = 0.01
 TIME_SCALE_MAX = 10.0
 #: Bisection stops when hi/lo (scale, slow-down) or hi − lo (rotation scale) is at most this.
 RATIO_TOLERANCE = 1.15
@@ -228,6 +229,8 @@ def advise(
     if not run.inspection.poses:
         raise ValueError("the advice runs the log again: give it the run with its poses (with_poses)")
     search = _Search(run.inspection, run.robot, config, progress)
+    if run.upsampled is not None:
+        search.speed_m_s = float(run.upsampled.stats.input_max_v_m_s)
     coverage = next((c for c in run.checks if c.id == "input_coverage" and not c.passed), None)
     if coverage is not None:
         problem = (coverage.details or {}).get("problem") or "the accepted samples do not cover the log"
@@ -280,14 +283,14 @@ class _Search:
         except ConfigError:
             self.preview_upsample = up
         s = inspection.stream
-        p, q, t = s.p[s.valid], s.q[s.valid], s.t_ns[s.valid]
+        p, q = s.p[s.valid], s.q[s.valid]
         #: The diagonal of the hand's bounding box [m].
         self.extent_m = float(np.linalg.norm(np.ptp(p, axis=0)))
         #: The hand's largest rotation from its first orientation [deg].
         self.turn_deg = float(np.degrees(np.max(quat.rotation_angle(q[:1], q))))
-        #: The hand's peak speed between consecutive valid samples [m/s].
-        dt = np.diff(t).astype(np.float64) * 1e-9
-        self.speed_m_s = float(np.max(np.linalg.norm(np.diff(p, axis=0), axis=1) / dt)) if dt.size else 0.0
+        #: The input's peak speed as the report gives it (``input_max_v_m_s``, the up-sampler's
+        #: accepted targets; :func:`advise` sets it from the run) [m/s].
+        self.speed_m_s = 0.0
 
     def reread(self, **calibration: Any) -> None:
         """Search from now on with these calibration settings in force (``up="y"``)."""
@@ -444,7 +447,7 @@ class _Search:
         if found.safe_end_fails:
             return _skipped(
                 "--time-scale",
-                f"nothing passes even {TIME_SCALE_MAX:g}x slower (the hand's peak speed {speed:.2f} m/s "
+                f"nothing passes even {TIME_SCALE_MAX:g}x slower (the input's peak speed {speed:.2f} m/s "
                 f"becomes {speed / TIME_SCALE_MAX:.2f} m/s): speed is not what fails: {_failing(found.run)}",
             )
         if found.value is None:
@@ -453,7 +456,7 @@ class _Search:
             "--time-scale",
             argv,
             ("--time-scale", f"{found.value:g}"),
-            f"passes replayed {found.value:g}x slower: the hand's peak speed {speed:.2f} m/s becomes "
+            f"passes replayed {found.value:g}x slower: the input's peak speed {speed:.2f} m/s becomes "
             f"{speed / found.value:.2f} m/s",
         )
 

@@ -89,6 +89,9 @@ def test_advice_on_a_failing_fixture_suggests_commands_that_pass(tmp_path: Path)
     assert {s["option"] for s in passing} >= {"--scale", "--place"}
     placed = next(s for s in passing if s["option"] == "--place")
     assert placed["config"][0] == "[retarget]" and placed["config"][1].startswith("q_base_tracker = [")
+    # The peak speed the advice names is the one the report gives for the input.
+    slower = next(s for s in report["advice"]["suggestions"] if s["option"] == "--time-scale")
+    assert f"the input's peak speed {report['summary']['input_max_v_m_s']:.2f} m/s" in slower["message"]
     markdown = (tmp_path / "r.md").read_text()
     assert "## Advice" in markdown
     for s in passing:
@@ -116,12 +119,12 @@ def test_no_advice_skips_the_search(tmp_path: Path) -> None:
 
 
 def test_where_nothing_in_range_passes_the_advice_says_why(tmp_path: Path) -> None:
-    """A command 10 m beyond the home pose: out of reach even at a tenth of the scale."""
+    """A command 100 m beyond the home pose: out of reach even at a hundredth of the scale."""
     panda = load_robot("panda")
     p0, q0 = panda.home_pose()
     n = 2000
     s = np.linspace(0.0, 1.0, n)
-    p = p0 + np.column_stack([10.0 * s * s * (3 - 2 * s), 0 * s, 0 * s])
+    p = p0 + np.column_stack([100.0 * s * s * (3 - 2 * s), 0 * s, 0 * s])
     v = np.vstack([np.zeros((1, 3)), np.diff(p, axis=0) / 1e-3])
     path = tmp_path / "far.csv"
     t_ns = np.arange(n, dtype=np.int64) * 1_000_000
@@ -134,14 +137,14 @@ def test_where_nothing_in_range_passes_the_advice_says_why(tmp_path: Path) -> No
     assert not any(s["passed"] for s in advice["suggestions"])
     scale = by_option["--scale"]["message"]
     assert scale.startswith(
-        "nothing passes at any scale down to 0.1: the hand's motion spans 10.00 m (1.00 m"
+        "nothing passes at any scale down to 0.01: the hand's motion spans 100.00 m (1.00 m"
     )
     assert "ik_residual" in scale
     assert by_option["--rotation-scale"]["message"].startswith("the hand turns only")
     assert "already up-sampled" in by_option["--time-scale"]["message"]
     assert "still fails" in by_option["--place"]["message"]
     assert by_option["combined"]["message"].startswith(
-        "nothing passes even with all of them at once (scale 0.1)"
+        "nothing passes even with all of them at once (scale 0.01)"
     )
     assert "advice: 0 of 5 searched settings pass" in err
     # The search is deterministic: the same run gives the same report, advice included.
@@ -285,3 +288,28 @@ def test_the_markdown_offers_config_lines_only_for_a_placement_that_passes() -> 
     }
     text = "\n".join(advice_markdown({**advice, "suggestions": [passes]}))
     assert "```toml" in text and lines[1] in text
+
+
+def test_a_room_sized_motion_is_advised_a_scale_below_a_tenth(tmp_path: Path) -> None:
+    """A command 6 m long (a mobile robot's or a room's capture): a tenth of it is still beyond
+    the arm's reach; the scale search goes on below 0.1 to one that passes, and it does."""
+    panda = load_robot("panda")
+    p0, q0 = panda.home_pose()
+    n = 4000
+    s = np.linspace(0.0, 1.0, n)
+    p = p0 + np.column_stack([6.0 * s * s * (3 - 2 * s), 0 * s, 0 * s])
+    v = np.vstack([np.zeros((1, 3)), np.diff(p, axis=0) / 1e-3])
+    path = tmp_path / "room.csv"
+    command = SimpleNamespace(
+        t_ns=np.arange(n, dtype=np.int64) * 1_000_000, p=p, q=np.tile(q0, (n, 1)), v=v, w=0 * v
+    )
+    write_trajectory(path, command, {})
+    code, _ = _verify(str(path), "--scale", "0.1", "--report", str(tmp_path / "r.json"))
+    assert code == 1
+    advice = json.loads((tmp_path / "r.json").read_text())["advice"]
+    scale = next(s for s in advice["suggestions"] if s["option"] == "--scale")
+    assert scale["passed"], scale["message"]
+    value = float(scale["options"][1])
+    assert 0.01 <= value < 0.1
+    code, rerun_err = _rerun(scale["command"])
+    assert code == 0, rerun_err

@@ -354,3 +354,22 @@ def test_hints_of_info_and_upsample_name_only_options_they_take(tmp_path: Path) 
         "upsample", str(FIXTURES / "hand_motive.csv"), "--subject", "Hand", "-o", str(tmp_path / "m.csv")
     )
     assert "verify-limits and render take --up y" in err
+
+
+def test_an_error_line_names_at_most_twenty_streams_and_points_to_info(tmp_path: Path) -> None:
+    """A file of 346 streams and a selection that names none: the line names the first 20 and
+    says how many more `mirrorkit info` lists, instead of 17 KB of names; the error keeps all."""
+    from mirrorkit.errors import SelectionError
+    from mirrorkit.io import selection
+
+    names = [f"/body_{k:03d}/pose" for k in range(346)]
+    with pytest.raises(SelectionError) as caught:
+        selection.choose(
+            names, str, path=tmp_path / "many.bag", kind="pose topics", option="--topic",
+            matches=lambda name: False, wanted="/hand",
+        )  # fmt: skip
+    line = caught.value.one_line()
+    assert len(line) < 1000
+    assert "/body_019/pose and 326 more (mirrorkit info many.bag lists them all)" in line
+    assert "/body_020/pose" not in line
+    assert list(caught.value.candidates) == names

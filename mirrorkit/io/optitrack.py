@@ -44,7 +44,7 @@ import numpy as np
 
 from mirrorkit.errors import InputError, Place, SelectionError
 from mirrorkit.io.csvtext import CHUNK_CELLS, Cursor, Mark, TextFile, parse_numbers
-from mirrorkit.io.selection import choose, part_matcher, split_name
+from mirrorkit.io.selection import capped, choose, part_matcher, split_name
 from mirrorkit.io.vicon import _show, helical_to_quat
 from mirrorkit.rigid import RigidFitError, fit_findings, fit_rigid_body
 from mirrorkit.stream import (
@@ -492,7 +492,7 @@ def _fit_markers(
             "--markers needs marker columns, and the file has none",
             path=f.path,
             candidates=poses,
-            hint=f"choose a rigid body with --subject ({', '.join(poses) or 'none found'})",
+            hint=f"choose a rigid body with --subject ({capped(poses, f.path) if poses else 'none found'})",
         )
     if len(selection.markers) < 3 or len(set(selection.markers)) != len(selection.markers):
         raise SelectionError(

@@ -10,6 +10,10 @@ from mirrorkit.errors import SelectionError
 
 T = TypeVar("T")
 
+#: An error line names at most this many candidates (a VICON export can hold hundreds of
+#: markers); ``mirrorkit info`` lists them all, and the error's ``candidates`` hold them all.
+LISTED = 20
+
 
 def choose(
     candidates: Sequence[T],
@@ -33,10 +37,11 @@ def choose(
         wanted: The user's words, for the message.
 
     Raises:
-        SelectionError: none or several candidates match; the message lists them all.
+        SelectionError: none or several candidates match; the message lists them (the first
+            :data:`LISTED`, and how many more ``mirrorkit info`` lists), ``candidates`` all.
     """
     names = [name_of(c) for c in candidates]
-    listing = ", ".join(names) if names else "none"
+    listing = capped(names, path)
     if not candidates:
         raise SelectionError(f"no {kind} found", path=path, candidates=names, hint="is this the right file?")
     if matches is None:
@@ -58,13 +63,24 @@ def choose(
             candidates=names,
             hint=f"pass one of them to {option}",
         )
-    chosen_names = ", ".join(name_of(c) for c in chosen)
+    chosen_names = capped([name_of(c) for c in chosen], path)
     raise SelectionError(
         f"{option} {wanted} matches several {kind}: {chosen_names}",
         path=path,
         candidates=names,
         hint="name it exactly",
     )
+
+
+def capped(names: Sequence[str], path: str | Path) -> str:
+    """``a, b, c``; past :data:`LISTED` names, the first of them and ``and N more (mirrorkit info
+    FILE lists them all)``; ``none`` without any."""
+    if not names:
+        return "none"
+    if len(names) <= LISTED:
+        return ", ".join(names)
+    more = len(names) - LISTED
+    return ", ".join(names[:LISTED]) + f" and {more} more (mirrorkit info {Path(path).name} lists them all)"
 
 
 def split_name(name: str) -> tuple[str, str]:

@@ -71,7 +71,7 @@ from mirrorkit import quat
 from mirrorkit.clean import MAX_PLAUSIBLE_M
 from mirrorkit.errors import InputError, SelectionError
 from mirrorkit.io.csvtext import CHUNK_CELLS, Cursor, Mark, TextFile
-from mirrorkit.io.selection import choose, part_matcher, split_name
+from mirrorkit.io.selection import capped, choose, part_matcher, split_name
 from mirrorkit.rigid import RigidFitError, fit_findings, fit_rigid_body
 from mirrorkit.stream import (
     T_NS_LIMIT,
@@ -433,7 +433,8 @@ def _choose_pose(f: _File, streams: Sequence[_Stream], selection: Selection) -> 
                     f"--subject {wanted} names {what} ({other[0].name}), not a pose",
                     path=f.path,
                     candidates=[s.name for s in poses],
-                    hint=f"choose one of {', '.join(s.name for s in poses)}, or fit markers with --markers",
+                    hint=f"choose one of {capped([s.name for s in poses], f.path)}, or fit markers "
+                    "with --markers",
                 )
         return choose(
             poses, _name, path=f.path, kind="subjects", option="--subject", matches=matcher, wanted=wanted
@@ -465,7 +466,7 @@ def _resolve_markers(f: _File, streams: Sequence[_Stream], selection: Selection)
             "--markers needs a Trajectories block, and the file has none",
             path=f.path,
             candidates=poses,
-            hint=f"choose a pose with --subject ({', '.join(poses) or 'none found'})",
+            hint=f"choose a pose with --subject ({capped(poses, f.path) if poses else 'none found'})",
         )
     if len(selection.markers) < 3 or len(set(selection.markers)) != len(selection.markers):
         raise SelectionError(
