@@ -380,7 +380,7 @@ class _Search:
             return _skipped(
                 "--scale",
                 f"nothing passes at any scale down to {SCALE_MIN:g}: the hand's motion spans "
-                f"{self.extent_m:.2f} m ({SCALE_MIN * self.extent_m:.2f} m at that scale) and still "
+                f"{self.extent_m:.2f} m ({SCALE_MIN * self.extent_m:.2g} m at that scale) and still "
                 f"fails {_failing(found.run)}",
             )
         if found.value is None:

@@ -137,7 +137,7 @@ def test_where_nothing_in_range_passes_the_advice_says_why(tmp_path: Path) -> No
     assert not any(s["passed"] for s in advice["suggestions"])
     scale = by_option["--scale"]["message"]
     assert scale.startswith(
-        "nothing passes at any scale down to 0.01: the hand's motion spans 100.00 m (1.00 m"
+        "nothing passes at any scale down to 0.01: the hand's motion spans 100.00 m (1 m"
     )
     assert "ik_residual" in scale
     assert by_option["--rotation-scale"]["message"].startswith("the hand turns only")
