@@ -118,27 +118,27 @@ def test_no_advice_skips_the_search(tmp_path: Path) -> None:
     assert "advice" not in json.loads((tmp_path / "r.json").read_text())
 
 
+def _reach_along_x(path: Path, length_m: float, n: int) -> Path:
+    """A 1 kHz command of n samples from the Panda's home pose ``length_m`` along x (smoothstep)."""
+    p0, q0 = load_robot("panda").home_pose()
+    s = np.linspace(0.0, 1.0, n)
+    p = p0 + np.column_stack([length_m * s * s * (3 - 2 * s), 0 * s, 0 * s])
+    v = np.vstack([np.zeros((1, 3)), np.diff(p, axis=0) / 1e-3])
+    t_ns = np.arange(n, dtype=np.int64) * 1_000_000
+    write_trajectory(path, SimpleNamespace(t_ns=t_ns, p=p, q=np.tile(q0, (n, 1)), v=v, w=0 * v), {})
+    return path
+
+
 def test_where_nothing_in_range_passes_the_advice_says_why(tmp_path: Path) -> None:
     """A command 100 m beyond the home pose: out of reach even at a hundredth of the scale."""
-    panda = load_robot("panda")
-    p0, q0 = panda.home_pose()
-    n = 2000
-    s = np.linspace(0.0, 1.0, n)
-    p = p0 + np.column_stack([100.0 * s * s * (3 - 2 * s), 0 * s, 0 * s])
-    v = np.vstack([np.zeros((1, 3)), np.diff(p, axis=0) / 1e-3])
-    path = tmp_path / "far.csv"
-    t_ns = np.arange(n, dtype=np.int64) * 1_000_000
-    command = SimpleNamespace(t_ns=t_ns, p=p, q=np.tile(q0, (n, 1)), v=v, w=0 * v)
-    write_trajectory(path, command, {})
+    path = _reach_along_x(tmp_path / "far.csv", 100.0, 2000)
     code, err = _verify(str(path), "--report", str(tmp_path / "r.json"))
     assert code == 1
     advice = json.loads((tmp_path / "r.json").read_text())["advice"]
     by_option = {s["option"]: s for s in advice["suggestions"]}
     assert not any(s["passed"] for s in advice["suggestions"])
     scale = by_option["--scale"]["message"]
-    assert scale.startswith(
-        "nothing passes at any scale down to 0.01: the hand's motion spans 100.00 m (1 m"
-    )
+    assert scale.startswith("nothing passes at any scale down to 0.01: the hand's motion spans 100.00 m (1 m")
     assert "ik_residual" in scale
     assert by_option["--rotation-scale"]["message"].startswith("the hand turns only")
     assert "already up-sampled" in by_option["--time-scale"]["message"]
@@ -293,17 +293,7 @@ def test_the_markdown_offers_config_lines_only_for_a_placement_that_passes() -> 
 def test_a_room_sized_motion_is_advised_a_scale_below_a_tenth(tmp_path: Path) -> None:
     """A command 6 m long (a mobile robot's or a room's capture): a tenth of it is still beyond
     the arm's reach; the scale search goes on below 0.1 to one that passes, and it does."""
-    panda = load_robot("panda")
-    p0, q0 = panda.home_pose()
-    n = 4000
-    s = np.linspace(0.0, 1.0, n)
-    p = p0 + np.column_stack([6.0 * s * s * (3 - 2 * s), 0 * s, 0 * s])
-    v = np.vstack([np.zeros((1, 3)), np.diff(p, axis=0) / 1e-3])
-    path = tmp_path / "room.csv"
-    command = SimpleNamespace(
-        t_ns=np.arange(n, dtype=np.int64) * 1_000_000, p=p, q=np.tile(q0, (n, 1)), v=v, w=0 * v
-    )
-    write_trajectory(path, command, {})
+    path = _reach_along_x(tmp_path / "room.csv", 6.0, 4000)
     code, _ = _verify(str(path), "--scale", "0.1", "--report", str(tmp_path / "r.json"))
     assert code == 1
     advice = json.loads((tmp_path / "r.json").read_text())["advice"]

@@ -122,12 +122,12 @@ def _texts(element: ET.Element) -> list[str]:
     return ["".join(t.itertext()) for t in element.iter(f"{SVG}text")]
 
 
-def _x_extents(element: ET.Element) -> list[tuple[float, float]]:
-    """The horizontal extent of each path under an element, in SVG points."""
+def _x_extents(element: ET.Element, axis: int = 0) -> list[tuple[float, float]]:
+    """The horizontal (``axis`` 1: vertical) extent of each path under an element, in SVG points."""
     out = []
     for path in element.iter(f"{SVG}path"):
         numbers = [float(x) for x in re.findall(r"-?\d+(?:\.\d+)?(?:e-?\d+)?", path.get("d", ""))]
-        xs = numbers[0::2]
+        xs = numbers[axis::2]
         out.append((min(xs), max(xs)))
     return out
 
@@ -444,16 +444,6 @@ def test_the_strip_has_a_bar_at_the_worst_violation_however_short() -> None:
     assert spans[-1].causes[0]["joint"] == robot.joint_names[0]
 
 
-def _y_extents(element: ET.Element) -> list[tuple[float, float]]:
-    """The vertical extent of each path under an element, in SVG points."""
-    out = []
-    for path in element.iter(f"{SVG}path"):
-        numbers = [float(x) for x in re.findall(r"-?\d+(?:\.\d+)?(?:e-?\d+)?", path.get("d", ""))]
-        ys = numbers[1::2]
-        out.append((min(ys), max(ys)))
-    return out
-
-
 def test_the_demanded_curve_stays_on_its_axis(failing: dict[str, Path], tmp_path: Path) -> None:
     """The demand can be many times the limit (here with tight joint velocity and acceleration
     limits); its curve is drawn within its axis, along the edge where the demand is beyond it, and
@@ -473,12 +463,12 @@ def test_the_demanded_curve_stays_on_its_axis(failing: dict[str, Path], tmp_path
         demand = {d["joint"]: d for d in _check(report, check)["details"]["demand"]}
         for j, joint in enumerate(demand):
             axes = _group(root, f"axes-{joint}")
-            (top, bottom) = _y_extents(_group(axes, f"axes-{joint}-frame"))[0]
+            (top, bottom) = _x_extents(_group(axes, f"axes-{joint}-frame"), 1)[0]
             path = _group(axes, f"demanded-{j}").find(f"{SVG}path")
             assert path is not None
             if path.get("d", "").split() == ["M", "0", "0"]:  # no sample where it counts
                 continue
-            (lo, hi) = _y_extents(_group(axes, f"demanded-{j}"))[0]
+            (lo, hi) = _x_extents(_group(axes, f"demanded-{j}"), 1)[0]
             assert top - 0.5 <= lo and hi <= bottom + 0.5, (name, joint)
             said = any(t.startswith("demanded beyond the axis") for t in _texts(axes))
             assert said == (demand[joint]["ratio"] > 3.3 * 1.0001), (name, joint, demand[joint]["ratio"])
