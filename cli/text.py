@@ -32,7 +32,13 @@ def format_info(info: dict[str, Any]) -> str:
         + f", jitter {_num(info['jitter_ms'], 'ms', 3)}",
     ]
     gaps = info["gaps"]
-    lines.append(f"gaps (no data): {len(gaps)}" if gaps else "gaps (no data): none")
+    bunched = any(f["code"] == "implausible_rate" for f in info["findings"])
+    if bunched:  # the rate and the gaps counted at it are not a tracker's (implausible_rate)
+        lines[-1] += " — not a tracker's rate: the times are bunched (implausible_rate below)"
+        gaps = []
+        lines.append("gaps (no data): not counted, the times are bunched")
+    else:
+        lines.append(f"gaps (no data): {len(gaps)}" if gaps else "gaps (no data): none")
     for g in gaps[:10]:
         lines.append(f"  {g['start_s']:.3f} s - {g['end_s']:.3f} s  ({g['missing']} missing)")
     if len(gaps) > 10:

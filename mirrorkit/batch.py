@@ -42,6 +42,7 @@ COLUMNS = (
     "log",
     "key",
     "verdict",
+    "part",
     "exit_code",
     "failing_checks",
     "worst_margins",
@@ -49,7 +50,6 @@ COLUMNS = (
     "rate_hz",
     "seconds",
     "error",
-    "part",
 )
 SUMMARY_FILES = ("summary.csv", "summary.md", "summary.json", "summary.html", "summary.svg")
 #: The figure of a verify-limits batch, beside the summaries (linked from summary.md, inline in

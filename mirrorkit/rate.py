@@ -322,7 +322,11 @@ def timing_findings(rate: RateEstimate, source: Source, valid: int | None = None
     moves), gaps (no data), holds (the pose repeats) and a rate no tracker has (the stamps are not
     capture times)."""
     single = single_sample_finding(source) if valid == 1 else None
-    found = (single, gap_finding(rate), hold_finding(rate), rate_finding(rate, source))
+    implausible = rate_finding(rate, source)
+    # Gaps are counted in samples of the estimated rate: at a rate no tracker has (times in
+    # bursts), "2,197,591 samples missing" says nothing true; the rate's finding says why.
+    gaps = gap_finding(rate) if implausible is None else None
+    found = (single, gaps, hold_finding(rate), implausible)
     return tuple(f for f in found if f is not None)
 
 

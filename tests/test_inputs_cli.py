@@ -373,3 +373,25 @@ def test_an_error_line_names_at_most_twenty_streams_and_points_to_info(tmp_path:
     assert "/body_019/pose and 326 more (mirrorkit info many.bag lists them all)" in line
     assert "/body_020/pose" not in line
     assert list(caught.value.candidates) == names
+
+
+def test_times_in_bursts_give_no_gap_count_at_a_rate_no_tracker_has(tmp_path: Path) -> None:
+    """--time log on a bag written in bursts (50 messages within 1 ms, once a second): the
+    estimated rate is 50 kHz, and gaps counted at it would be "349650 samples missing". info says
+    the times are bunched instead, and the rate's finding names the clock to try."""
+    n = 400
+    t, p, q = _line(n, 0.1, 50)
+    k = np.arange(n)
+    log = T0_NS + (k // 50) * 1_000_000_000 + (k % 50) * 20_000
+    bag = writers_ros.write_ros1_bag(tmp_path / "bursts.bag", "/odom", "Odometry", t, p, q, log_t_ns=log)
+    code, out, err = run("info", str(bag), "--time", "log")
+    assert code == 0, err
+    assert "not a tracker's rate: the times are bunched" in out
+    assert "gaps (no data): not counted, the times are bunched" in out
+    assert "missing" not in out
+    code, out, _ = run("info", str(bag), "--time", "log", "--json")
+    findings = {f["code"]: f for f in json.loads(out)["findings"]}
+    assert "gaps" not in findings and "try --time header" in findings["implausible_rate"]["message"]
+    # Read by its header stamps (50 Hz), the same bag has no finding about its timing.
+    code, out, _ = run("info", str(bag), "--json")
+    assert not {"gaps", "implausible_rate"} & {f["code"] for f in json.loads(out)["findings"]}
