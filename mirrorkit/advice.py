@@ -7,10 +7,13 @@ setting                   searched for                                          
 ========================  =====================================================  ================
 ``--up y`` (or ``z``)     the other vertical axis, when a ``vertical_axis``      —
                           finding suggests it or the reader says Y-up
-``--scale S``             the largest displacement scale that passes             [0.1, S_given)
+``--scale S``             the largest displacement scale that passes             [0.01, S_given)
 ``--rotation-scale R``    the largest rotation scale (``--orientation scaled``)  [0, R_given)
 ``--time-scale F``        the smallest slow-down that passes                     (F_given, 10]
 ``--place auto``          the placement search of :mod:`mirrorkit.placement`     —
+``--home Q``              the best conditioned home within the limits, when the  —
+                          home in force is near a singularity
+                          (:func:`mirrorkit.robot.conditioned_home`)
 combined                  only when none passes alone: scale, rotation scale     λ ∈ [0, 1]
                           and slow-down moved together (:meth:`_Search.combined`)
 ========================  =====================================================  ================
@@ -70,7 +73,8 @@ PREVIEW_RATE_HZ = 100
 RATE_BOUND_CHECKS = ("tracking_error", "torque_rate")
 #: Safer values tried at full rate when the preview's best fails there.
 FULL_RATE_RETRIES = 2
-SCALE_MIN = 0.1
+#: The smallest displacement scale searched: a turtlebot's or a room-sized capture may need 0.02.
+SCALE_MIN = 0.01
 TIME_SCALE_MAX = 10.0
 #: Bisection stops when hi/lo (scale, slow-down) or hi − lo (rotation scale) is at most this.
 RATIO_TOLERANCE = 1.15
@@ -225,6 +229,8 @@ def advise(
     if not run.inspection.poses:
         raise ValueError("the advice runs the log again: give it the run with its poses (with_poses)")
     search = _Search(run.inspection, run.robot, config, progress)
+    if run.upsampled is not None:
+        search.speed_m_s = float(run.upsampled.stats.input_max_v_m_s)
     coverage = next((c for c in run.checks if c.id == "input_coverage" and not c.passed), None)
     if coverage is not None:
         problem = (coverage.details or {}).get("problem") or "the accepted samples do not cover the log"
@@ -245,6 +251,7 @@ def advise(
         search.rotation(argv),
         search.time(argv),
         search.placement(argv),
+        *search.home(argv),
     ]
     if not any(s.passed for s in suggestions):
         suggestions.append(search.combined(argv))
@@ -276,14 +283,14 @@ class _Search:
         except ConfigError:
             self.preview_upsample = up
         s = inspection.stream
-        p, q, t = s.p[s.valid], s.q[s.valid], s.t_ns[s.valid]
+        p, q = s.p[s.valid], s.q[s.valid]
         #: The diagonal of the hand's bounding box [m].
         self.extent_m = float(np.linalg.norm(np.ptp(p, axis=0)))
         #: The hand's largest rotation from its first orientation [deg].
         self.turn_deg = float(np.degrees(np.max(quat.rotation_angle(q[:1], q))))
-        #: The hand's peak speed between consecutive valid samples [m/s].
-        dt = np.diff(t).astype(np.float64) * 1e-9
-        self.speed_m_s = float(np.max(np.linalg.norm(np.diff(p, axis=0), axis=1) / dt)) if dt.size else 0.0
+        #: The input's peak speed as the report gives it (``input_max_v_m_s``, the up-sampler's
+        #: accepted targets; :func:`advise` sets it from the run) [m/s].
+        self.speed_m_s = 0.0
 
     def reread(self, **calibration: Any) -> None:
         """Search from now on with these calibration settings in force (``up="y"``)."""
@@ -291,8 +298,9 @@ class _Search:
             self.config, calibration=dataclasses.replace(self.config.calibration, **calibration)
         )
 
-    def run(self, preview: bool, **changes: Any) -> _Trial:
-        """The pipeline with ``changes`` to the calibration, at the preview or the full rate."""
+    def run(self, preview: bool, arm: Robot | None = None, **changes: Any) -> _Trial:
+        """The pipeline with ``changes`` to the calibration (and another ``arm``), at the preview
+        or the full rate."""
         cal = dataclasses.replace(self.config.calibration, **changes)
         up = self.preview_upsample if preview else self.config.upsample
         config = dataclasses.replace(self.config, calibration=cal, upsample=up)
@@ -300,7 +308,7 @@ class _Search:
             self.previews += 1
         else:
             self.full_runs += 1
-        run = verify_inspection(self.inspection, self.robot, config)
+        run = verify_inspection(self.inspection, arm or self.robot, config)
         if self.progress is not None:
             done = self.previews + self.full_runs
             self.progress("advice", min(done / _EXPECTED_RUNS, 0.99))
@@ -372,7 +380,7 @@ class _Search:
             return _skipped(
                 "--scale",
                 f"nothing passes at any scale down to {SCALE_MIN:g}: the hand's motion spans "
-                f"{self.extent_m:.2f} m ({SCALE_MIN * self.extent_m:.2f} m at that scale) and still "
+                f"{self.extent_m:.2f} m ({SCALE_MIN * self.extent_m:.2g} m at that scale) and still "
                 f"fails {_failing(found.run)}",
             )
         if found.value is None:
@@ -439,7 +447,7 @@ class _Search:
         if found.safe_end_fails:
             return _skipped(
                 "--time-scale",
-                f"nothing passes even {TIME_SCALE_MAX:g}x slower (the hand's peak speed {speed:.2f} m/s "
+                f"nothing passes even {TIME_SCALE_MAX:g}x slower (the input's peak speed {speed:.2f} m/s "
                 f"becomes {speed / TIME_SCALE_MAX:.2f} m/s): speed is not what fails: {_failing(found.run)}",
             )
         if found.value is None:
@@ -448,7 +456,7 @@ class _Search:
             "--time-scale",
             argv,
             ("--time-scale", f"{found.value:g}"),
-            f"passes replayed {found.value:g}x slower: the hand's peak speed {speed:.2f} m/s becomes "
+            f"passes replayed {found.value:g}x slower: the input's peak speed {speed:.2f} m/s becomes "
             f"{speed / found.value:.2f} m/s",
         )
 
@@ -472,6 +480,25 @@ class _Search:
         return dataclasses.replace(
             _passing("--place", argv, ("--place", "auto"), f"passes with {where}"), config_lines=lines
         )
+
+    def home(self, argv: Sequence[str]) -> tuple[Suggestion, ...]:
+        """The best conditioned home, when the home in force is near a singularity (above the
+        singularity check's warning level) and was not chosen that way already."""
+        from mirrorkit.robot import condition_number, with_conditioned_home
+
+        warn = self.config.checks.singularity_warn
+        if (
+            self.robot.home_from.startswith("chosen")
+            or condition_number(self.robot, self.robot.q_home) <= warn
+        ):
+            return ()
+        arm = with_conditioned_home(self.robot)
+        values = ",".join(f"{x:g}" for x in arm.q_home)
+        run = self.run(False, arm=arm)
+        if not run.passed:
+            return (_skipped("--home", f"the best conditioned home ({values}) still fails: {_failing(run)}"),)
+        message = f"passes from a well-conditioned home ({values}) instead of the near-singular one given"
+        return (_passing("--home", argv, ("--home", values), message),)
 
     def up(self, argv: Sequence[str], axis: str) -> Suggestion:
         """The other vertical axis, which the log suggests (:func:`_suggested_up`)."""

@@ -89,6 +89,9 @@ def test_advice_on_a_failing_fixture_suggests_commands_that_pass(tmp_path: Path)
     assert {s["option"] for s in passing} >= {"--scale", "--place"}
     placed = next(s for s in passing if s["option"] == "--place")
     assert placed["config"][0] == "[retarget]" and placed["config"][1].startswith("q_base_tracker = [")
+    # The peak speed the advice names is the one the report gives for the input.
+    slower = next(s for s in report["advice"]["suggestions"] if s["option"] == "--time-scale")
+    assert f"the input's peak speed {report['summary']['input_max_v_m_s']:.2f} m/s" in slower["message"]
     markdown = (tmp_path / "r.md").read_text()
     assert "## Advice" in markdown
     for s in passing:
@@ -115,33 +118,33 @@ def test_no_advice_skips_the_search(tmp_path: Path) -> None:
     assert "advice" not in json.loads((tmp_path / "r.json").read_text())
 
 
-def test_where_nothing_in_range_passes_the_advice_says_why(tmp_path: Path) -> None:
-    """A command 10 m beyond the home pose: out of reach even at a tenth of the scale."""
-    panda = load_robot("panda")
-    p0, q0 = panda.home_pose()
-    n = 2000
+def _reach_along_x(path: Path, length_m: float, n: int) -> Path:
+    """A 1 kHz command of n samples from the Panda's home pose ``length_m`` along x (smoothstep)."""
+    p0, q0 = load_robot("panda").home_pose()
     s = np.linspace(0.0, 1.0, n)
-    p = p0 + np.column_stack([10.0 * s * s * (3 - 2 * s), 0 * s, 0 * s])
+    p = p0 + np.column_stack([length_m * s * s * (3 - 2 * s), 0 * s, 0 * s])
     v = np.vstack([np.zeros((1, 3)), np.diff(p, axis=0) / 1e-3])
-    path = tmp_path / "far.csv"
     t_ns = np.arange(n, dtype=np.int64) * 1_000_000
-    command = SimpleNamespace(t_ns=t_ns, p=p, q=np.tile(q0, (n, 1)), v=v, w=0 * v)
-    write_trajectory(path, command, {})
+    write_trajectory(path, SimpleNamespace(t_ns=t_ns, p=p, q=np.tile(q0, (n, 1)), v=v, w=0 * v), {})
+    return path
+
+
+def test_where_nothing_in_range_passes_the_advice_says_why(tmp_path: Path) -> None:
+    """A command 100 m beyond the home pose: out of reach even at a hundredth of the scale."""
+    path = _reach_along_x(tmp_path / "far.csv", 100.0, 2000)
     code, err = _verify(str(path), "--report", str(tmp_path / "r.json"))
     assert code == 1
     advice = json.loads((tmp_path / "r.json").read_text())["advice"]
     by_option = {s["option"]: s for s in advice["suggestions"]}
     assert not any(s["passed"] for s in advice["suggestions"])
     scale = by_option["--scale"]["message"]
-    assert scale.startswith(
-        "nothing passes at any scale down to 0.1: the hand's motion spans 10.00 m (1.00 m"
-    )
+    assert scale.startswith("nothing passes at any scale down to 0.01: the hand's motion spans 100.00 m (1 m")
     assert "ik_residual" in scale
     assert by_option["--rotation-scale"]["message"].startswith("the hand turns only")
     assert "already up-sampled" in by_option["--time-scale"]["message"]
     assert "still fails" in by_option["--place"]["message"]
     assert by_option["combined"]["message"].startswith(
-        "nothing passes even with all of them at once (scale 0.1)"
+        "nothing passes even with all of them at once (scale 0.01)"
     )
     assert "advice: 0 of 5 searched settings pass" in err
     # The search is deterministic: the same run gives the same report, advice included.
@@ -236,3 +239,67 @@ def test_a_log_that_does_not_cover_its_duration_gets_no_search(tmp_path: Path) -
         "nothing searched: input_coverage fails (the 25 accepted of 300 samples"
     )
     assert "advice: nothing searched: input_coverage fails" in err
+
+
+def test_a_near_singular_home_is_advised_the_well_conditioned_one(tmp_path: Path) -> None:
+    """Your own URDF and a stretched-out home (the neutral configuration clipped into the limits):
+    every sample near the singularity, no scale, rotation, slow-down or placement helps; the
+    advice tries the best conditioned home and prints the --home that passes."""
+    urdf = tmp_path / "my_arm.urdf"
+    urdf.write_text(load_robot("panda").urdf_path.read_text())
+    stretched = "0,0,0,-0.0698,0,0,0"
+    args = (str(FIXTURES / "hand_nexus.csv"), "--subject", "Hand", "--config", str(FIXTURES / "demo.toml"))
+    args += ("--robot", str(urdf), "--ee-frame", "panda_hand_tcp")
+    code, err = _verify(*args, "--home", stretched, "--report", str(tmp_path / "r.json"))
+    assert code == 1
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["robot"]["home_from"] == "the joint values given"
+    passing = _assert_suggestions_pass(report, err)
+    home = next(s for s in passing if s["option"] == "--home")
+    assert home["options"][0] == "--home" and home["options"][1] != stretched
+    assert "--home " + stretched not in home["command"]  # the given home is replaced, not repeated
+    # Without --home the same URDF is given that home in the first place, and passes.
+    code, err = _verify(*args, "--report", str(tmp_path / "own.json"))
+    assert code == 0, err
+    own = json.loads((tmp_path / "own.json").read_text())["robot"]
+    assert own["home_from"].startswith("chosen") and "to keep it: --home " in err
+
+
+def test_the_markdown_offers_config_lines_only_for_a_placement_that_passes() -> None:
+    from mirrorkit.report import advice_markdown
+
+    lines = ["[retarget]", "q_base_tracker = [0.0, 0.0, 0.9, 0.4]", "anchor_offset_m = [0.1, 0.1, 0.0]"]
+    fails = {
+        "option": "--place",
+        "passed": False,
+        "options": [],
+        "command": None,
+        "message": "--place auto (the tracker turned 165 deg) still fails: singularity 2.1e+04",
+        "config": lines,
+    }
+    advice = {"suggestions": [fails], "previews": 5, "full_runs": 1, "preview_rate_hz": 100}
+    text = "\n".join(advice_markdown(advice))
+    assert "still fails" in text and "```toml" not in text and lines[1] not in text
+    passes = {
+        **fails,
+        "passed": True,
+        "options": ["--place", "auto"],
+        "command": "mirrorkit verify-limits x.csv",
+    }
+    text = "\n".join(advice_markdown({**advice, "suggestions": [passes]}))
+    assert "```toml" in text and lines[1] in text
+
+
+def test_a_room_sized_motion_is_advised_a_scale_below_a_tenth(tmp_path: Path) -> None:
+    """A command 6 m long (a mobile robot's or a room's capture): a tenth of it is still beyond
+    the arm's reach; the scale search goes on below 0.1 to one that passes, and it does."""
+    path = _reach_along_x(tmp_path / "room.csv", 6.0, 4000)
+    code, _ = _verify(str(path), "--scale", "0.1", "--report", str(tmp_path / "r.json"))
+    assert code == 1
+    advice = json.loads((tmp_path / "r.json").read_text())["advice"]
+    scale = next(s for s in advice["suggestions"] if s["option"] == "--scale")
+    assert scale["passed"], scale["message"]
+    value = float(scale["options"][1])
+    assert 0.01 <= value < 0.1
+    code, rerun_err = _rerun(scale["command"])
+    assert code == 0, rerun_err

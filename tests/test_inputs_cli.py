@@ -5,7 +5,6 @@ odometry without orientations, bursts of stamps, and ``info --json`` on failure.
 from __future__ import annotations
 
 import json
-import re
 import sys
 from pathlib import Path
 
@@ -68,7 +67,7 @@ def test_a_db3_beside_its_metadata_is_read_as_the_bag() -> None:
 def outputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     d = tmp_path_factory.mktemp("outputs")
     paths = {}
-    for suffix in ("csv", "npz"):
+    for suffix in ("csv", "npz", "mcap"):
         paths[suffix] = d / f"hand.{suffix}"
         code, _, err = run(
             "upsample", str(FIXTURES / "hand_nexus.csv"), "--subject", "Hand", "-o", str(paths[suffix]), "-q"
@@ -77,7 +76,7 @@ def outputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return paths
 
 
-@pytest.mark.parametrize("suffix", ["csv", "npz"])
+@pytest.mark.parametrize("suffix", ["csv", "npz", "mcap"])
 def test_info_on_mirrorkit_outputs_reads_rest_as_held_not_a_gap(
     outputs: dict[str, Path], suffix: str
 ) -> None:
@@ -91,16 +90,24 @@ def test_info_on_mirrorkit_outputs_reads_rest_as_held_not_a_gap(
     # those repeat one pose, a hold, not missing data.
     assert info["holds"] and info["holds"][0]["start_s"] == 0.0
     assert not [f for f in info["findings"] if f["code"] in ("gaps", "implausible_rate")]
-    if suffix == "npz":
+    if suffix in ("npz", "mcap"):
         assert info["declared_rate_hz"] == 1000.0
 
 
-def test_verify_limits_takes_an_npz_as_the_command(outputs: dict[str, Path], tmp_path: Path) -> None:
-    report = tmp_path / "r.json"
-    code, _, err = run("verify-limits", str(outputs["npz"]), "--quiet", "--report", str(report))
-    assert code in (0, 1), err
-    data = json.loads(report.read_text())
-    assert data["input"]["format"] == "mirrorkit-npz" and data["input"]["upsampled"] is False
+def test_verify_limits_takes_each_output_of_upsample_as_the_command(
+    outputs: dict[str, Path], tmp_path: Path
+) -> None:
+    """The CSV, the NPZ and the MCAP of one up-sampling are the same command: none is up-sampled
+    again, and all three give the same checks."""
+    found = {}
+    for suffix, path in outputs.items():
+        report = tmp_path / f"{suffix}.json"
+        code, _, err = run("verify-limits", str(path), "--quiet", "--no-advice", "--report", str(report))
+        assert code in (0, 1), err
+        data = json.loads(report.read_text())
+        assert data["input"]["format"] == f"mirrorkit-{suffix}" and data["input"]["upsampled"] is False
+        found[suffix] = (data["summary"]["command_samples"], [(c["id"], c["passed"]) for c in data["checks"]])
+    assert found["mcap"] == found["npz"] == found["csv"]
 
 
 def test_an_npz_without_the_arrays_is_refused(tmp_path: Path) -> None:
@@ -180,7 +187,8 @@ def test_odometry_with_zero_quaternions_lists_the_streams_and_points_to_orientat
     assert "stream /odom has no valid sample (40 samples: 40 zero quaternion)" in err
     assert "every orientation is (0, 0, 0, 0)" in err
     assert "the file's streams: /odom (nav_msgs/msg/Odometry, 40 samples)" in err
-    assert err.strip().endswith("read the positions alone with --orientation off")
+    # info takes no --orientation: the hint names the commands that do.
+    assert err.strip().endswith("; verify-limits and render read the positions alone with --orientation off")
 
 
 def test_zero_stamps_written_in_a_burst_give_one_timing_finding(tmp_path: Path) -> None:
@@ -198,13 +206,26 @@ def test_zero_stamps_written_in_a_burst_give_one_timing_finding(tmp_path: Path) 
     message = findings["implausible_rate"]["message"]
     assert "150 samples within 5.9 ms (25253 Hz) is faster than any hand tracker" in message
     assert "header stamps are all zero" in message and "--time log" in message
-    code, _, err = run("upsample", str(bag), "-o", str(tmp_path / "u.csv"))
+    # --time log reads the same times: it says so, and does not send the user back (--time header).
+    code, out, err = run("info", str(bag), "--json", "--time", "log")
     assert code == 0, err
-    lines = [line for line in err.splitlines() if line.startswith("  ")]
-    codes = [line.split(":")[0].strip() for line in lines]
-    assert len(codes) == len(set(codes)) < 12  # one line per kind of finding, not 150
-    outlier = [line for line in lines if line.strip().startswith("outlier:")]
-    assert not outlier or re.search(r"outlier: \d+ times; the first", outlier[0])
+    message = next(f for f in json.loads(out)["findings"] if f["code"] == "implausible_rate")["message"]
+    assert "the file holds no capture times" in message and "--time header" not in message
+    # upsample refuses, rather than write a few motionless samples.
+    for time in ((), ("--time", "log")):
+        code, _, err = run("upsample", str(bag), "-o", str(tmp_path / "u.csv"), *time)
+        assert code == 3, err
+        assert (
+            f"error: {bag}:/odom: 150 samples within 5.9 ms (25253 Hz): the file holds no capture times"
+            in err
+        )
+        assert len(err.strip().splitlines()) == 1 and "--time" not in err
+        assert not (tmp_path / "u.csv").exists()
+    code, _, err = run("verify-limits", str(bag), "--no-advice", "--report", str(tmp_path / "r.json"))
+    assert code == 1, err
+    checks = json.loads((tmp_path / "r.json").read_text())["checks"]
+    problem = next(c for c in checks if c["id"] == "input_coverage")["details"]["problem"]
+    assert "the file holds no capture times" in problem and "try --time" not in problem
 
 
 def test_a_delay_at_the_search_limit_is_printed_as_a_lower_bound(tmp_path: Path) -> None:
@@ -267,3 +288,110 @@ def test_a_stream_of_one_sample_is_named_not_up_sampled_silently(tmp_path: Path)
     two = writers_ros.write_ros2_bag(tmp_path / "two", "/pose", "PoseStamped", *_line(2, 0.1, 50))
     code, _, err = run("upsample", str(two), "-o", str(tmp_path / "y.csv"))
     assert code == 0 and "single_sample" not in err
+
+
+# --- hints name what the command takes ---------------------------------------------------------
+
+#: The commands a hint may send the user to.
+COMMANDS = ("info", "upsample", "verify-limits", "render")
+
+
+def _takes(command: str) -> set[str]:
+    """The long options of a command, as Click knows them."""
+    return {opt for p in cli.commands[command].params for opt in p.opts if opt.startswith("--")}
+
+
+def _refused_options(command: str, text: str) -> list[str]:
+    """The options ``text`` names that ``command`` refuses, unless the clause naming them also
+    names a command that takes them ("verify-limits and render take --up y")."""
+    import re
+
+    refused = []
+    for line in text.splitlines():
+        for m in re.finditer(r"(?<![\w-])--[a-z][a-z0-9-]*", line):
+            option = m.group(0)
+            if option in _takes(command):
+                continue
+            clause = re.split(r"[;:(]", line[: m.start()])[-1]
+            named = [c for c in COMMANDS if re.search(rf"(?<![\w-]){c}(?![\w-])", clause)]
+            if not any(option in _takes(c) for c in named):
+                refused.append(f"{option} in {line.strip()!r}")
+    return refused
+
+
+def test_hints_of_info_and_upsample_name_only_options_they_take(tmp_path: Path) -> None:
+    """Every fixture, the zero-quaternion odometry and the Motive export (Y-up) through info and
+    upsample: an option a message names is one the same command takes, or the message names the
+    command that does."""
+    sys.path.insert(0, str(FIXTURES))
+    import generate
+
+    t, p, _ = _line(40, 0.5, 50)
+    odom = writers_ros.write_ros1_bag(tmp_path / "odom.bag", "/odom", "Odometry", t, p, np.zeros((40, 4)))
+    logs = [(FIXTURES / fx.name, fx.select) for fx in generate.FIXTURES] + [(odom, ())]
+    seen = 0
+    for log, select in logs:
+        for command, extra in (
+            ("info", ("--json",)),
+            ("upsample", ("-o", str(tmp_path / "u.csv"), "--force")),
+        ):
+            code, out, err = run(command, str(log), *select, *extra)
+            assert code in (0, 3), err
+            text = (
+                err
+                + "\n"
+                + "\n".join(
+                    f["message"] for f in (json.loads(out).get("findings", []) if out.strip() else [])
+                )
+            )
+            seen += text.count("--")
+            assert not _refused_options(command, text), (log.name, command)
+    assert seen > 0
+    # The two hints that named what these commands refuse.
+    _, _, err = run("info", str(odom))
+    assert "verify-limits and render read the positions alone with --orientation off" in err
+    _, _, err = run(
+        "upsample", str(FIXTURES / "hand_motive.csv"), "--subject", "Hand", "-o", str(tmp_path / "m.csv")
+    )
+    assert "verify-limits and render take --up y" in err
+
+
+def test_an_error_line_names_at_most_twenty_streams_and_points_to_info(tmp_path: Path) -> None:
+    """A file of 346 streams and a selection that names none: the line names the first 20 and
+    says how many more `mirrorkit info` lists, instead of 17 KB of names; the error keeps all."""
+    from mirrorkit.errors import SelectionError
+    from mirrorkit.io import selection
+
+    names = [f"/body_{k:03d}/pose" for k in range(346)]
+    with pytest.raises(SelectionError) as caught:
+        selection.choose(
+            names, str, path=tmp_path / "many.bag", kind="pose topics", option="--topic",
+            matches=lambda name: False, wanted="/hand",
+        )  # fmt: skip
+    line = caught.value.one_line()
+    assert len(line) < 1000
+    assert "/body_019/pose and 326 more (mirrorkit info many.bag lists them all)" in line
+    assert "/body_020/pose" not in line
+    assert list(caught.value.candidates) == names
+
+
+def test_times_in_bursts_give_no_gap_count_at_a_rate_no_tracker_has(tmp_path: Path) -> None:
+    """--time log on a bag written in bursts (50 messages within 1 ms, once a second): the
+    estimated rate is 50 kHz, and gaps counted at it would be "349650 samples missing". info says
+    the times are bunched instead, and the rate's finding names the clock to try."""
+    n = 400
+    t, p, q = _line(n, 0.1, 50)
+    k = np.arange(n)
+    log = T0_NS + (k // 50) * 1_000_000_000 + (k % 50) * 20_000
+    bag = writers_ros.write_ros1_bag(tmp_path / "bursts.bag", "/odom", "Odometry", t, p, q, log_t_ns=log)
+    code, out, err = run("info", str(bag), "--time", "log")
+    assert code == 0, err
+    assert "not a tracker's rate: the times are bunched" in out
+    assert "gaps (no data): not counted, the times are bunched" in out
+    assert "missing" not in out
+    code, out, _ = run("info", str(bag), "--time", "log", "--json")
+    findings = {f["code"]: f for f in json.loads(out)["findings"]}
+    assert "gaps" not in findings and "try --time header" in findings["implausible_rate"]["message"]
+    # Read by its header stamps (50 Hz), the same bag has no finding about its timing.
+    code, out, _ = run("info", str(bag), "--json")
+    assert not {"gaps", "implausible_rate"} & {f["code"] for f in json.loads(out)["findings"]}

@@ -10,6 +10,10 @@ from mirrorkit.errors import SelectionError
 
 T = TypeVar("T")
 
+#: An error line names at most this many candidates (a VICON export can hold hundreds of
+#: markers); ``mirrorkit info`` lists them all, and the error's ``candidates`` hold them all.
+LISTED = 20
+
 
 def choose(
     candidates: Sequence[T],
@@ -34,10 +38,10 @@ def choose(
 
     Raises:
         SelectionError: none or several candidates match; the message lists them (the first
-            :data:`MAX_LISTED`).
+            :data:`LISTED`, and how many more ``mirrorkit info`` lists), ``candidates`` all.
     """
     names = [name_of(c) for c in candidates]
-    listing = _listing(names)
+    listing = capped(names, path)
     if not candidates:
         raise SelectionError(f"no {kind} found", path=path, candidates=names, hint="is this the right file?")
     if matches is None:
@@ -59,7 +63,7 @@ def choose(
             candidates=names,
             hint=f"pass one of them to {option}",
         )
-    chosen_names = _listing([name_of(c) for c in chosen])
+    chosen_names = capped([name_of(c) for c in chosen], path)
     raise SelectionError(
         f"{option} {wanted} matches several {kind}: {chosen_names}",
         path=path,
@@ -68,16 +72,15 @@ def choose(
     )
 
 
-#: A message names at most this many candidates (a hostile file may hold thousands).
-MAX_LISTED = 20
-
-
-def _listing(names: Sequence[str]) -> str:
-    """The names for a message, the first :data:`MAX_LISTED` of them and how many more there are."""
+def capped(names: Sequence[str], path: str | Path) -> str:
+    """``a, b, c``; past :data:`LISTED` names, the first of them and ``and N more (mirrorkit info
+    FILE lists them all)``; ``none`` without any."""
     if not names:
         return "none"
-    more = len(names) - MAX_LISTED
-    return ", ".join(names[:MAX_LISTED]) + (f" and {more:,} more" if more > 0 else "")
+    if len(names) <= LISTED:
+        return ", ".join(names)
+    more = len(names) - LISTED
+    return ", ".join(names[:LISTED]) + f" and {more} more (mirrorkit info {Path(path).name} lists them all)"
 
 
 def split_name(name: str) -> tuple[str, str]:
