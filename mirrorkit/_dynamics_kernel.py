@@ -31,12 +31,13 @@ Workspace = tuple[
 
 
 class Command(NamedTuple):
-    """The joint command of :func:`rollout`, each (M, n): q_d [rad], dq_d [rad/s], and tau_d, its
-    inverse dynamics M q̈_d + C q̇_d + g(q_d) [N·m] (read only with the feed-forward)."""
+    """The joint command of :func:`rollout`, each (M, n): q_d [rad], dq_d [rad/s], and tau_step,
+    the inverse dynamics of the step into each sample, M(q_d,k−1) q̈_d,k + C(q_d,k−1, q̇_d,k−1) q̇_d,k−1
+    + g(q_d,k−1) [N·m] (read only with the feed-forward; row 0 only when continuing a chunk)."""
 
     q_d: FloatArray
     dq_d: FloatArray
-    tau_d: FloatArray
+    tau_step: FloatArray
 
 
 class Gains(NamedTuple):
@@ -50,20 +51,19 @@ class Gains(NamedTuple):
 
 class LoopState(NamedTuple):
     """Where a rollout stands, each (n,), read before the first sample and written after the last:
-    the simulated q [rad], q̇ [rad/s] at the last sample, the command held from there (q_d, q̇_d,
-    τ_ff) and the torque recorded there [N·m]."""
+    the simulated q [rad], q̇ [rad/s] at the last sample and the command there (q_d, q̇_d)."""
 
     q: FloatArray
     v: FloatArray
     q_d: FloatArray
     dq_d: FloatArray
-    ff: FloatArray
-    tau: FloatArray
 
 
 class RolloutRows(NamedTuple):
     """The rows :func:`rollout` writes, one per sample: q (M, n) [rad], dq (M, n) [rad/s], tau (M, n)
-    [N·m] and saturated (M,), whether a torque was clipped there or in the substeps before."""
+    the torque that drove the step into the sample (its first substep; at the first sample of a
+    rollout, the torque holding the arm there) [N·m], and saturated (M,), whether a torque was
+    clipped in that step."""
 
     q: FloatArray
     dq: FloatArray
@@ -377,11 +377,14 @@ def rollout(
 ) -> None:
     """Closed loop over the samples: impedance torque, ABA, semi-implicit Euler.
 
-    At sample k: first, if h[k] > 0, integrate from the previous sample over ``substeps`` substeps
-    of h[k] [s] with its command held (zero-order hold): τ = sat(K(q_d − q) + D(q̇_d − q̇) + g(q) +
-    τ_ff), q̇ ← q̇ + h q̈, q ← q + h q̇, the first substep with the torque recorded there; then record
-    the state and the torque of sample k's command in ``out`` (and whether a torque was clipped
-    there or in the substeps before it). τ_ff = τ_d − g(q_d) when ``feedforward``, else 0.
+    At sample k, if h[k] > 0: integrate the step from sample k − 1 over ``substeps`` substeps of
+    h[k] [s], sample k − 1's command held (zero-order hold): τ = sat(K(q_d − q) + D(q̇_d − q̇) + g(q)
+    + τ_ff), q̇ ← q̇ + h q̈, q ← q + h q̇, with the feed-forward of that step, τ_ff =
+    ``cmd.tau_step[k]`` − g(q_d,k−1) (0 without ``feedforward``). The command's own samples obey
+    the same integrator (q̇_d,k = q̇_d,k−1 + h q̈_d,k, q_d,k = q_d,k−1 + h q̇_d,k), so on track and
+    in one substep the arm lands on sample k exactly. Then record the state, the first substep's
+    torque and whether a torque was clipped in ``out``. At h[k] = 0 (the first sample) the torque
+    recorded is the one holding the command there: sat(K(q_d − q) + D(q̇_d − q̇) + g(q)).
 
     ``state`` is read before the first sample and written after the last, so that a trajectory run
     in chunks integrates exactly as in one piece.
@@ -391,45 +394,42 @@ def rollout(
     m, n = Q.shape
     q = state.q.copy()
     v = state.v.copy()
-    q_d, dq_d, ff, tau_prev = state.q_d.copy(), state.dq_d.copy(), state.ff.copy(), state.tau.copy()
-    tau = np.empty(n)
+    q_d, dq_d = state.q_d.copy(), state.dq_d.copy()
+    ff = np.zeros(n)
+    tau, tau_first = np.empty(n), np.empty(n)
     R, p, S = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 6))
     g, a = np.empty(n), np.empty(n)
     A, F = np.empty((n, 6)), np.empty((n, 6))
     W = _aba_workspace(n)
     for k in range(m):
         if h[k] > 0.0:
+            if feedforward:
+                _joint_transforms(chain, q_d, R, p, S)
+                _gravity_torque(inertia6, gravity, R, p, S, g, A, F)
+                for i in range(n):
+                    ff[i] = cmd.tau_step[k, i] - g[i]
             for s in range(substeps):
                 _joint_transforms(chain, q, R, p, S)
+                _gravity_torque(inertia6, gravity, R, p, S, g, A, F)
+                if _impedance_torque(gains, q_d, dq_d, ff, q, v, g, tau):
+                    saturated[k] = True
                 if s == 0:
-                    tau[:] = tau_prev
-                else:
-                    _gravity_torque(inertia6, gravity, R, p, S, g, A, F)
-                    if _impedance_torque(gains, q_d, dq_d, ff, q, v, g, tau):
-                        saturated[k] = True
+                    tau_first[:] = tau
                 _aba(inertia6, armature, gravity, R, p, S, v, tau, a, W)
                 for i in range(n):
                     v[i] += h[k] * a[i]
                     q[i] += h[k] * v[i]
         q_d[:] = cmd.q_d[k]
         dq_d[:] = cmd.dq_d[k]
-        if feedforward:
-            _joint_transforms(chain, q_d, R, p, S)
-            _gravity_torque(inertia6, gravity, R, p, S, g, A, F)
-            for i in range(n):
-                ff[i] = cmd.tau_d[k, i] - g[i]
-        else:
+        if not h[k] > 0.0:
             ff[:] = 0.0
-        _joint_transforms(chain, q, R, p, S)
-        _gravity_torque(inertia6, gravity, R, p, S, g, A, F)
-        if _impedance_torque(gains, q_d, dq_d, ff, q, v, g, tau):
-            saturated[k] = True
+            _joint_transforms(chain, q, R, p, S)
+            _gravity_torque(inertia6, gravity, R, p, S, g, A, F)
+            if _impedance_torque(gains, q_d, dq_d, ff, q, v, g, tau_first):
+                saturated[k] = True
         for i in range(n):
-            Q[k, i], V[k, i], T[k, i] = q[i], v[i], tau[i]
-        tau_prev[:] = tau
+            Q[k, i], V[k, i], T[k, i] = q[i], v[i], tau_first[i]
     state.q[:] = q
     state.v[:] = v
     state.q_d[:] = q_d
     state.dq_d[:] = dq_d
-    state.ff[:] = ff
-    state.tau[:] = tau_prev

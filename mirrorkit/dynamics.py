@@ -5,11 +5,15 @@
 - :func:`rollout`: forward dynamics (the articulated-body algorithm, ABA) of the arm under a joint
   impedance controller with gravity compensation, like the torque-controlled arm of the paper:
 
-      τ = sat(K(q_d − q) + D(q̇_d − q̇) + g(q) [+ τ_ff]),   τ_ff = M(q_d)q̈_d + C(q_d, q̇_d)q̇_d,
+      τ = sat(K(q_d − q) + D(q̇_d − q̇) + g(q) [+ τ_ff]),   τ_ff = M(q_d)q̈_d⁺ + C(q_d, q̇_d)q̇_d,
 
   saturated at the effort limits, integrated by semi-implicit Euler (q̇ ← q̇ + h q̈, q ← q + h q̇) at
-  the command rate, split into substeps when the gains are stiff for the arm's inertia. It reports
-  how far the simulated arm lags the command, in joint space, at the tool (mm, deg) and in time.
+  the command rate, split into substeps when the gains are stiff for the arm's inertia. The
+  feed-forward of the step from sample k − 1 to k is that of the acceleration of the step,
+  q̈_d⁺ = q̈_d,k (the backward difference at k), at sample k − 1's command: the command obeys the
+  same integrator, so an arm on track lands on the next sample exactly and the error is what the
+  saturation and the substeps make of it, not a step of timing. It reports how far the simulated
+  arm lags the command, in joint space, at the tool (mm, deg) and in time.
 
 The rollout is one compiled loop over the samples, with its own ABA and g(q) on the serial chain
 (Featherstone's algorithms, :mod:`mirrorkit._dynamics_kernel`): a Python loop calling ``pinocchio.aba``
@@ -78,9 +82,9 @@ class ImpedanceParams:
         damping: D per joint [N·m·s/rad], or None: D_i = 2ζ m_i ω_n (critically damped for ζ = 1).
         natural_frequency_rad_s: ω_n for the default gains [rad/s].
         damping_ratio: ζ for the default damping.
-        feedforward: Add τ_ff = M(q_d)q̈_d + C(q_d, q̇_d)q̇_d (from RNEA on the command), as a
-            torque-controlled arm following a known trajectory does: the arm then lags only where a
-            torque saturates.
+        feedforward: Add τ_ff = M(q_d)q̈_d⁺ + C(q_d, q̇_d)q̇_d (RNEA on the command, q̈_d⁺ the
+            acceleration of the step being driven), as a torque-controlled arm following a known
+            trajectory does: the arm then lags only where a torque saturates.
         substeps: Integration substeps per command sample, or None: the fewest with
             h²K_i/m_i + 2hD_i/m_i ≤ 1 for every joint (well inside semi-implicit Euler's stability region).
         max_lag_s: Longest time lag searched for [s].
@@ -108,8 +112,9 @@ class Rollout:
     Attributes:
         t_ns: (M,) sample times [ns].
         q: (M, n) simulated joint positions [rad] at each sample; dq (M, n) [rad/s].
-        tau: (M, n) commanded (saturated) torques at each sample [N·m].
-        saturated_samples: Number of samples where a torque was clipped to its limit.
+        tau: (M, n) the commanded (saturated) torque of the step into each sample (at the first
+            sample of a rollout, the one holding the arm there) [N·m].
+        saturated_samples: Number of samples whose step clipped a torque to its limit.
         tracking_error_rad: (M, n) q_d − q [rad].
         tracking_error_mm: (M,) tool position error, command vs simulated [mm].
         tracking_error_deg: (M,) tool orientation error [deg].
@@ -140,8 +145,8 @@ class RolloutState:
 
     Attributes:
         t_ns: Time of the last sample [ns].
-        values: (6, n) the kernel's state, the rows of ``_dynamics_kernel.LoopState`` (the
-            simulated q, q̇ there, the command held from there, the torque recorded there).
+        values: (4, n) the kernel's state, the rows of ``_dynamics_kernel.LoopState`` (the
+            simulated q, q̇ there and the command there).
         substeps: Integration substeps per sample.
     """
 
@@ -157,7 +162,6 @@ def rollout(
     dq_d: npt.ArrayLike,
     ddq_d: npt.ArrayLike | None = None,
     *,
-    tau_d: npt.ArrayLike | None = None,
     params: ImpedanceParams | None = None,
     state: RolloutState | None = None,
     lag: bool = True,
@@ -172,10 +176,9 @@ def rollout(
         robot: The arm.
         t_ns: (M,) strictly increasing sample times [ns].
         q_d: (M, n) commanded positions [rad]; dq_d: (M, n) velocities [rad/s].
-        ddq_d: (M, n) accelerations [rad/s²] for the feed-forward; default the backward
-            differences of dq_d (at rest before the first sample), as the IK defines them.
-        tau_d: (M, n) the command's inverse dynamics M q̈_d + C q̇_d + g(q_d) [N·m], if already
-            computed (the feed-forward is τ_d − g(q_d)).
+        ddq_d: (M, n) accelerations [rad/s²] for the feed-forward, the backward differences of
+            dq_d as the IK defines them (the default: those differences, at rest before the first
+            sample or from the end of ``state``).
         params: Controller parameters (defaults: :class:`ImpedanceParams`).
         state: Continue from the end of a previous chunk (``Rollout.state``): the arm goes on from
             there, with the same substeps, exactly as in one piece. ``lag_s`` is then that of this
@@ -200,22 +203,22 @@ def rollout(
     K, D, m_eff = _gains(robot, params)
     substeps = state.substeps if state is not None else params.substeps or _substeps(t, K, D, m_eff)
 
-    # The kernel takes τ_ff = τ_d − g(q_d).
-    Td = np.zeros((m, n))
+    # The feed-forward of the step k−1 → k: RNEA at sample k−1's command with sample k's
+    # acceleration, what the integrator needs to land on sample k (``_dynamics_kernel.rollout``).
+    Tstep = np.zeros((m, n))
     if params.feedforward and m:
-        if tau_d is not None:
-            Td = _joint_array(robot, tau_d, "tau_d")
+        # Before the first sample: the end of the previous chunk, or the arm at rest there.
+        Q0, V0 = (state.values[2], state.values[3]) if state is not None else (Qd[0], np.zeros(n))
+        if ddq_d is None:
+            dt = np.diff(np.concatenate([[state.t_ns if state is not None else t[0]], t])) * 1e-9
+            Ad = np.diff(np.vstack([V0, Vd]), axis=0) / np.where(dt > 0.0, dt, 1.0)[:, None]
         else:
-            if ddq_d is None:
-                dt = np.diff(t).astype(np.float64)[:, None] * 1e-9
-                Ad = np.vstack([np.zeros((1, n)), np.diff(Vd, axis=0) / dt])
-            else:
-                Ad = _joint_array(robot, ddq_d, "ddq_d")
-            Td = inverse_dynamics(robot, Qd, Vd, Ad)
+            Ad = _joint_array(robot, ddq_d, "ddq_d")
+        Tstep = inverse_dynamics(robot, np.vstack([Q0, Qd[:-1]]), np.vstack([V0, Vd[:-1]]), Ad)
     gains = _dk.Gains(K, D, np.ascontiguousarray(robot.limits.tau_max, dtype=np.float64))
 
     rows = _dk.RolloutRows(np.empty((m, n)), np.empty((m, n)), np.empty((m, n)), np.zeros(m, dtype=np.bool_))
-    kernel_state = np.zeros((6, n))
+    kernel_state = np.zeros((4, n))
     at = _dk.LoopState(*kernel_state)  # its rows, by name
     if state is not None:
         kernel_state[:] = state.values
@@ -224,7 +227,7 @@ def rollout(
     if m:
         stamps = np.concatenate([[state.t_ns if state is not None else t[0]], t])
         h = np.diff(stamps) * 1e-9 / substeps
-        _dk.rollout(robot.chain, h, substeps, _dk.Command(Qd, Vd, Td), params.feedforward, gains, at, rows)
+        _dk.rollout(robot.chain, h, substeps, _dk.Command(Qd, Vd, Tstep), params.feedforward, gains, at, rows)
     Q, V = rows.q, rows.dq
 
     err = Qd - Q

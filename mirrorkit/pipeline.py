@@ -734,7 +734,6 @@ class JointMotion:
             joints.q,
             joints.dq,
             joints.ddq,
-            tau_d=tau,
             params=self.config.impedance,
             state=self._sim,
             lag=False,

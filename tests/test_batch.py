@@ -103,7 +103,9 @@ def test_a_batch_writes_every_good_log_and_names_every_bad_one(lab: Path, tmp_pa
 
 def test_verify_limits_batch_exits_1_when_a_log_fails_and_resumes(tmp_path: Path) -> None:
     strict = tmp_path / "strict.toml"
-    strict.write_text(Path(DEMO).read_text() + "\n[checks]\ntracking_error_mm = 1e-6\n")
+    strict.write_text(
+        Path(DEMO).read_text() + "\n[dynamics]\nfeedforward = false\n[checks]\ntracking_error_mm = 1e-6\n"
+    )
     logs = [str(FIXTURES / "hand_tracker.csv"), str(FIXTURES / "hand_odom.mcap")]
     out = tmp_path / "out"
     code, _, err = run(
@@ -190,7 +192,10 @@ def test_a_log_of_a_batch_gets_the_bytes_of_a_single_run(tmp_path: Path, strict:
     """A batch runs verify-limits streamed, as the single command does: the same report, Markdown
     and joint motion, byte for byte."""
     config = tmp_path / "config.toml"
-    config.write_text(Path(DEMO).read_text() + ("\n[checks]\ntracking_error_mm = 1e-6\n" if strict else ""))
+    config.write_text(
+        Path(DEMO).read_text()
+        + ("\n[dynamics]\nfeedforward = false\n[checks]\ntracking_error_mm = 1e-6\n" if strict else "")
+    )
     log = str(FIXTURES / "hand_tracker.csv")
     one = {name: tmp_path / f"one.{name}" for name in ("report.json", "report.md", "joints.csv")}
     code, _, err = run(

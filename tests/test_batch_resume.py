@@ -33,7 +33,9 @@ def _seconds(out: Path) -> dict[str, float]:
 def test_skip_existing_runs_a_log_again_when_its_options_changed(tmp_path: Path) -> None:
     demo = str(FIXTURES / "demo.toml")
     strict = tmp_path / "strict.toml"
-    strict.write_text(Path(demo).read_text() + "\n[checks]\ntracking_error_mm = 1e-6\n")
+    strict.write_text(
+        Path(demo).read_text() + "\n[dynamics]\nfeedforward = false\n[checks]\ntracking_error_mm = 1e-6\n"
+    )
     out = tmp_path / "out"
     code, err = _batch(out, "--config", demo)
     assert code == 0, err

@@ -113,6 +113,27 @@ def test_smooth_motion_is_tracked_with_a_small_lag(panda: Robot) -> None:
     assert np.all(np.abs(fed.tau) <= panda.limits.tau_max)
 
 
+def test_the_feedforward_of_the_step_lands_on_the_command(panda: Robot) -> None:
+    """The feed-forward of the step k−1 → k is RNEA at sample k−1 with sample k's acceleration:
+    semi-implicit Euler then lands on the command exactly, so an unsaturated arm in one substep has
+    no tracking error but rounding (with sample k−1's acceleration it lagged by ~0.4 mm)."""
+    t, q_ref = smooth_joint_trajectory(panda, 6.0, seed=5)
+    p, w = forward_kinematics(panda, q_ref)
+    jt = solve_ik(panda, t, p, w)
+    fed = rollout(panda, t, jt.q, jt.dq, jt.ddq)
+    assert fed.substeps == 1 and fed.saturated_samples == 0
+    assert np.abs(fed.tracking_error_rad).max() < 1e-12
+    assert fed.tracking_error_mm.max() < 1e-9
+    # Pinocchio's ABA from the command's sample k−1 under that torque reaches sample k.
+    data = panda.new_data()
+    for k in (1, 2500, 5999):
+        a = pin.aba(panda.model, data, jt.q[k - 1], jt.dq[k - 1], fed.tau[k])
+        np.testing.assert_allclose(jt.dq[k - 1] + 1e-3 * a, jt.dq[k], atol=1e-10)
+    # In substeps the step is integrated more finely than the command was made: a small error.
+    fine = rollout(panda, t, jt.q, jt.dq, jt.ddq, params=ImpedanceParams(substeps=4))
+    assert 1e-9 < fine.tracking_error_mm.max() < 0.5
+
+
 def test_torques_saturate_at_the_effort_limits(panda: Robot) -> None:
     m = 500
     t = np.arange(m, dtype=np.int64) * PERIOD_NS
