@@ -253,6 +253,20 @@ def robot_options(func: F) -> F:
         click.option("--srdf", type=click.Path(path_type=Path), help="SRDF with the named home state."),
         click.option("--home", help="Home: an SRDF state name or comma-separated joint values [rad]."),
         click.option(
+            "--payload-mass", "payload_mass_kg", type=float, help="Mass the tool carries [kg] (default none)."
+        ),
+        click.option(
+            "--payload-com",
+            "payload_com_m",
+            help="Its centre of mass in the tool frame: x,y,z [m] (default the tool's origin).",
+        ),
+        click.option(
+            "--payload-inertia",
+            "payload_inertia_kg_m2",
+            help="Its inertia about the centre of mass, tool axes: 9 values, column-major [kg*m^2] "
+            "(default a point mass).",
+        ),
+        click.option(
             "--mirror", is_flag=True, default=None, help="Mirror the motion (operator facing the robot)."
         ),
         click.option("--scale", type=float, help="Scale of the hand's displacements (default 1)."),
@@ -313,6 +327,16 @@ def _upsample_overrides(kwargs: dict[str, Any]) -> tuple[dict[str, Any], str | N
     return given, kwargs.pop("limits_profile")
 
 
+def _numbers(text: str | None, option: str) -> tuple[float, ...] | None:
+    """Comma-separated numbers of an option, or None when it was not given."""
+    if text is None:
+        return None
+    try:
+        return tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise click.BadParameter(f"not a list of numbers: {text}", param_hint=option) from None
+
+
 def _verify_config(kwargs: dict[str, Any], config_path: Path | None) -> VerifyConfig:
     """Pop the options of verify-limits and render from a command's kwargs into the parameters
     in force (:func:`mirrorkit.config.load_verify`)."""
@@ -321,16 +345,16 @@ def _verify_config(kwargs: dict[str, Any], config_path: Path | None) -> VerifyCo
     upsample, profile = _upsample_overrides(kwargs)
     home = kwargs.pop("home")
     if home is not None and "," in home:
-        try:
-            home = tuple(float(x) for x in home.split(","))
-        except ValueError:
-            raise click.BadParameter(f"not a list of numbers: {home}", param_hint="--home") from None
+        home = _numbers(home, "--home")
     srdf = kwargs.pop("srdf")
     robot = {
         "name": kwargs.pop("robot"),
         "ee_frame": kwargs.pop("ee_frame"),
         "srdf": None if srdf is None else str(srdf),
         "home": home,
+        "payload_mass_kg": kwargs.pop("payload_mass_kg"),
+        "payload_com_m": _numbers(kwargs.pop("payload_com_m"), "--payload-com"),
+        "payload_inertia_kg_m2": _numbers(kwargs.pop("payload_inertia_kg_m2"), "--payload-inertia"),
     }
     retarget = {key: kwargs.pop(key) for key in RETARGET_KEYS}
     overrides = {"upsample": upsample, "robot": _given(robot), "retarget": _given(retarget)}

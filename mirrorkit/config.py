@@ -34,6 +34,7 @@ from mirrorkit import retarget
 from mirrorkit.checks import SINGULARITY_FAIL, SINGULARITY_WARN
 from mirrorkit.errors import ConfigError
 from mirrorkit.limit_profiles import CARTESIAN_PROFILES, JOINT_PROFILES
+from mirrorkit.payload import Payload
 
 if TYPE_CHECKING:
     from mirrorkit.dynamics import ImpedanceParams
@@ -149,6 +150,9 @@ KEYS: dict[str, dict[str, Key]] = {
         "srdf": Key("text", optional=True),
         "home": Key("text|numbers", -1e3, 1e3, "rad", optional=True),
         "limits_profile": Key("choice", choices=JOINT_PROFILES, optional=True),
+        "payload_mass_kg": _n(_POS, 1e3, "kg", optional=True),
+        "payload_com_m": Key("numbers", -10.0, 10.0, "m", optional=True, length=3),
+        "payload_inertia_kg_m2": Key("numbers", -1e3, 1e3, "kg*m^2", optional=True, length=9),
     },
     "limits": {
         "q_min": Key("number|numbers", -1e3, 1e3, "rad or m"),
@@ -346,6 +350,10 @@ class RobotSpec:
         srdf: SRDF file with named states.
         home: SRDF state name or one value per joint [rad].
         limits_profile: ``"urdf"`` or ``"franka"`` (default ``franka`` for the Panda).
+        payload_mass_kg, payload_com_m, payload_inertia_kg_m2: What the tool carries, as libfranka's
+            ``setLoad`` takes it but in the tool frame (:class:`mirrorkit.payload.Payload`): mass
+            [kg], centre of mass (3,) [m], inertia about it (9,), column-major [kg·m²]; no mass,
+            no payload.
     """
 
     name: str = "panda"
@@ -353,6 +361,17 @@ class RobotSpec:
     srdf: str | None = None
     home: str | tuple[float, ...] | None = None
     limits_profile: str | None = None
+    payload_mass_kg: float | None = None
+    payload_com_m: tuple[float, ...] | None = None
+    payload_inertia_kg_m2: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        self.payload  # noqa: B018 -- checks the payload's values now, where the config is named
+
+    @property
+    def payload(self) -> Payload | None:
+        """The payload of these keys, or None."""
+        return Payload.from_values(self.payload_mass_kg, self.payload_com_m, self.payload_inertia_kg_m2)
 
 
 @dataclass(frozen=True)

@@ -354,6 +354,7 @@ def load_arm(config: VerifyConfig) -> Robot:
         home=config.robot.home,
         limits_profile=config.robot.limits_profile,
         limits=config.limit_overrides or None,
+        payload=config.robot.payload,
     )
     require_pose_arm(robot)
     return robot

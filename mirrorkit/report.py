@@ -16,6 +16,7 @@ import numpy as np
 from mirrorkit import attribution
 from mirrorkit.checks import round_for_report
 from mirrorkit.markdown_html import markdown_html
+from mirrorkit.payload import Payload
 
 if TYPE_CHECKING:
     from mirrorkit.advice import Advice
@@ -147,6 +148,14 @@ def _t(t_ns: int | None, t0: int | None) -> str:
     return "—" if t_ns is None or t0 is None else f"{(t_ns - t0) * 1e-9:.3f} s"
 
 
+def _payload_text(payload: dict[str, Any] | None) -> str:
+    """What the tool carries, in words: ``no payload``, or ``payload 1 kg at (…) m …``."""
+    if payload is None:
+        return "no payload"
+    x, y, z = payload["com_m"]
+    return "payload " + Payload(payload["mass_kg"], (x, y, z), payload["inertia_kg_m2"]).describe()
+
+
 def report_markdown(report: dict[str, Any], figures: Sequence[tuple[str, str]] = ()) -> str:
     """The report as Markdown: verdict, checks table, figures, findings, parameters in force.
 
@@ -164,7 +173,8 @@ def report_markdown(report: dict[str, Any], figures: Sequence[tuple[str, str]] =
         f"Input `{inp['file']}` ({inp['format']}, stream `{inp['stream']}`): {inp['samples']} samples "
         f"({inp['valid_samples']} valid), {inp['duration_s']:.3f} s, estimated rate "
         f"{_fmt(report['rate']['rate_hz'], 'Hz')}. Robot `{report['robot']['name']}` "
-        f"(tool `{report['robot']['ee_frame']}`, limits `{report['robot']['limits']['profile']}`). "
+        f"(tool `{report['robot']['ee_frame']}`, limits `{report['robot']['limits']['profile']}`, "
+        f"{_payload_text(report['robot'].get('payload'))}). "
         f"Command: {report['summary']['command_samples']} samples over "
         f"{report['summary']['command_duration_s']:.3f} s.",
         "",

@@ -26,6 +26,7 @@ from mirrorkit._kinematics_kernel import KinematicChain
 from mirrorkit._stderr import native_stderr
 from mirrorkit.errors import ConfigError, ModelError, NotWithinLimits
 from mirrorkit.limit_profiles import FRANKA_JOINT_LIMITS, JOINT_PROFILES
+from mirrorkit.payload import Payload, attach
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -212,6 +213,7 @@ class Robot:
             <path in the package>`` for a built-in robot, else the URDF path as given.
         package_dirs: Directories that resolve ``package://`` mesh URIs (for rendering).
         chain: The chain as arrays for the compiled kernels (:class:`KinematicChain`).
+        payload: What the tool carries (in ``model`` and ``chain`` already), or None.
     """
 
     name: str
@@ -227,6 +229,7 @@ class Robot:
     source: str
     package_dirs: tuple[Path, ...]
     chain: KinematicChain = field(repr=False)
+    payload: Payload | None = None
 
     @property
     def nq(self) -> int:
@@ -270,6 +273,7 @@ class Robot:
             "home": [float(x) for x in self.q_home],
             "home_name": self.home_name,
             "limits": self.limits.to_json(),
+            "payload": None if self.payload is None else self.payload.to_json(),
         }
 
 
@@ -293,6 +297,7 @@ def load_robot(
     home: str | Sequence[float] | None = None,
     limits_profile: str | None = None,
     limits: Mapping[str, float | Sequence[float]] | None = None,
+    payload: Payload | None = None,
 ) -> Robot:
     """Load an arm.
 
@@ -307,6 +312,7 @@ def load_robot(
         limits_profile: ``"urdf"`` or ``"franka"`` (libfranka's joint limits, adds acceleration, jerk and
             torque rate; 7 joints only). Default ``"franka"`` for the Panda, ``"urdf"`` otherwise.
         limits: Overrides, e.g. ``{"dq_max": 1.0, "tau_max": [87, 87, 87, 87, 12, 12, 12]}``.
+        payload: What the tool carries (:mod:`mirrorkit.payload`), added to the last link.
 
     Raises:
         ModelError: Unknown name, unreadable URDF/SRDF, missing frame or state (listing the ones that
@@ -322,6 +328,8 @@ def load_robot(
     joint_limits = _joint_limits(model, where.profile, limits or {}, where.urdf_path)
     _check_home(model, q_home, joint_limits, where.urdf_path)
     ee_frame_id = _frame_id(model, full.frames[ee_id].name, where.urdf_path, name)
+    if payload is not None:
+        attach(model, ee_frame_id, payload)
     _check_inertia(model, q_home, where.urdf_path)
     return Robot(
         name=name,
@@ -337,6 +345,7 @@ def load_robot(
         source=where.source,
         package_dirs=where.package_dirs,
         chain=_chain(model, ee_frame_id, where.urdf_path),
+        payload=payload,
     )
 
 
