@@ -1,5 +1,6 @@
 """Compiled dynamics of a serial arm (numba): Featherstone's articulated-body algorithm (ABA), the
-generalized gravity g(q) (RNEA at rest), and the closed-loop rollout of :func:`mirrorkit.dynamics.rollout`.
+recursive Newton–Euler algorithm (RNEA, and g(q), RNEA at rest), and the closed-loop rollout of
+:func:`mirrorkit.dynamics.rollout`.
 
 A Python loop calling ``pinocchio.aba`` and ``computeGeneralizedGravity`` costs ~7 µs per step in call
 overhead, the compiled loop ~2.5 µs. The tests hold these kernels against Pinocchio's to 1e-9. The
@@ -31,13 +32,13 @@ Workspace = tuple[
 
 
 class Command(NamedTuple):
-    """The joint command of :func:`rollout`, each (M, n): q_d [rad], dq_d [rad/s], and tau_step,
-    the inverse dynamics of the step into each sample, M(q_d,k−1) q̈_d,k + C(q_d,k−1, q̇_d,k−1) q̇_d,k−1
-    + g(q_d,k−1) [N·m] (read only with the feed-forward; row 0 only when continuing a chunk)."""
+    """The joint command of :func:`rollout`, each (M, n): q_d [rad], dq_d [rad/s] and ddq_d, the
+    acceleration of the step into each sample, (q̇_d,k − q̇_d,k−1)/h [rad/s²] (read only with the
+    feed-forward)."""
 
     q_d: FloatArray
     dq_d: FloatArray
-    tau_step: FloatArray
+    ddq_d: FloatArray
 
 
 class Gains(NamedTuple):
@@ -205,6 +206,85 @@ def _gravity_torque(
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
+def _velocity_product(V: FloatArray, S: FloatArray, vi: float, out: FloatArray) -> None:
+    """out = V ×ₘ (S q̇_i): ((ω × s_v + v × s_ω), ω × s_ω)·q̇_i, V = (v, ω) a link's velocity."""
+    vl0, vl1, vl2, w0, w1, w2 = V[0], V[1], V[2], V[3], V[4], V[5]
+    s0, s1, s2, s3, s4, s5 = S[0] * vi, S[1] * vi, S[2] * vi, S[3] * vi, S[4] * vi, S[5] * vi
+    out[0] = w1 * s2 - w2 * s1 + vl1 * s5 - vl2 * s4
+    out[1] = w2 * s0 - w0 * s2 + vl2 * s3 - vl0 * s5
+    out[2] = w0 * s1 - w1 * s0 + vl0 * s4 - vl1 * s3
+    out[3] = w1 * s5 - w2 * s4
+    out[4] = w2 * s3 - w0 * s5
+    out[5] = w0 * s4 - w1 * s3
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _bias_force(inertia: FloatArray, V: FloatArray, tmp: FloatArray, out: FloatArray) -> None:
+    """out = V ×* (I V): (ω × f, v × f + ω × n) with (f, n) = I V; tmp (6,) workspace."""
+    for r in range(6):
+        acc = 0.0
+        for c in range(6):
+            acc += inertia[r, c] * V[c]
+        tmp[r] = acc
+    vl0, vl1, vl2, w0, w1, w2 = V[0], V[1], V[2], V[3], V[4], V[5]
+    f0, f1, f2, n0, n1, n2 = tmp[0], tmp[1], tmp[2], tmp[3], tmp[4], tmp[5]
+    out[0] = w1 * f2 - w2 * f1
+    out[1] = w2 * f0 - w0 * f2
+    out[2] = w0 * f1 - w1 * f0
+    out[3] = vl1 * f2 - vl2 * f1 + w1 * n2 - w2 * n1
+    out[4] = vl2 * f0 - vl0 * f2 + w2 * n0 - w0 * n2
+    out[5] = vl0 * f1 - vl1 * f0 + w0 * n1 - w1 * n0
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _rnea(
+    inertia6: FloatArray,
+    gravity: FloatArray,
+    R: FloatArray,
+    p: FloatArray,
+    S: FloatArray,
+    v: FloatArray,
+    a: FloatArray,
+    tau: FloatArray,
+    Vl: FloatArray,
+    Al: FloatArray,
+    F: FloatArray,
+    tmp: FloatArray,
+) -> None:
+    """τ = M(q)q̈ + C(q, q̇)q̇ + g(q) into tau (n,) (RNEA), given the joint transforms; Vl, Al, F
+    (n, 6) and tmp (6,) workspace. The base accelerates at −gravity."""
+    n = v.shape[0]
+    for i in range(n):
+        if i == 0:
+            for c in range(3):
+                Vl[0, c] = 0.0
+                Vl[0, c + 3] = 0.0
+                Al[0, c] = -(R[0, 0, c] * gravity[0] + R[0, 1, c] * gravity[1] + R[0, 2, c] * gravity[2])
+                Al[0, c + 3] = 0.0
+        else:
+            _motion_to_child(R[i], p[i], Vl[i - 1], Vl[i])
+            _motion_to_child(R[i], p[i], Al[i - 1], Al[i])
+        for r in range(6):
+            Vl[i, r] += S[i, r] * v[i]
+        _velocity_product(Vl[i], S[i], v[i], tmp)
+        for r in range(6):
+            Al[i, r] += S[i, r] * a[i] + tmp[r]
+        _bias_force(inertia6[i], Vl[i], tmp, F[i])
+        for r in range(6):
+            acc = 0.0
+            for c in range(6):
+                acc += inertia6[i, r, c] * Al[i, c]
+            F[i, r] += acc
+    for i in range(n - 1, -1, -1):
+        acc = 0.0
+        for r in range(6):
+            acc += S[i, r] * F[i, r]
+        tau[i] = acc
+        if i > 0:
+            _force_to_parent_add(R[i], p[i], F[i], F[i - 1])
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
 def _aba(
     inertia6: FloatArray,
     armature: FloatArray,
@@ -231,38 +311,11 @@ def _aba(
             _motion_to_child(R[i], p[i], V[i - 1], V[i])
             for r in range(6):
                 V[i, r] += S[i, r] * v[i]
-        # c = v ×ₘ (S q̇): ((ω × s_v + v × s_ω), ω × s_ω)·q̇
-        vl0, vl1, vl2, w0, w1, w2 = V[i, 0], V[i, 1], V[i, 2], V[i, 3], V[i, 4], V[i, 5]
-        vi = v[i]
-        s0, s1, s2, s3, s4, s5 = (
-            S[i, 0] * vi,
-            S[i, 1] * vi,
-            S[i, 2] * vi,
-            S[i, 3] * vi,
-            S[i, 4] * vi,
-            S[i, 5] * vi,
-        )
-        C[i, 0] = w1 * s2 - w2 * s1 + vl1 * s5 - vl2 * s4
-        C[i, 1] = w2 * s0 - w0 * s2 + vl2 * s3 - vl0 * s5
-        C[i, 2] = w0 * s1 - w1 * s0 + vl0 * s4 - vl1 * s3
-        C[i, 3] = w1 * s5 - w2 * s4
-        C[i, 4] = w2 * s3 - w0 * s5
-        C[i, 5] = w0 * s4 - w1 * s3
-        # pA = v ×* (I v): (ω × f, v × f + ω × n)
+        _velocity_product(V[i], S[i], v[i], C[i])
+        _bias_force(inertia6[i], V[i], tmp, PA[i])
         for r in range(6):
-            acc = 0.0
-            for c in range(6):
-                acc += inertia6[i, r, c] * V[i, c]
-            tmp[r] = acc
             for c in range(6):
                 IA[i, r, c] = inertia6[i, r, c]
-        f0, f1, f2, n0, n1, n2 = tmp[0], tmp[1], tmp[2], tmp[3], tmp[4], tmp[5]
-        PA[i, 0] = w1 * f2 - w2 * f1
-        PA[i, 1] = w2 * f0 - w0 * f2
-        PA[i, 2] = w0 * f1 - w1 * f0
-        PA[i, 3] = vl1 * f2 - vl2 * f1 + w1 * n2 - w2 * n1
-        PA[i, 4] = vl2 * f0 - vl0 * f2 + w2 * n0 - w0 * n2
-        PA[i, 5] = vl0 * f1 - vl1 * f0 + w0 * n1 - w1 * n0
     for i in range(n - 1, -1, -1):
         for r in range(6):
             acc = 0.0
@@ -331,6 +384,18 @@ def forward_dynamics(
 
 
 @nb.njit(cache=True, nogil=True)
+def inverse_dynamics(
+    chain: KinematicChain, q: FloatArray, v: FloatArray, a: FloatArray, tau: FloatArray
+) -> None:
+    """τ (n,) = RNEA(q, q̇, q̈) for one state, into tau (for tests against Pinocchio's ``rnea``)."""
+    n = q.shape[0]
+    R, p, S = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 6))
+    _joint_transforms(chain, q, R, p, S)
+    Vl, Al, F = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
+    _rnea(chain.inertia6, chain.gravity, R, p, S, v, a, tau, Vl, Al, F, np.empty(6))
+
+
+@nb.njit(cache=True, nogil=True)
 def generalized_gravity(chain: KinematicChain, q: FloatArray, g: FloatArray) -> None:
     """g(q) (n,) for one configuration, into g (for tests against Pinocchio)."""
     n = q.shape[0]
@@ -380,7 +445,7 @@ def rollout(
     At sample k, if h[k] > 0: integrate the step from sample k − 1 over ``substeps`` substeps of
     h[k] [s], sample k − 1's command held (zero-order hold): τ = sat(K(q_d − q) + D(q̇_d − q̇) + g(q)
     + τ_ff), q̇ ← q̇ + h q̈, q ← q + h q̇, with the feed-forward of that step, τ_ff =
-    ``cmd.tau_step[k]`` − g(q_d,k−1) (0 without ``feedforward``). The command's own samples obey
+    RNEA(q_d,k−1, q̇_d,k−1, q̈_d,k) − g(q_d,k−1) (0 without ``feedforward``). The command's own samples obey
     the same integrator (q̇_d,k = q̇_d,k−1 + h q̈_d,k, q_d,k = q_d,k−1 + h q̇_d,k), so on track and
     in one substep the arm lands on sample k exactly. Then record the state, the first substep's
     torque and whether a torque was clipped in ``out``. At h[k] = 0 (the first sample) the torque
@@ -399,15 +464,14 @@ def rollout(
     tau, tau_first = np.empty(n), np.empty(n)
     R, p, S = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 6))
     g, a = np.empty(n), np.empty(n)
-    A, F = np.empty((n, 6)), np.empty((n, 6))
+    A, F, Vl = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
+    no_gravity = np.zeros(3)  # RNEA without gravity: M(q)q̈ + C(q, q̇)q̇
     W = _aba_workspace(n)
     for k in range(m):
         if h[k] > 0.0:
-            if feedforward:
+            if feedforward:  # RNEA at sample k − 1's command with the step's acceleration, less g
                 _joint_transforms(chain, q_d, R, p, S)
-                _gravity_torque(inertia6, gravity, R, p, S, g, A, F)
-                for i in range(n):
-                    ff[i] = cmd.tau_step[k, i] - g[i]
+                _rnea(inertia6, no_gravity, R, p, S, dq_d, cmd.ddq_d[k], ff, Vl, A, F, W[8])
             for s in range(substeps):
                 _joint_transforms(chain, q, R, p, S)
                 _gravity_torque(inertia6, gravity, R, p, S, g, A, F)

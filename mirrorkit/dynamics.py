@@ -15,7 +15,7 @@
   saturation and the substeps make of it, not a step of timing. It reports how far the simulated
   arm lags the command, in joint space, at the tool (mm, deg) and in time.
 
-The rollout is one compiled loop over the samples, with its own ABA and g(q) on the serial chain
+The rollout is one compiled loop over the samples, with its own ABA, RNEA and g(q) on the serial chain
 (Featherstone's algorithms, :mod:`mirrorkit._dynamics_kernel`): a Python loop calling ``pinocchio.aba``
 and ``computeGeneralizedGravity`` costs ~7 µs per step in call overhead, the compiled loop ~2.5 µs.
 The tests hold both against Pinocchio's to 1e-9. The URDF models hold no motor inertia (armature) or
@@ -203,18 +203,19 @@ def rollout(
     K, D, m_eff = _gains(robot, params)
     substeps = state.substeps if state is not None else params.substeps or _substeps(t, K, D, m_eff)
 
-    # The feed-forward of the step k−1 → k: RNEA at sample k−1's command with sample k's
-    # acceleration, what the integrator needs to land on sample k (``_dynamics_kernel.rollout``).
-    Tstep = np.zeros((m, n))
-    if params.feedforward and m:
-        # Before the first sample: the end of the previous chunk, or the arm at rest there.
-        Q0, V0 = (state.values[2], state.values[3]) if state is not None else (Qd[0], np.zeros(n))
-        if ddq_d is None:
-            dt = np.diff(np.concatenate([[state.t_ns if state is not None else t[0]], t])) * 1e-9
-            Ad = np.diff(np.vstack([V0, Vd]), axis=0) / np.where(dt > 0.0, dt, 1.0)[:, None]
-        else:
-            Ad = _joint_array(robot, ddq_d, "ddq_d")
-        Tstep = inverse_dynamics(robot, np.vstack([Q0, Qd[:-1]]), np.vstack([V0, Vd[:-1]]), Ad)
+    # The feed-forward of the step k−1 → k is RNEA at sample k−1's command with the step's
+    # acceleration, q̈_d,k (``_dynamics_kernel.rollout``): what the integrator needs to land on k.
+    if ddq_d is not None:
+        Ad = _joint_array(robot, ddq_d, "ddq_d")
+    elif m:
+        # At rest before the first sample, or from the end of the previous chunk.
+        V0 = state.values[3] if state is not None else np.zeros(n)
+        dt = np.diff(np.concatenate([[state.t_ns if state is not None else t[0]], t])) * 1e-9
+        Ad = np.diff(np.vstack([V0, Vd]), axis=0) / np.where(dt > 0.0, dt, 1.0)[:, None]
+    else:
+        Ad = np.zeros((0, n))
+    if Ad.shape != Qd.shape:
+        raise ValueError(f"ddq_d must have the shape of q_d {Qd.shape}, got {Ad.shape}")
     gains = _dk.Gains(K, D, np.ascontiguousarray(robot.limits.tau_max, dtype=np.float64))
 
     rows = _dk.RolloutRows(np.empty((m, n)), np.empty((m, n)), np.empty((m, n)), np.zeros(m, dtype=np.bool_))
@@ -227,7 +228,7 @@ def rollout(
     if m:
         stamps = np.concatenate([[state.t_ns if state is not None else t[0]], t])
         h = np.diff(stamps) * 1e-9 / substeps
-        _dk.rollout(robot.chain, h, substeps, _dk.Command(Qd, Vd, Tstep), params.feedforward, gains, at, rows)
+        _dk.rollout(robot.chain, h, substeps, _dk.Command(Qd, Vd, Ad), params.feedforward, gains, at, rows)
     Q, V = rows.q, rows.dq
 
     err = Qd - Q

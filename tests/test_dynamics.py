@@ -42,7 +42,7 @@ def test_aba_of_rnea_is_the_acceleration(name: str) -> None:
 
 @pytest.mark.parametrize("name", ["panda", "xarm7", "ur5"])
 def test_compiled_aba_and_gravity_match_pinocchio(name: str) -> None:
-    """The rollout's own ABA and g(q) (compiled, one loop over the samples) against Pinocchio's."""
+    """The rollout's own ABA, RNEA and g(q) (compiled, one loop over the samples) against Pinocchio's."""
     robot = load_robot(name)
     rng = np.random.default_rng(4)
     n = robot.nq
@@ -57,6 +57,8 @@ def test_compiled_aba_and_gravity_match_pinocchio(name: str) -> None:
         np.testing.assert_allclose(ddq, pin.aba(robot.model, data, q, dq, tau), rtol=1e-9, atol=1e-9)
         _dynamics_kernel.generalized_gravity(chain, q, g)
         np.testing.assert_allclose(g, pin.computeGeneralizedGravity(robot.model, data, q), atol=1e-12)
+        _dynamics_kernel.inverse_dynamics(chain, q, dq, ddq, g)
+        np.testing.assert_allclose(g, pin.rnea(robot.model, data, q, dq, ddq), rtol=1e-9, atol=1e-9)
 
 
 def test_at_rest_the_torque_is_gravity(panda: Robot) -> None:
