@@ -464,8 +464,13 @@ WORST_SHOWN = 3
 
 
 def row_from_report(log: str, key: str, report: dict[str, Any]) -> Row:
-    """A verify-limits row from its report: verdict, failing checks, the checks nearest their limits."""
-    checks = [c for c in report["checks"] if c["value"] is not None and c["limit"] is not None]
+    """A verify-limits row from its report: verdict, failing checks, the checks nearest their limits
+    (not those the joint motion holds by construction: at their limit they are not near failing)."""
+    checks = [
+        c
+        for c in report["checks"]
+        if c["value"] is not None and c["limit"] is not None and not c.get("held_by_motion")
+    ]
     checks.sort(key=lambda c: -_closeness(c))
     passed = bool(report["passed"])
     return Row(

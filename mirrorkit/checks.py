@@ -56,6 +56,9 @@ class Check:
         details: Further JSON-serialisable numbers.
         kind: ``"max"`` (value must stay at most the limit) or ``"min"`` (at least the limit, e.g.
             the distance to a joint limit).
+        held_by_motion: The joint motion enforces this limit on every sample (it cannot fail; a
+            worst value at the limit means the arm ran there): ``details["at_limit"]`` says how
+            long and where (:class:`AtLimit`).
     """
 
     id: str
@@ -70,6 +73,7 @@ class Check:
     warn: bool = False
     details: dict[str, Any] | None = None
     kind: str = "max"
+    held_by_motion: bool = False
 
     @property
     def margin(self) -> float | None:
@@ -96,6 +100,8 @@ class Check:
         }
         if self.warn:
             out["warn"] = True
+        if self.held_by_motion:
+            out["held_by_motion"] = True
         if self.details:
             out["details"] = {
                 k: round_for_report(v) if isinstance(v, float) else v for k, v in self.details.items()
@@ -284,6 +290,88 @@ def joint_range(
     check = JointRange(q_min, q_max, margin_rad, joint_names)
     check.add(t_ns, q)
     return check.result()
+
+
+class AtLimit:
+    """Where the joint motion ran at a limit it enforces: the samples where the limit held a
+    joint's step (the IK's ``bound_by``), their share of all samples, and the longest stretches,
+    fed in chunks.
+
+    Samples held less than ``JOIN_S`` apart make one stretch; the ``SHOWN`` longest are kept, each
+    with the joints it held, most held first.
+
+    Args:
+        joint_names: The n joints' names.
+    """
+
+    JOIN_S = 0.05
+    SHOWN = 5
+
+    def __init__(self, joint_names: Sequence[str]) -> None:
+        self.joint_names = joint_names
+        self.samples = 0
+        self.held = 0
+        self.stretches = 0
+        self._open: list[Any] | None = None  # [start_ns, end_ns, per-joint held counts]
+        self._kept: list[tuple[int, int, FloatArray]] = []
+
+    def add(self, t_ns: npt.NDArray[np.int64], held: npt.NDArray[np.bool_]) -> None:
+        """The next (K,) samples' times [ns] and (K, n) whether the limit held each joint there."""
+        self.samples += int(t_ns.shape[0])
+        rows = np.flatnonzero(np.any(held, axis=1))
+        if rows.size == 0:
+            return
+        self.held += int(rows.size)
+        t = t_ns[rows]
+        gap = round(self.JOIN_S * 1e9)
+        starts = np.concatenate([[0], np.flatnonzero(np.diff(t) > gap) + 1])
+        counts = np.add.reduceat(held[rows].astype(np.int64), starts, axis=0)
+        ends = np.concatenate([starts[1:], [rows.size]]) - 1
+        for i, (a, b) in enumerate(zip(starts, ends, strict=True)):
+            if self._open is not None and i == 0 and int(t[a]) - self._open[1] <= gap:
+                self._open[1], self._open[2] = int(t[b]), self._open[2] + counts[i]
+                continue
+            self._close()
+            self._open = [int(t[a]), int(t[b]), counts[i]]
+
+    def _close(self) -> None:
+        if self._open is None:
+            return
+        self.stretches += 1
+        self._kept.append((self._open[0], self._open[1], self._open[2]))
+        self._kept.sort(key=lambda x: (x[0] - x[1], x[0]))
+        del self._kept[self.SHOWN :]
+        self._open = None
+
+    def result(self, t0_ns: int) -> dict[str, Any]:
+        """``share`` of the samples [%], ``samples``, ``stretches`` and the longest ``intervals``
+        (``start_s``, ``end_s`` from ``t0_ns``, ``joints``)."""
+        self._close()
+        intervals = [
+            {
+                "start_s": round((a - t0_ns) * 1e-9, 6),
+                "end_s": round((b - t0_ns) * 1e-9, 6),
+                "joints": [self.joint_names[j] for j in np.argsort(-c, kind="stable") if c[j] > 0],
+            }
+            for a, b, c in sorted(self._kept)
+        ]
+        share = 100.0 * self.held / self.samples if self.samples else 0.0
+        return {
+            "share": round_for_report(share),
+            "samples": self.held,
+            "stretches": self.stretches,
+            "intervals": intervals,
+        }
+
+
+def held_by_motion(check: Check, at_limit: AtLimit, t0_ns: int) -> Check:
+    """``check`` of a limit the joint motion enforces, marked so, with where it ran at the limit
+    (unchanged when it failed: that is a bug to be seen, not explained)."""
+    if not check.passed or check.limit is None:
+        return check
+    return replace(
+        check, held_by_motion=True, details={**(check.details or {}), "at_limit": at_limit.result(t0_ns)}
+    )
 
 
 def singularity_check(warn_at: float = SINGULARITY_WARN, fail_at: float = SINGULARITY_FAIL) -> Bound:

@@ -125,10 +125,16 @@ def _fmt(x: float | None, unit: str = "") -> str:
 
 
 def _margin(c: dict[str, Any]) -> str:
-    """The margin as a person reads it: the share of the limit left, or how far beyond it."""
+    """The margin as a person reads it: the share of the limit left, or how far beyond it; for a
+    limit the joint motion enforces, that it holds it and how long the arm ran there."""
     value, limit = c["value"], c["limit"]
     if value is None or limit is None:
         return "—"
+    if c.get("held_by_motion"):
+        at = c["details"]["at_limit"]
+        if at["samples"]:
+            return f"held by the motion: at the limit {_share(at['share'])} of the time"
+        return "held by the motion: never at the limit"
     if c["kind"] == "min":  # a quantity that must stay at least the limit
         unit = c["unit"].split()[0]
         unit = "percentage points" if unit == "%" else unit
@@ -141,6 +147,42 @@ def _margin(c: dict[str, Any]) -> str:
         return "beyond any limit (rank lost)" if value > 0 else "—"
     ratio = value / limit
     return f"{100 * (1 - ratio):.1f} %" if ratio <= 1.0 else f"{ratio:.3g}× the limit"
+
+
+def _share(percent: float) -> str:
+    """A share of the duration: ``0 %``, ``< 0.1 %``, ``3.2 %``."""
+    if percent == 0.0:
+        return "0 %"
+    return "< 0.1 %" if percent < 0.1 else f"{percent:.1f} %"
+
+
+def _held_markdown(checks: list[dict[str, Any]]) -> list[str]:
+    """Where the arm ran at the limits the joint motion enforces, and which joints."""
+    held = [c for c in checks if c.get("held_by_motion") and c["details"]["at_limit"]["samples"]]
+    if not held:
+        return []
+    lines = [
+        "",
+        "## Held by the motion",
+        "",
+        "The joint motion keeps these limits on every sample by construction: these checks cannot "
+        "fail. Where the command asked for more, the arm ran at the limit, and fell behind or stayed "
+        "short there (`ik_residual` and the findings say by how much). The longest stretches:",
+        "",
+        "| check | at the limit | from | to | joints |",
+        "|---|---|---|---|---|",
+    ]
+    for c in held:
+        at = c["details"]["at_limit"]
+        first = True
+        for iv in at["intervals"]:
+            share = f"{_share(at['share'])} ({at['stretches']} stretches)" if first else ""
+            lines.append(
+                f"| {'`' + c['id'] + '`' if first else ''} | {share} | {iv['start_s']:.3f} s | "
+                f"{iv['end_s']:.3f} s | {', '.join(iv['joints'])} |"
+            )
+            first = False
+    return lines
 
 
 def _t(t_ns: int | None, t0: int | None) -> str:
@@ -203,6 +245,7 @@ def report_markdown(report: dict[str, Any], figures: Sequence[tuple[str, str]] =
             f"{_margin(c)} | {_t(c['t_ns'], t0)} | {c['joint'] or '—'} | {c['violations']} | {first} |"
         )
     lines += _why_markdown(report["checks"])
+    lines += _held_markdown(report["checks"])
     lines += _demand_markdown(report["checks"])
     lines += _figures_markdown(figures)
     lines += ["", "## Findings", ""]

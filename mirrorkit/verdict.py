@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from mirrorkit import _joint_limits_kernel as _jl
 from mirrorkit import attribution, checks
 from mirrorkit.checks import Check
 from mirrorkit.limit_profiles import FRANKA_CARTESIAN_LIMITS
@@ -25,6 +26,16 @@ if TYPE_CHECKING:
     from mirrorkit.io.outputs import TrajectoryLike
     from mirrorkit.robot import Robot
     from mirrorkit.stream import FloatArray
+
+
+#: The checks of the limits the joint motion enforces on every sample, and the IK's ``bound_by``
+#: code of each (docs/algorithm.md §7): they cannot fail, and say where the arm ran at the limit.
+HELD_BY_MOTION = {
+    "joint_position": _jl.BY_POSITION,
+    "joint_velocity": _jl.BY_VELOCITY,
+    "joint_acceleration": _jl.BY_ACCELERATION,
+    "joint_jerk": _jl.BY_JERK,
+}
 
 
 class Verdict:
@@ -65,6 +76,8 @@ class Verdict:
             lim.dq_max, lim.ddq_max if lim.ddq_max is not None else np.full(robot.nq, np.inf), names
         )
         self._d_w, self._d_v, self._d_tau = checks.Derivative(), checks.Derivative(), checks.Derivative()
+        # Where the joint motion ran at the limits it enforces (the IK's bound_by codes).
+        self.at_limit = {code: checks.AtLimit(names) for code in HELD_BY_MOTION.values()}
 
     def add(self, traj: TrajectoryLike, joints: JointTrajectory, tau: FloatArray, sim: Rollout) -> None:
         """The next piece: the command, its joint motion, the motion's torques and the simulated arm,
@@ -86,6 +99,8 @@ class Verdict:
         self.jerk.add(t, joints.dddq)
         self.torque.add(t, tau)
         self.torque_rate.add(t, self._d_tau(t, tau))
+        for code, at_limit in self.at_limit.items():
+            at_limit.add(t, joints.bound_by == code)
         self.residual.add(t, joints.residual_mm, joints.residual_deg)
         self.singular.add(t, joints.condition_number)
         self.tracking.add(t, sim.tracking_error_mm, sim.tracking_error_deg)
@@ -113,6 +128,9 @@ class Verdict:
         t0 = self.t0_ns if self.t0_ns is not None else 0
         demand = self.demand.result(t0)
 
+        def held(check: Check) -> Check:
+            return checks.held_by_motion(check, self.at_limit[HELD_BY_MOTION[check.id]], t0)
+
         def with_intervals(check: Check, found: attribution.FailingIntervals) -> Check:
             if check.passed:
                 return check
@@ -125,12 +143,14 @@ class Verdict:
             self.speed.result(),
             self.alpha.result(),
             self.accel.result(),
-            self.position.result(),
-            self.velocity.result({"demand": [{"joint": d["joint"], **d["velocity"]} for d in demand]}),
-            self.acceleration.result(
-                {"demand": [{"joint": d["joint"], **d["acceleration"]} for d in demand]}
+            held(self.position.result()),
+            held(self.velocity.result({"demand": [{"joint": d["joint"], **d["velocity"]} for d in demand]})),
+            held(
+                self.acceleration.result(
+                    {"demand": [{"joint": d["joint"], **d["acceleration"]} for d in demand]}
+                )
             ),
-            self.jerk.result(),
+            held(self.jerk.result()),
             self.torque.result(),
             self.torque_rate.result(),
             with_intervals(self.residual.result(), self.residual_intervals),

@@ -94,3 +94,68 @@ def test_bound_agrees_with_the_obvious_count(values: np.ndarray, limit: float) -
     beyond = (np.abs(values) > limit * (1 + checks.REL_TOL)).any(axis=1)
     assert c.violations == int(beyond.sum()) and c.passed == (not beyond.any())
     assert c.value == np.abs(values).max()
+
+
+def _at_limit_slow(t: np.ndarray, held: np.ndarray, names: list[str], join_s: float) -> dict:
+    """The obvious AtLimit: walk the held samples one by one."""
+    rows = [k for k in range(t.size) if held[k].any()]
+    stretches: list[list] = []
+    for k in rows:
+        if stretches and t[k] - stretches[-1][1] <= round(join_s * 1e9):
+            stretches[-1][1] = t[k]
+            stretches[-1][2] = stretches[-1][2] + held[k]
+        else:
+            stretches.append([t[k], t[k], held[k].astype(int)])
+    longest = sorted(stretches, key=lambda s: (s[0] - s[1], s[0]))[: checks.AtLimit.SHOWN]
+    return {
+        "share": 100.0 * len(rows) / t.size,
+        "samples": len(rows),
+        "stretches": len(stretches),
+        "intervals": [
+            (
+                round(a * 1e-9, 6),
+                round(b * 1e-9, 6),
+                [names[j] for j in np.argsort(-c, kind="stable") if c[j]],
+            )
+            for a, b, c in sorted(longest, key=lambda s: s[0])
+        ],
+    }
+
+
+@pytest.mark.parametrize("size", [1, 37, 1000, 5000])
+def test_at_limit_share_and_stretches_in_any_chunks(size: int) -> None:
+    """Where the motion ran at a limit: the share of the samples and the longest stretches, the
+    same whatever the chunks, as the obvious walk over the samples finds them."""
+    rng = np.random.default_rng(size)
+    m, names = 5000, ["a", "b", "c"]
+    t = np.arange(m, dtype=np.int64) * 1_000_000
+    # Bursts of holding of random lengths, on random joints, with gaps around the join distance.
+    held = np.zeros((m, 3), dtype=bool)
+    k = 0
+    while k < m:
+        k += int(rng.integers(20, 120))
+        n = int(rng.integers(1, 90))
+        held[k : k + n, int(rng.integers(0, 3))] = True
+        k += n
+    at = checks.AtLimit(names)
+    for a in range(0, m, size):
+        at.add(t[a : a + size], held[a : a + size])
+    got = at.result(0)
+    want = _at_limit_slow(t, held, names, checks.AtLimit.JOIN_S)
+    assert got["samples"] == want["samples"] and got["stretches"] == want["stretches"]
+    assert got["share"] == pytest.approx(want["share"], rel=1e-9)
+    assert [(i["start_s"], i["end_s"], i["joints"]) for i in got["intervals"]] == want["intervals"]
+
+
+def test_a_limit_held_by_the_motion_says_so_unless_it_failed() -> None:
+    at = checks.AtLimit(["j1", "j2"])
+    at.add(T, np.array([[False, False], [False, True], [False, True], [False, False], [False, False]]))
+    ok = checks.bound("joint_velocity", "rad/s", T, np.ones((5, 2)) * [0.5, 2.17], [2.0, 2.175], ["j1", "j2"])
+    held = checks.held_by_motion(ok, at, 0)
+    assert held.held_by_motion and held.to_json()["held_by_motion"] is True
+    assert held.details is not None and held.details["at_limit"]["share"] == pytest.approx(40.0)
+    assert held.details["at_limit"]["intervals"] == [{"start_s": 0.001, "end_s": 0.002, "joints": ["j2"]}]
+    # A failure of a limit the motion enforces is a bug to be seen, not explained away.
+    bad = checks.bound("joint_velocity", "rad/s", T, np.ones((5, 2)) * 3.0, [2.0, 2.175], ["j1", "j2"])
+    assert checks.held_by_motion(bad, at, 0) == bad
+    assert "held_by_motion" not in bad.to_json()

@@ -305,3 +305,41 @@ def test_an_exact_singularity_reads_as_words_not_inf() -> None:
     assert report._margin(finite) == "2.5× the limit"
     assert batch._margin_text(finite) == "singularity 2.5× the limit 100"  # as the report says it
     assert batch._margin_text(dict(check, value=97.0, unit="N*m")) == "singularity 97% of the limit 100 N·m"
+
+
+def test_limits_the_motion_holds_say_where_the_arm_ran_at_them(tmp_path: Path, panda) -> None:  # type: ignore[no-untyped-def]
+    """joint_position/velocity/acceleration/jerk are held by construction: the report says so, with
+    the share of the duration and the stretches where the arm ran at the limit (the joints file
+    shows it there), not a margin of 0.1 %; the batch's worst margins leave them out."""
+    from mirrorkit.batch import row_from_report
+
+    code, _ = _run(
+        str(FIXTURES / "hand_nexus.csv"),
+        "--subject",
+        "Hand",
+        *("--report", str(tmp_path / "r.json"), "--markdown", str(tmp_path / "r.md")),
+        *("--joints-out", str(tmp_path / "j.csv")),
+    )
+    assert code == 1
+    report = _report(tmp_path / "r.json")
+    held = {c["id"]: c for c in report["checks"] if c.get("held_by_motion")}
+    assert set(held) == {"joint_position", "joint_velocity", "joint_acceleration", "joint_jerk"}
+    samples = report["summary"]["command_samples"]
+    limited = next(f for f in report["findings"] if f["code"] == "joint_limited")
+    velocity = held["joint_velocity"]["details"]["at_limit"]
+    assert velocity["samples"] > 0 and velocity["share"] == pytest.approx(100 * velocity["samples"] / samples)
+    assert 0 < velocity["samples"] <= limited["count"]
+    # In each stretch, the joints file shows a joint named there at its velocity limit.
+    n = panda.nq
+    data = np.loadtxt(tmp_path / "j.csv", delimiter=",", skiprows=1)
+    t_s = (data[:, 0] - data[0, 0]) * 1e-9
+    for iv in velocity["intervals"]:
+        inside = (t_s >= iv["start_s"] - 1e-9) & (t_s <= iv["end_s"] + 1e-9)
+        j = panda.joint_names.index(iv["joints"][0])
+        assert np.abs(data[inside, n + 1 + j]).max() > 0.99 * panda.limits.dq_max[j]
+    markdown = (tmp_path / "r.md").read_text()
+    assert "## Held by the motion" in markdown
+    row = next(line for line in markdown.splitlines() if line.startswith("| `joint_velocity` | pass"))
+    assert f"held by the motion: at the limit {velocity['share']:.1f} % of the time" in row
+    worst = row_from_report("x", "x", report).worst_margins
+    assert worst and not any(w.split()[0] in held for w in worst)
