@@ -18,7 +18,8 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
-from mirrorkit._joint_limits_kernel import FREE, acceleration_bounds
+from mirrorkit._dynamics_kernel import _joint_transforms, _mass_matrix, _rnea
+from mirrorkit._joint_limits_kernel import BY_TORQUE, BY_TORQUE_RATE, FREE, acceleration_bounds
 from mirrorkit._kinematics_kernel import KinematicChain, fk_jacobian, matrix_to_quat
 
 FloatArray = npt.NDArray[np.float64]
@@ -41,7 +42,10 @@ class Targets(NamedTuple):
 
 class JointBounds(NamedTuple):
     """The design limits of the joint motion, each (n,): q_min, q_max [rad], dq_max [rad/s],
-    ddq_max [rad/s²], dddq_max (jerk) [rad/s³], and each joint's braking reach up and down [rad]."""
+    ddq_max [rad/s²], dddq_max, the jerk the brake counts on [rad/s³], and each joint's braking
+    reach up and down [rad]; jerk_box, the jerk a step may take [rad/s³] (≥ dddq_max), and the
+    torque limits the motion keeps, tau_max [N·m] and dtau_max [N·m/s] (inf: not bounded; both
+    inf: the torques are not part of the motion, and jerk_box = dddq_max)."""
 
     q_min: FloatArray
     q_max: FloatArray
@@ -50,6 +54,9 @@ class JointBounds(NamedTuple):
     dddq_max: FloatArray
     reach_hi: FloatArray
     reach_lo: FloatArray
+    jerk_box: FloatArray
+    dtau_max: FloatArray
+    tau_max: FloatArray
 
 
 class SolverParams(NamedTuple):
@@ -406,6 +413,217 @@ def _weighted_jacobian(J: FloatArray, rho: float, Jw: FloatArray) -> None:
 
 
 @nb.njit(cache=True, nogil=True)
+def _torque_window(
+    inertia6: FloatArray,
+    gravity: FloatArray,
+    chain: KinematicChain,
+    q: FloatArray,
+    v: FloatArray,
+    acc: FloatArray,
+    h: float,
+    bounds: JointBounds,
+    W: tuple[FloatArray, ...],
+    Mh: FloatArray,
+    tau_k: FloatArray,
+    hold: FloatArray,
+    low: FloatArray,
+    high: FloatArray,
+    why_low: npt.NDArray[np.int8],
+    why_high: npt.NDArray[np.int8],
+) -> None:
+    """The torques the next step may reach, as a window low ≤ M̂δ ≤ high on the change δ of the
+    acceleration (u = a_k + δ), and which limit makes each side (BY_TORQUE, BY_TORQUE_RATE).
+
+    The next torque is τ_{k+1} = M(q_{k+1})u + n(q_{k+1}, v_{k+1}). At the state the step reaches
+    when it holds its acceleration (q̂ = q_k + h·v_k + h²·a_k, v̂ = v_k + h·a_k) it is
+    τ_hold + M̂δ, τ_hold = RNEA(q̂, v̂, a_k), M̂ = M(q̂): linear in δ (the step moves q̂ by h²·δ and v̂
+    by h·δ, which the design margins cover). It must stay within the effort limits, |τ| ≤ τ_max, and
+    within τ̇_max·h of τ_k = RNEA(q_k, v_k, a_k). Where both cannot hold (the effort is beyond
+    reach in one step), the torque rate is kept and the torque moves toward the effort limit.
+    ``W`` is workspace: R (n, 3, 3), p (n, 3), S, V, A, F (n, 6), and Ic (n, 6, 6) with T (6, 6)
+    and three (6,) vectors packed in :func:`_torque_workspace`.
+    """
+    n = q.shape[0]
+    R, p, S, Vl, Al, Fl, Ic = W[0], W[1], W[2], W[3], W[4], W[5], W[6]
+    T6, f6, g6, tmp6 = W[7], W[8], W[9], W[10]
+    _joint_transforms(chain, q, R, p, S)
+    _rnea(inertia6, gravity, R, p, S, v, acc, tau_k, Vl, Al, Fl, tmp6)
+    q_hat, v_hat = np.empty(n), np.empty(n)
+    for j in range(n):
+        q_hat[j] = q[j] + h * v[j] + h * h * acc[j]
+        v_hat[j] = v[j] + h * acc[j]
+    _joint_transforms(chain, q_hat, R, p, S)
+    _rnea(inertia6, gravity, R, p, S, v_hat, acc, hold, Vl, Al, Fl, tmp6)
+    _mass_matrix(inertia6, R, p, S, Ic, T6, f6, g6, Mh)
+    for i in range(n):
+        rate = bounds.dtau_max[i] * h
+        lo_rate, hi_rate = tau_k[i] - rate - hold[i], tau_k[i] + rate - hold[i]
+        lo_eff, hi_eff = -bounds.tau_max[i] - hold[i], bounds.tau_max[i] - hold[i]
+        low[i], why_low[i] = (lo_eff, BY_TORQUE) if lo_eff > lo_rate else (lo_rate, BY_TORQUE_RATE)
+        high[i], why_high[i] = (hi_eff, BY_TORQUE) if hi_eff < hi_rate else (hi_rate, BY_TORQUE_RATE)
+        if low[i] > high[i]:  # the effort limit is more than a step's torque rate away
+            if lo_eff > hi_rate:
+                low[i], why_low[i] = hi_rate, BY_TORQUE_RATE
+                high[i], why_high[i] = hi_rate, BY_TORQUE_RATE
+            else:
+                low[i], why_low[i] = lo_rate, BY_TORQUE_RATE
+                high[i], why_high[i] = lo_rate, BY_TORQUE_RATE
+
+
+@nb.njit(cache=True, nogil=True)
+def _torque_workspace(
+    n: int,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,
+           FloatArray, FloatArray, FloatArray, FloatArray]:  # fmt: skip
+    """For :func:`_torque_window`."""
+    return (
+        np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)),
+        np.empty((n, 6)), np.empty((n, 6, 6)), np.empty((6, 6)), np.empty(6), np.empty(6), np.empty(6),
+    )  # fmt: skip
+
+
+#: Largest violation of a constraint that the projection onto the torque window leaves, as a
+#: share of its scale (a box side [rad/s²], a torque row [N·m]); and its most steps.
+PROJECTION_TOL = 1e-10
+PROJECTION_STEPS = 200
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _normal(c: int, n: int, Mh: FloatArray, out: FloatArray) -> None:
+    """The normal of half-space c of :func:`project_torque`: 0 ≤ c < n: x_c ≤ hi; n ≤ c < 2n:
+    −x ≤ −lo; 2n ≤ c < 3n: m_iᵀx ≤ high; 3n ≤ c: −m_iᵀx ≤ −low."""
+    i, kind = c % n, c // n
+    sign = 1.0 if kind % 2 == 0 else -1.0
+    for j in range(n):
+        out[j] = 0.0 if kind < 2 else sign * Mh[i, j]
+    if kind < 2:
+        out[i] = sign
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _slack(c: int, x: FloatArray, lo: FloatArray, hi: FloatArray, Mh: FloatArray, low: FloatArray,
+           high: FloatArray) -> float:  # fmt: skip
+    """How far half-space c is violated at x (> 0: violated)."""
+    n = x.shape[0]
+    i, kind = c % n, c // n
+    if kind == 0:
+        return x[i] - hi[i]
+    if kind == 1:
+        return lo[i] - x[i]
+    w = 0.0
+    for j in range(n):
+        w += Mh[i, j] * x[j]
+    return w - high[i] if kind == 2 else low[i] - w
+
+
+@nb.njit(cache=True, nogil=True)
+def project_torque(
+    x: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    Mh: FloatArray,
+    low: FloatArray,
+    high: FloatArray,
+    lam: FloatArray,
+) -> bool:
+    """x (n,) ← the point nearest x (Euclidean) with lo ≤ x ≤ hi and low ≤ M̂x ≤ high: the dual
+    active-set method of Goldfarb and Idnani (1983) for the Hessian I, over the 4n half-spaces
+    c_iᵀx ≤ d_i (:func:`_normal`): from the unconstrained optimum, add the most violated
+    half-space, moving x along the part of its normal outside the span of the active normals
+    while the active multipliers stay ≥ 0 (dropping one that reaches 0), until none is violated.
+    Exact in finitely many steps; ``lam`` (4n,) holds the multipliers. Then x is clipped into
+    [lo, hi] exactly (the joint limits come first). Returns False when box and window do not meet
+    (the box wins; the torque rows are then as near as the method got)."""
+    n = x.shape[0]
+    lam[:] = 0.0
+    scale = 1e-12
+    for i in range(n):
+        scale = max(scale, abs(high[i]), abs(low[i]), abs(hi[i]), abs(lo[i]))
+    tol = PROJECTION_TOL * scale
+    active = np.empty(n, dtype=np.int64)
+    m = 0
+    N = np.empty((n, n))  # the active normals, one per row
+    cp, z, r, b = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    G, L = np.empty((n, n)), np.empty((n, n))
+    feasible = True
+    for _ in range(PROJECTION_STEPS):
+        p, worst = -1, tol
+        for c in range(4 * n):
+            if lam[c] > 0.0:
+                continue
+            g = _slack(c, x, lo, hi, Mh, low, high)
+            if g > worst:
+                p, worst = c, g
+        if p < 0:
+            break
+        _normal(p, n, Mh, cp)
+        mu_p = 0.0
+        for _inner in range(4 * n):
+            # r = (NᵀN)⁻¹ N c_p over the active rows, z = c_p − Nᵀ r.
+            for a in range(m):
+                s = 0.0
+                for j in range(n):
+                    s += N[a, j] * cp[j]
+                b[a] = s
+                for a2 in range(a + 1):
+                    s = 0.0
+                    for j in range(n):
+                        s += N[a, j] * N[a2, j]
+                    G[a, a2] = s
+                    G[a2, a] = s
+            if m and not _cholesky_solve(G[:m, :m], b[:m], L[:m, :m], r[:m]):
+                r[:m] = 0.0
+            zz = 0.0
+            for j in range(n):
+                s = cp[j]
+                for a in range(m):
+                    s -= N[a, j] * r[a]
+                z[j] = s
+                zz += s * s
+            t2, drop = np.inf, -1
+            for a in range(m):
+                if r[a] > 0.0 and lam[active[a]] / r[a] < t2:
+                    t2, drop = lam[active[a]] / r[a], a
+            slack = _slack(p, x, lo, hi, Mh, low, high)
+            t1 = slack / zz if zz > 1e-24 * (1.0 + scale * scale) else np.inf
+            if t1 == np.inf and drop < 0:
+                feasible = False
+                break
+            t = min(t1, t2)
+            for j in range(n):
+                x[j] -= t * z[j] if t1 < np.inf else 0.0
+            for a in range(m):
+                lam[active[a]] -= t * r[a]
+            mu_p += t
+            lam[p] = mu_p
+            if t1 <= t2:  # p is active now
+                if m < n:
+                    active[m] = p
+                    for j in range(n):
+                        N[m, j] = cp[j]
+                    m += 1
+                break
+            # Drop the active half-space whose multiplier reached 0, and go on adding p.
+            lam[active[drop]] = 0.0
+            for a in range(drop, m - 1):
+                active[a] = active[a + 1]
+                for j in range(n):
+                    N[a, j] = N[a + 1, j]
+            m -= 1
+        if not feasible:
+            break
+    for j in range(n):
+        x[j] = min(max(x[j], lo[j]), hi[j])
+    for i in range(n):
+        w = 0.0
+        for j in range(n):
+            w += Mh[i, j] * x[j]
+        if w > high[i] + 1e3 * tol or w < low[i] - 1e3 * tol:
+            feasible = False
+    return feasible
+
+
+@nb.njit(cache=True, nogil=True)
 def solve_trajectory(
     chain: KinematicChain,
     targets: Targets,
@@ -495,6 +713,17 @@ def solve_trajectory(
     rhs = np.empty(6)
     y = np.empty(6)
     correction = np.zeros(6)
+    # The torques in the motion (docs/algorithm.md §7, "Torques in the motion").
+    torques = False
+    for j in range(n):
+        torques = torques or math.isfinite(bounds.dtau_max[j]) or math.isfinite(bounds.tau_max[j])
+    inertia6, gravity = chain.inertia6, chain.gravity
+    TW = _torque_workspace(n)
+    Mh = np.empty((n, n))
+    tau_k, hold, t_low, t_high = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    why_low, why_high = np.zeros(n, dtype=np.int8), np.zeros(n, dtype=np.int8)
+    u_box_lo, u_box_hi, delta, lam = np.empty(n), np.empty(n), np.empty(n), np.empty(4 * n)
+    held_row = np.zeros(n, dtype=np.int8)
 
     fk_jacobian(chain, q, R, p, J, origins, axes_w)
     _weighted_jacobian(J, rho, Jw)
@@ -509,6 +738,11 @@ def solve_trajectory(
     for k in range(m):
         static = t_last < 0
         h = 0.0 if static else (t_ns[k] - t_last) * 1e-9
+        if torques and not static:
+            _torque_window(
+                inertia6, gravity, chain, q, v, acc, h, bounds, TW, Mh, tau_k, hold, t_low, t_high,
+                why_low, why_high,
+            )  # fmt: skip
         for j in range(n):
             q_prev[j] = q[j]
             if static:
@@ -528,7 +762,9 @@ def solve_trajectory(
                     h,
                     bounds.reach_hi[j],
                     bounds.reach_lo[j],
+                    bounds.jerk_box[j],
                 )
+                u_box_lo[j], u_box_hi[j] = u_lo - acc[j], u_hi - acc[j]
                 step_lo[j] = h * v[j] + h * h * u_lo
                 step_hi[j] = h * v[j] + h * h * u_hi
         # Adaptive damping from the smallest singular value (Maciejewski & Klein 1988; Chiaverini
@@ -597,6 +833,35 @@ def solve_trajectory(
                 q[j] = min(max(q[j] + dq[j], q_prev[j] + step_lo[j]), q_prev[j] + step_hi[j])
             fk_jacobian(chain, q, R, p, J, origins, axes_w)
             _weighted_jacobian(J, rho, Jw)
+        held_row[:] = FREE
+        if torques and not static:
+            # The step's change of acceleration, and the torques it reaches; beyond the window,
+            # the nearest change within it and within the joint's box.
+            outside = False
+            for j in range(n):
+                delta[j] = ((q[j] - q_prev[j]) - h * v[j]) / (h * h) - acc[j]
+            for i in range(n):
+                w = 0.0
+                for j in range(n):
+                    w += Mh[i, j] * delta[j]
+                if w > t_high[i] or w < t_low[i]:
+                    outside = True
+            if outside:
+                project_torque(delta, u_box_lo, u_box_hi, Mh, t_low, t_high, lam)
+                for j in range(n):
+                    q[j] = q_prev[j] + h * v[j] + h * h * (acc[j] + delta[j])
+                    q[j] = min(max(q[j], q_prev[j] + step_lo[j]), q_prev[j] + step_hi[j])
+                for i in range(n):
+                    w = 0.0
+                    for j in range(n):
+                        w += Mh[i, j] * delta[j]
+                    slack = 1e-6 * (abs(t_high[i] - t_low[i]) + 1e-9)
+                    if w >= t_high[i] - slack:
+                        held_row[i] = why_high[i]
+                    elif w <= t_low[i] + slack:
+                        held_row[i] = why_low[i]
+                fk_jacobian(chain, q, R, p, J, origins, axes_w)
+                _weighted_jacobian(J, rho, Jw)
         err_p, err_r = pose_error(p_d[k], q_d[k], R, p, qbuf, e)
         for r in range(3):
             out_pose[k, r] = p[r]
@@ -618,6 +883,8 @@ def solve_trajectory(
                 out_cause[k, j] = why_lo[j]
             else:
                 out_cause[k, j] = FREE
+            if held_row[j] != FREE:  # the joint's torque held the step (the torque-rate, or effort)
+                out_cause[k, j] = held_row[j]
             if static:
                 v[j] = 0.0
                 acc[j] = 0.0

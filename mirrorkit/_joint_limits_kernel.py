@@ -40,7 +40,9 @@ BY_POSITION = 1
 BY_VELOCITY = 2
 BY_ACCELERATION = 3
 BY_JERK = 4
-CAUSE_NAMES = ("free", "position", "velocity", "acceleration", "jerk")
+BY_TORQUE = 5
+BY_TORQUE_RATE = 6
+CAUSE_NAMES = ("free", "position", "velocity", "acceleration", "jerk", "torque", "torque-rate")
 
 #: The joint motion stays this fraction inside each velocity, acceleration and jerk limit, so that
 #: the 12 significant digits of ``--joints-out`` cannot round a recomputed difference over a limit
@@ -239,6 +241,7 @@ def acceleration_bounds(
     h: float,
     reach_hi: float,
     reach_lo: float,
+    jbox: float,
 ) -> tuple[float, float, int, int]:
     """The interval [lo, hi] of next accelerations [rad/s²] that keep one joint viable, and the
     cause code of each side (FREE … BY_JERK).
@@ -246,18 +249,22 @@ def acceleration_bounds(
     Args:
         q, v, a: The joint's position [rad], velocity [rad/s] and acceleration [rad/s²] (backward
             differences).
-        q_min, q_max, vmax, amax, jmax: Its limits, already the design values.
+        q_min, q_max, vmax, amax, jmax: Its limits, already the design values; jmax is the jerk
+            the brake and the viable intervals count on.
         h: Step [s].
         reach_hi, reach_lo: The farthest the joint can travel up/down from any state within its
             limits before it rests (brake_peaks from the worst state, plus one step) [rad]: when
             the position limits are farther than that, they cannot bind and are not searched.
 
+        jbox: The jerk this step may take (≥ jmax): the torque rate can allow more than the
+            brake counts on, never less (so that the brake's own action stays inside).
+
     Returns:
         (lo, hi, cause_lo, cause_hi).
     """
     delta = jmax * h
-    lo, cause_lo = a - delta, BY_JERK
-    hi, cause_hi = a + delta, BY_JERK
+    lo, cause_lo = a - jbox * h, BY_JERK
+    hi, cause_hi = a + jbox * h, BY_JERK
     if -amax > lo:
         lo, cause_lo = -amax, BY_ACCELERATION
     if amax < hi:

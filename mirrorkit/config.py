@@ -179,6 +179,7 @@ KEYS: dict[str, dict[str, Key]] = {
         "tracking_acceleration_max": _n(_POS, 1e6, "m/s^2"),
         "residual_tol_mm": _n(_POS, 1e6, "mm"),
         "residual_tol_deg": _n(_POS, 180.0, "deg"),
+        "torque_limits": Key("bool"),
     },
     "dynamics": {
         "stiffness": Key("numbers", _POS, 1e9, "N*m/rad", optional=True),

@@ -37,6 +37,7 @@ minimum-norm solution, so a lower bound for a redundant arm), and its backward d
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -75,6 +76,9 @@ class IKParams:
             [rad/s²]: a start away from home (a placed or centred motion) is left smoothly.
         residual_tol_mm: Residual above which a sample is reported as not reached [mm].
         residual_tol_deg: Same for the orientation [deg].
+        torque_limits: The joint motion keeps the torques (RNEA of the motion, payload included)
+            within the effort limits and, where the profile has one, the torque-rate limit too
+            (docs/algorithm.md §7); off, only the joints' own limits.
     """
 
     iterations: int = 2
@@ -92,6 +96,7 @@ class IKParams:
     null_acceleration_rad_s2: float = 1.0
     residual_tol_mm: float = 1.0
     residual_tol_deg: float = 1.0
+    torque_limits: bool = False
 
     def __post_init__(self) -> None:
         if self.iterations < 1 or self.static_iterations < 1:
@@ -264,7 +269,7 @@ def solve_ik(
         raise InputError("IK chunk starts before the previous one ended", where=f"t_ns {int(t[0])}")
 
     n = robot.nq
-    bounds = design_bounds(robot, _step_s(t, state), position_margin_rad)
+    bounds = design_bounds(robot, _step_s(t, state), position_margin_rad, torque=params.torque_limits)
     if state is not None:
         start = _ik_kernel.SolverState(
             q=state.q.copy(),
@@ -403,17 +408,28 @@ def solve_poses(
     return joints, mm, deg, cond
 
 
-def design_bounds(robot: Robot, step_s: float, position_margin_rad: float = 0.0) -> _ik_kernel.JointBounds:
+def design_bounds(
+    robot: Robot, step_s: float, position_margin_rad: float = 0.0, *, torque: bool = False
+) -> _ik_kernel.JointBounds:
     """The limits the joint motion keeps, as the kernel takes them: the position limits less the
     margin (at least ``POSITION_MARGIN``, at most a quarter of the range), the velocity, acceleration
     and jerk limits times ``DESIGN_FACTOR`` (docs/algorithm.md §7), and each joint's braking reach at
-    this step [s]."""
+    this step [s]. With ``torque``: the effort limits times ``EFFORT_DESIGN_FACTOR``, the
+    torque-rate limits (if the profile has them) times ``TORQUE_DESIGN_FACTOR``, and the brake's
+    jerk within the torque rate (:func:`brake_jerk`)."""
     lim = robot.limits
+    n = robot.nq
     inset = np.clip(position_margin_rad, _jl.POSITION_MARGIN, 0.25 * (lim.q_max - lim.q_min))
     if lim.ddq_max is None or lim.dddq_max is None:
         raise ConfigError("the joint motion needs acceleration and jerk limits (ddq_max, dddq_max)")
     f = _jl.DESIGN_FACTOR
     dq_max, ddq_max, dddq_max = lim.dq_max * f, lim.ddq_max * f, lim.dddq_max * f
+    jerk_box, tau_max, dtau_max = dddq_max.copy(), np.full(n, np.inf), np.full(n, np.inf)
+    if torque:
+        tau_max = lim.tau_max * EFFORT_DESIGN_FACTOR
+        if lim.dtau_max is not None:
+            dtau_max = lim.dtau_max * TORQUE_DESIGN_FACTOR
+            dddq_max = np.minimum(dddq_max, brake_jerk(robot, tuple(dtau_max)))
     reach = np.array([_jl.reach(v, a, j, step_s) for v, a, j in zip(dq_max, ddq_max, dddq_max, strict=True)])
     return _ik_kernel.JointBounds(
         q_min=np.ascontiguousarray(lim.q_min + inset),
@@ -423,7 +439,42 @@ def design_bounds(robot: Robot, step_s: float, position_margin_rad: float = 0.0)
         dddq_max=np.ascontiguousarray(dddq_max),
         reach_hi=reach,
         reach_lo=reach.copy(),
+        jerk_box=np.ascontiguousarray(jerk_box),
+        dtau_max=np.ascontiguousarray(dtau_max),
+        tau_max=np.ascontiguousarray(tau_max),
     )
+
+
+#: The torques of the motion keep this fraction inside the torque-rate and the effort limits: each
+#: step is planned at the state it reaches when it holds its acceleration, and reaches one a jerk's
+#: step away from it (``_ik_kernel._torque_window``).
+TORQUE_DESIGN_FACTOR = 0.95
+EFFORT_DESIGN_FACTOR = 0.99
+#: The share of a joint's torque-rate budget that its brake may take, in the worst of the sampled
+#: configurations (:data:`mirrorkit.dynamics.INERTIA_SAMPLES`): the rest is left to the drift of
+#: the torques with the arm's motion and to the other joints.
+BRAKE_SHARE = 0.5
+
+
+@functools.cache
+def brake_jerk(robot: Robot, dtau_max: tuple[float, ...]) -> FloatArray:
+    """(n,) the jerk the brake of each joint counts on [rad/s³]: ramping joint j's acceleration at
+    J_j changes torque i by |M_ij|·J_j, kept within ``BRAKE_SHARE``·τ̇_max,i for every i over
+    the configurations of :func:`mirrorkit.dynamics.smallest_inertias` (home and samples within
+    the limits), so that a brake at a position or velocity limit does not ask for more torque rate
+    than the arm has (brake earlier and softer)."""
+    import pinocchio as pin
+
+    lim = robot.limits
+    rng = np.random.default_rng(0)
+    data = robot.new_data()
+    budget = BRAKE_SHARE * np.asarray(dtau_max)
+    jerk = np.full(robot.nq, np.inf)
+    for q in [robot.q_home, *rng.uniform(lim.q_min, lim.q_max, (256, robot.nq))]:
+        mass = pin.crba(robot.model, data, q)
+        mass = np.abs(np.triu(mass) + np.triu(mass, 1).T)
+        jerk = np.minimum(jerk, np.min(budget[:, None] / mass, axis=0))
+    return jerk
 
 
 def _step_s(t: IntArray, state: IKState | None) -> float:

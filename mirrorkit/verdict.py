@@ -36,6 +36,8 @@ HELD_BY_MOTION = {
     "joint_acceleration": _jl.BY_ACCELERATION,
     "joint_jerk": _jl.BY_JERK,
 }
+#: And those it enforces with ``[ik] torque_limits`` (the torque rate where the profile has one).
+HELD_WITH_TORQUES = {"joint_torque": _jl.BY_TORQUE, "torque_rate": _jl.BY_TORQUE_RATE}
 
 
 class Verdict:
@@ -77,7 +79,13 @@ class Verdict:
         )
         self._d_w, self._d_v, self._d_tau = checks.Derivative(), checks.Derivative(), checks.Derivative()
         # Where the joint motion ran at the limits it enforces (the IK's bound_by codes).
-        self.at_limit = {code: checks.AtLimit(names) for code in HELD_BY_MOTION.values()}
+        held = dict(HELD_BY_MOTION)
+        if config.ik.torque_limits:
+            held["joint_torque"] = HELD_WITH_TORQUES["joint_torque"]
+            if lim.dtau_max is not None:
+                held["torque_rate"] = HELD_WITH_TORQUES["torque_rate"]
+        self.held = held
+        self.at_limit = {code: checks.AtLimit(names) for code in held.values()}
 
     def add(self, traj: TrajectoryLike, joints: JointTrajectory, tau: FloatArray, sim: Rollout) -> None:
         """The next piece: the command, its joint motion, the motion's torques and the simulated arm,
@@ -129,7 +137,9 @@ class Verdict:
         demand = self.demand.result(t0)
 
         def held(check: Check) -> Check:
-            return checks.held_by_motion(check, self.at_limit[HELD_BY_MOTION[check.id]], t0)
+            if check.id not in self.held:
+                return check
+            return checks.held_by_motion(check, self.at_limit[self.held[check.id]], t0)
 
         def with_intervals(check: Check, found: attribution.FailingIntervals) -> Check:
             if check.passed:
@@ -151,8 +161,8 @@ class Verdict:
                 )
             ),
             held(self.jerk.result()),
-            self.torque.result(),
-            self.torque_rate.result(),
+            held(self.torque.result()),
+            held(self.torque_rate.result()),
             with_intervals(self.residual.result(), self.residual_intervals),
             checks.singularity_result(self.singular),
             with_intervals(self.tracking.result(lag_s=lag_s), self.tracking_intervals),
