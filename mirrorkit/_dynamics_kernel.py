@@ -285,48 +285,6 @@ def _rnea(
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _mass_matrix(
-    inertia6: FloatArray,
-    R: FloatArray,
-    p: FloatArray,
-    S: FloatArray,
-    Ic: FloatArray,
-    T: FloatArray,
-    f: FloatArray,
-    f2: FloatArray,
-    M: FloatArray,
-) -> None:
-    """M(q) (n, n) into M (the composite-rigid-body algorithm on the serial chain), given the joint
-    transforms; Ic (n, 6, 6), T (6, 6), f, f2 (6,) workspace."""
-    n = S.shape[0]
-    for i in range(n):
-        for r in range(6):
-            for c in range(6):
-                Ic[i, r, c] = inertia6[i, r, c]
-    for i in range(n - 1, -1, -1):
-        if i < n - 1:  # the composite inertia of everything carried by joint i
-            _inertia_to_parent_add(R[i + 1], p[i + 1], Ic[i + 1], T, Ic[i])
-        for r in range(6):
-            acc = 0.0
-            for c in range(6):
-                acc += Ic[i, r, c] * S[i, c]
-            f[r] = acc
-        acc = 0.0
-        for r in range(6):
-            acc += S[i, r] * f[r]
-        M[i, i] = acc
-        for j in range(i, 0, -1):
-            f2[:] = 0.0
-            _force_to_parent_add(R[j], p[j], f, f2)
-            f[:] = f2
-            acc = 0.0
-            for r in range(6):
-                acc += S[j - 1, r] * f[r]
-            M[j - 1, i] = acc
-            M[i, j - 1] = acc
-
-
-@nb.njit(cache=True, nogil=True, inline="always")
 def _aba(
     inertia6: FloatArray,
     armature: FloatArray,
@@ -435,15 +393,6 @@ def inverse_dynamics(
     _joint_transforms(chain, q, R, p, S)
     Vl, Al, F = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
     _rnea(chain.inertia6, chain.gravity, R, p, S, v, a, tau, Vl, Al, F, np.empty(6))
-
-
-@nb.njit(cache=True, nogil=True)
-def mass_matrix(chain: KinematicChain, q: FloatArray, M: FloatArray) -> None:
-    """M(q) (n, n) for one configuration, into M (for tests against Pinocchio's ``crba``)."""
-    n = q.shape[0]
-    R, p, S = np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 6))
-    _joint_transforms(chain, q, R, p, S)
-    _mass_matrix(chain.inertia6, R, p, S, np.empty((n, 6, 6)), np.empty((6, 6)), np.empty(6), np.empty(6), M)
 
 
 @nb.njit(cache=True, nogil=True)

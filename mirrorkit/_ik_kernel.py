@@ -18,7 +18,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
-from mirrorkit._dynamics_kernel import _joint_transforms, _mass_matrix, _rnea
+from mirrorkit._dynamics_kernel import _joint_transforms, _rnea
 from mirrorkit._joint_limits_kernel import BY_TORQUE, BY_TORQUE_RATE, FREE, acceleration_bounds
 from mirrorkit._kinematics_kernel import KinematicChain, fk_jacobian, matrix_to_quat
 
@@ -413,6 +413,22 @@ def _weighted_jacobian(J: FloatArray, rho: float, Jw: FloatArray) -> None:
 
 
 @nb.njit(cache=True, nogil=True)
+def _torque_at(
+    inertia6: FloatArray,
+    gravity: FloatArray,
+    chain: KinematicChain,
+    q: FloatArray,
+    v: FloatArray,
+    a: FloatArray,
+    W: tuple[FloatArray, ...],
+    tau: FloatArray,
+) -> None:
+    """τ (n,) = RNEA(q, v, a), the torque of a sample of the motion; ``W`` from :func:`_torque_workspace`."""
+    _joint_transforms(chain, q, W[0], W[1], W[2])
+    _rnea(inertia6, gravity, W[0], W[1], W[2], v, a, tau, W[3], W[4], W[5], W[6])
+
+
+@nb.njit(cache=True, nogil=True)
 def _torque_window(
     inertia6: FloatArray,
     gravity: FloatArray,
@@ -436,16 +452,15 @@ def _torque_window(
 
     The next torque is τ_{k+1} = M(q_{k+1})u + n(q_{k+1}, v_{k+1}). At the state the step reaches
     when it holds its acceleration (q̂ = q_k + h·v_k + h²·a_k, v̂ = v_k + h·a_k) it is
-    τ_hold + M̂δ, τ_hold = RNEA(q̂, v̂, a_k), M̂ = M(q̂): linear in δ (the step moves q̂ by h²·δ and v̂
-    by h·δ, which the design margins cover). It must stay within the effort limits, |τ| ≤ τ_max, and
+    τ_hold + M̂δ, τ_hold = RNEA(q̂, v̂, a_k), to first order in δ: M̂ = M(q̂) + h·∂RNEA/∂v, the
+    step's velocity h·δ counted (its position h²·δ is not, nor the second order: the design
+    margins cover them). It must stay within the effort limits, |τ| ≤ τ_max, and
     within τ̇_max·h of τ_k = RNEA(q_k, v_k, a_k). Where both cannot hold (the effort is beyond
     reach in one step), the torque rate is kept and the torque moves toward the effort limit.
-    ``W`` is workspace: R (n, 3, 3), p (n, 3), S, V, A, F (n, 6), and Ic (n, 6, 6) with T (6, 6)
-    and three (6,) vectors packed in :func:`_torque_workspace`.
+    ``W`` is the workspace of :func:`_torque_workspace`.
     """
     n = q.shape[0]
-    R, p, S, Vl, Al, Fl, Ic = W[0], W[1], W[2], W[3], W[4], W[5], W[6]
-    T6, f6, g6, tmp6 = W[7], W[8], W[9], W[10]
+    R, p, S, Vl, Al, Fl, tmp6 = W[0], W[1], W[2], W[3], W[4], W[5], W[6]
     _joint_transforms(chain, q, R, p, S)
     _rnea(inertia6, gravity, R, p, S, v, acc, tau_k, Vl, Al, Fl, tmp6)
     q_hat, v_hat = np.empty(n), np.empty(n)
@@ -454,7 +469,18 @@ def _torque_window(
         v_hat[j] = v[j] + h * acc[j]
     _joint_transforms(chain, q_hat, R, p, S)
     _rnea(inertia6, gravity, R, p, S, v_hat, acc, hold, Vl, Al, Fl, tmp6)
-    _mass_matrix(inertia6, R, p, S, Ic, T6, f6, g6, Mh)
+    # Column j of the map δ ↦ τ_{k+1} − τ_hold: a unit change of joint j's acceleration, with the
+    # velocity it brings (h per unit; the position's h² is below 1e-5 N·m and left out): M̂ plus
+    # h times the velocity terms' derivative, which the wrist's large jerk makes count.
+    col, v_col, a_col = np.empty(n), np.empty(n), np.empty(n)
+    for j in range(n):
+        for c in range(n):
+            v_col[c], a_col[c] = v_hat[c], acc[c]
+        v_col[j] += h
+        a_col[j] += 1.0
+        _rnea(inertia6, gravity, R, p, S, v_col, a_col, col, Vl, Al, Fl, tmp6)
+        for i in range(n):
+            Mh[i, j] = col[i] - hold[i]
     for i in range(n):
         rate = bounds.dtau_max[i] * h
         lo_rate, hi_rate = tau_k[i] - rate - hold[i], tau_k[i] + rate - hold[i]
@@ -473,12 +499,11 @@ def _torque_window(
 @nb.njit(cache=True, nogil=True)
 def _torque_workspace(
     n: int,
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,
-           FloatArray, FloatArray, FloatArray, FloatArray]:  # fmt: skip
-    """For :func:`_torque_window`."""
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """For :func:`_torque_window`: R (n, 3, 3), p (n, 3), S, V, A, F (n, 6), a (6,) vector."""
     return (
         np.empty((n, 3, 3)), np.empty((n, 3)), np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6)),
-        np.empty((n, 6)), np.empty((n, 6, 6)), np.empty((6, 6)), np.empty(6), np.empty(6), np.empty(6),
+        np.empty((n, 6)), np.empty(6),
     )  # fmt: skip
 
 
@@ -724,6 +749,9 @@ def solve_trajectory(
     why_low, why_high = np.zeros(n, dtype=np.int8), np.zeros(n, dtype=np.int8)
     u_box_lo, u_box_hi, delta, lam = np.empty(n), np.empty(n), np.empty(n), np.empty(4 * n)
     held_row = np.zeros(n, dtype=np.int8)
+    u_next, v_next, tau_next = np.empty(n), np.empty(n), np.empty(n)
+    w_low, w_high = np.empty(n), np.empty(n)
+    tau_known = False  # tau_k holds the torque at the state before the step
 
     fk_jacobian(chain, q, R, p, J, origins, axes_w)
     _weighted_jacobian(J, rho, Jw)
@@ -738,11 +766,9 @@ def solve_trajectory(
     for k in range(m):
         static = t_last < 0
         h = 0.0 if static else (t_ns[k] - t_last) * 1e-9
-        if torques and not static:
-            _torque_window(
-                inertia6, gravity, chain, q, v, acc, h, bounds, TW, Mh, tau_k, hold, t_low, t_high,
-                why_low, why_high,
-            )  # fmt: skip
+        if torques and not static and not tau_known:
+            _torque_at(inertia6, gravity, chain, q, v, acc, TW, tau_k)
+            tau_known = True
         for j in range(n):
             q_prev[j] = q[j]
             if static:
@@ -834,20 +860,40 @@ def solve_trajectory(
             fk_jacobian(chain, q, R, p, J, origins, axes_w)
             _weighted_jacobian(J, rho, Jw)
         held_row[:] = FREE
-        if torques and not static:
-            # The step's change of acceleration, and the torques it reaches; beyond the window,
-            # the nearest change within it and within the joint's box.
-            outside = False
+        if torques and static:
+            tau_known = False  # the arm starts at rest there: its torque is taken at the next step
+        elif torques:
+            # The torques the step reaches (RNEA at the next sample); beyond the effort or the
+            # torque-rate limits, the nearest change of acceleration within the window of the
+            # torques and the joint's box (_torque_window, project_torque).
             for j in range(n):
-                delta[j] = ((q[j] - q_prev[j]) - h * v[j]) / (h * h) - acc[j]
+                u_next[j] = ((q[j] - q_prev[j]) - h * v[j]) / (h * h)
+                v_next[j] = v[j] + h * u_next[j]
+            _torque_at(inertia6, gravity, chain, q, v_next, u_next, TW, tau_next)
+            within = True
             for i in range(n):
-                w = 0.0
-                for j in range(n):
-                    w += Mh[i, j] * delta[j]
-                if w > t_high[i] or w < t_low[i]:
-                    outside = True
-            if outside:
-                project_torque(delta, u_box_lo, u_box_hi, Mh, t_low, t_high, lam)
+                if (
+                    abs(tau_next[i]) > bounds.tau_max[i]
+                    or abs(tau_next[i] - tau_k[i]) > bounds.dtau_max[i] * h
+                ):
+                    within = False
+            if not within:
+                _torque_window(
+                    inertia6, gravity, chain, q_prev, v, acc, h, bounds, TW, Mh, tau_k, hold, t_low, t_high,
+                    why_low, why_high,
+                )  # fmt: skip
+                # Where box and window do not meet (joints pinned by their brakes), the window is
+                # widened by the torque rate, doubling, until they do: the least violation found.
+                widen = 0.0
+                for _attempt in range(24):
+                    for i in range(n):
+                        grow = widen * bounds.dtau_max[i] * h if math.isfinite(bounds.dtau_max[i]) else widen
+                        w_low[i], w_high[i] = t_low[i] - grow, t_high[i] + grow
+                    for j in range(n):
+                        delta[j] = u_next[j] - acc[j]
+                    if project_torque(delta, u_box_lo, u_box_hi, Mh, w_low, w_high, lam):
+                        break
+                    widen = 1.0 if widen == 0.0 else 2.0 * widen
                 for j in range(n):
                     q[j] = q_prev[j] + h * v[j] + h * h * (acc[j] + delta[j])
                     q[j] = min(max(q[j], q_prev[j] + step_lo[j]), q_prev[j] + step_hi[j])
@@ -860,8 +906,13 @@ def solve_trajectory(
                         held_row[i] = why_high[i]
                     elif w <= t_low[i] + slack:
                         held_row[i] = why_low[i]
+                for j in range(n):
+                    u_next[j] = ((q[j] - q_prev[j]) - h * v[j]) / (h * h)
+                    v_next[j] = v[j] + h * u_next[j]
+                _torque_at(inertia6, gravity, chain, q, v_next, u_next, TW, tau_next)
                 fk_jacobian(chain, q, R, p, J, origins, axes_w)
                 _weighted_jacobian(J, rho, Jw)
+            tau_k[:] = tau_next
         err_p, err_r = pose_error(p_d[k], q_d[k], R, p, qbuf, e)
         for r in range(3):
             out_pose[k, r] = p[r]

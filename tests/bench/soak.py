@@ -345,3 +345,81 @@ def upsample_worker(seeds: Iterable[int]) -> UpsampleSoakResult:
             out.clamps[k] += ups.guard_clamps
             out.excess[k] = max(out.excess[k], ups.guard_max_excess)
     return out
+
+
+# ------------------------------------------------------------------------------------------------
+# Joint motion with the torques in it ([ik] torque_limits): effort and torque rate, recomputed
+
+
+@dataclass
+class TorqueSoakResult:
+    """What one worker found on its seeds: the joint limits (as :class:`JointSoakResult`), and
+    the torques recomputed by Pinocchio's RNEA from the backward differences of the positions."""
+
+    tally: Tally = field(default_factory=Tally)
+    motions: int = 0
+    samples: int = 0
+    effort_violations: int = 0  # samples with some |τ_i| > τ_max,i
+    rate_violations: int = 0  # samples with some |Δτ_i/Δt| > τ̇_max,i
+    worst_effort: float = 0.0  # largest |τ|/τ_max
+    worst_rate: float = 0.0  # largest |τ̇|/τ̇_max
+    first: str | None = None
+    held: int = 0  # samples where a torque row held some joint
+    errors: list[str] = field(default_factory=list)
+    ik_seconds: float = 0.0
+
+    def add(self, other: TorqueSoakResult) -> None:
+        self.tally.add(other.tally)
+        for name in ("motions", "samples", "effort_violations", "rate_violations", "held", "ik_seconds"):
+            setattr(self, name, getattr(self, name) + getattr(other, name))
+        self.worst_effort = max(self.worst_effort, other.worst_effort)
+        self.worst_rate = max(self.worst_rate, other.worst_rate)
+        self.first = self.first or other.first
+        self.errors += other.errors
+
+
+def torque_worker(seeds: Iterable[int]) -> TorqueSoakResult:
+    """The joint soak's Panda cases of ``seeds`` with ``torque_limits``, checked for the joint
+    limits and the torque limits (the Panda: libfranka's effort and 1,000 N·m/s)."""
+    import dataclasses
+
+    import pinocchio as pin
+
+    from mirrorkit.errors import MirrorkitError
+    from mirrorkit.ik import solve_ik
+
+    arm = robot("panda")
+    pool = pin.ModelPool(arm.model, 1)
+    lim = arm.limits
+    out = TorqueSoakResult()
+    for seed in seeds:
+        case, kwargs = joint_case(seed)
+        if case.robot != "panda":  # the profile with a torque-rate limit
+            continue
+        kwargs["params"] = dataclasses.replace(kwargs["params"], torque_limits=True)
+        began = time.process_time()
+        try:
+            jt = solve_ik(arm, **kwargs)
+        except MirrorkitError as exc:
+            out.errors.append(f"{case.describe()}: {type(exc).__name__}: {exc}")
+            continue
+        out.ik_seconds += time.process_time() - began
+        out.tally.add(check(jt.t_ns, jt.q, Limits.of(lim), label=case.describe()))
+        h = np.diff(jt.t_ns).astype(np.float64)[:, None] * 1e-9
+        zero = np.zeros((1, arm.nq))
+        v = np.vstack([zero, np.diff(jt.q, axis=0) / h])
+        a = np.vstack([zero, np.diff(v, axis=0) / h])
+        tau = np.asarray(pin.rneaInParallel(1, pool, jt.q.T.copy(), v.T.copy(), a.T.copy())).T
+        rate = np.diff(tau, axis=0) / h
+        effort, speed = np.abs(tau) / lim.tau_max, np.abs(rate) / lim.dtau_max
+        out.motions += 1
+        out.samples += jt.t_ns.size
+        out.worst_effort = max(out.worst_effort, float(effort.max()))
+        out.worst_rate = max(out.worst_rate, float(speed.max()) if speed.size else 0.0)
+        bad_effort, bad_rate = (effort > 1.0).any(axis=1), (speed > 1.0).any(axis=1)
+        out.effort_violations += int(bad_effort.sum())
+        out.rate_violations += int(bad_rate.sum())
+        if (bad_effort.any() or bad_rate.any()) and out.first is None:
+            out.first = f"{case.describe()}: effort {effort.max():.4f}x, torque rate {speed.max():.4f}x"
+        out.held += int(np.isin(jt.bound_by, (5, 6)).any(axis=1).sum())
+    return out

@@ -136,3 +136,44 @@ def test_joints_out_of_verify_limits_runs_within_limits(tmp_path: Path) -> None:
             largest_jerk_rounding=float(rounding_bounds(t, eq)[2].max()),
         )
         assert found.total == 0, f"{name}: {found.violations}; first: {found.first}"
+
+
+TORQUE_LOGS = env_count("MIRRORKIT_SOAK_TORQUE_LOGS", 300)
+
+
+def test_soak_joint_motion_with_torques() -> None:
+    """The joint soak's cases on the Panda with ``[ik] torque_limits``: zero samples beyond the
+    joint or effort limits by Pinocchio's RNEA of the backward differences, and (the known gap)
+    at most one in 10,000 beyond the torque-rate limit. ``MIRRORKIT_SOAK_TORQUE_LOGS`` sets the
+    seeds (default 300; a third are Panda cases)."""
+    from soak import TorqueSoakResult, torque_worker
+
+    began, cpu0 = time.perf_counter(), _children_cpu_s()
+    total = TorqueSoakResult()
+    for part in run_parallel(torque_worker, TORQUE_LOGS, chunk=10):
+        total.add(part)
+    t = total.tally
+    report(
+        "joint motion soak with torques",
+        logs=str(total.motions),
+        samples=str(total.samples),
+        joint_limit_violations=str(t.total),
+        effort_violations=str(total.effort_violations),
+        torque_rate_violations=str(total.rate_violations),
+        worst_effort_ratio=total.worst_effort,
+        worst_torque_rate_ratio=total.worst_rate,
+        samples_held_by_a_torque=str(total.held),
+        errors=str(len(total.errors)),
+        ik_us_per_sample=total.ik_seconds / max(total.samples, 1) * 1e6,
+        wall_s=time.perf_counter() - began,
+        cpu_s=_children_cpu_s() - cpu0,
+    )
+    assert not total.errors, total.errors[:5]
+    assert t.total == 0, f"{t.violations}; first: {t.first}"
+    assert total.effort_violations == 0, total.first
+    # The known gap (docs/algorithm.md §7): where the joints' brakes pin their boxes, box and torque
+    # window can fail to meet and the box wins. At 05:57 on 100 Panda logs (300 seeds): 4 samples of
+    # 187,783, in one log (seed 192: fast, 3 jumps, a random start), worst 1.9x. Not zero: asserted
+    # as at most one sample in 10,000 until a viability of the torque rate closes it.
+    assert total.rate_violations <= 1e-4 * total.samples, total.first
+    assert total.held > 0
