@@ -230,22 +230,32 @@ class JointSoakResult:
         self.ik_seconds += other.ik_seconds
 
 
-def joint_worker(seeds: Iterable[int]) -> JointSoakResult:
-    """Solve and check the cases of ``seeds``."""
+def _timed_solve(arm: Any, case: JointCase, kwargs: dict[str, Any], out: Any) -> Any:
+    """``solve_ik`` of a case, its CPU time added to ``out.ik_seconds``; None (the error in
+    ``out.errors``) when it raises a mirrorkit error."""
     from mirrorkit.errors import MirrorkitError
     from mirrorkit.ik import solve_ik
+
+    began = time.process_time()
+    try:
+        jt = solve_ik(arm, **kwargs)
+    except MirrorkitError as exc:
+        out.errors.append(f"{case.describe()}: {type(exc).__name__}: {exc}")
+        return None
+    out.ik_seconds += time.process_time() - began
+    return jt
+
+
+def joint_worker(seeds: Iterable[int]) -> JointSoakResult:
+    """Solve and check the cases of ``seeds``."""
 
     out = JointSoakResult()
     for seed in seeds:
         case, kwargs = joint_case(seed)
         arm = robot(case.robot)
-        began = time.process_time()
-        try:
-            jt = solve_ik(arm, **kwargs)
-        except MirrorkitError as exc:
-            out.errors.append(f"{case.describe()}: {type(exc).__name__}: {exc}")
+        jt = _timed_solve(arm, case, kwargs, out)
+        if jt is None:
             continue
-        out.ik_seconds += time.process_time() - began
         lim = arm.limits
         found = check(jt.t_ns, jt.q, Limits.of(lim), label=case.describe())
         out.tally.add(found)
@@ -385,9 +395,6 @@ def torque_worker(seeds: Iterable[int]) -> TorqueSoakResult:
 
     import pinocchio as pin
 
-    from mirrorkit.errors import MirrorkitError
-    from mirrorkit.ik import solve_ik
-
     arm = robot("panda")
     pool = pin.ModelPool(arm.model, 1)
     lim = arm.limits
@@ -397,13 +404,9 @@ def torque_worker(seeds: Iterable[int]) -> TorqueSoakResult:
         if case.robot != "panda":  # the profile with a torque-rate limit
             continue
         kwargs["params"] = dataclasses.replace(kwargs["params"], torque_limits=True)
-        began = time.process_time()
-        try:
-            jt = solve_ik(arm, **kwargs)
-        except MirrorkitError as exc:
-            out.errors.append(f"{case.describe()}: {type(exc).__name__}: {exc}")
+        jt = _timed_solve(arm, case, kwargs, out)
+        if jt is None:
             continue
-        out.ik_seconds += time.process_time() - began
         out.tally.add(check(jt.t_ns, jt.q, Limits.of(lim), label=case.describe()))
         h = np.diff(jt.t_ns).astype(np.float64)[:, None] * 1e-9
         zero = np.zeros((1, arm.nq))

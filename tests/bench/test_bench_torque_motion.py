@@ -52,10 +52,20 @@ def test_verify_limits_twenty_minutes_with_torques(tmp_path: Path) -> None:
     log = _long_log(tmp_path / "twenty.csv", MINUTES)
     configs = _configs(tmp_path)
     args = {
-        name: [*LAUNCH, "verify-limits", str(log), "--config", str(c), "--no-advice", "--quiet", "--force",
-               "--report", str(tmp_path / "r.json")]
+        name: [
+            *LAUNCH,
+            "verify-limits",
+            str(log),
+            "--config",
+            str(c),
+            "--no-advice",
+            "--quiet",
+            "--force",
+            "--report",
+            str(tmp_path / "r.json"),
+        ]
         for name, c in configs.items()
-    }  # fmt: skip
+    }
     for cmd in args.values():
         _run(cmd)  # warm the caches
     runs: dict[str, list[tuple[float, float]]] = {k: [] for k in args}
@@ -82,7 +92,9 @@ def _audit(joints: Path) -> tuple[float, float]:
     h = float(np.diff(rows[:, 0]).mean()) * 1e-9
     dq = np.vstack([np.zeros((1, 7)), np.diff(q, axis=0) / h])
     ddq = np.vstack([np.zeros((1, 7)), np.diff(dq, axis=0) / h])
-    tau = np.asarray(pin.rneaInParallel(2, pin.ModelPool(robot.model, 2), q.T.copy(), dq.T.copy(), ddq.T.copy())).T
+    tau = np.asarray(
+        pin.rneaInParallel(2, pin.ModelPool(robot.model, 2), q.T.copy(), dq.T.copy(), ddq.T.copy())
+    ).T
     return float(np.abs(tau).max()), float(np.abs(np.diff(tau, axis=0)).max() / h)
 
 
@@ -93,19 +105,43 @@ def test_side_by_side_on_pyomeca_and_the_demo(tmp_path: Path) -> None:
     (tmp_path / "plain_on.toml").write_text(TORQUES)
     logs: list[tuple[str, list[str], bool]] = [
         ("demo", [str(ROOT / "fixtures" / "hand_nexus.csv"), "--subject", "Hand"], True),
-        ("hand_nexus default options", [str(ROOT / "fixtures" / "hand_nexus.csv"), "--subject", "Hand"], False),
+        (
+            "hand_nexus default options",
+            [str(ROOT / "fixtures" / "hand_nexus.csv"), "--subject", "Hand"],
+            False,
+        ),
     ]
     pyomeca = REALDATA / "pyomeca_markers.csv"
     if pyomeca.exists():
         markers = ["--markers", "Daphnee:STYLr,Daphnee:INDEX,Daphnee:LATH"]
-        logs += [("pyomeca", [str(pyomeca), *markers], False),
-                 ("pyomeca --mirror --scale 0.3", [str(pyomeca), *markers, "--mirror", "--scale", "0.3"], False)]  # fmt: skip
+        logs += [
+            ("pyomeca", [str(pyomeca), *markers], False),
+            ("pyomeca --mirror --scale 0.3", [str(pyomeca), *markers, "--mirror", "--scale", "0.3"], False),
+        ]
     for name, args, demo in logs:
         for variant in ("without torques", "with torques"):
-            config = configs[variant] if demo else (plain if variant == "without torques" else tmp_path / "plain_on.toml")
+            config = (
+                configs[variant]
+                if demo
+                else (plain if variant == "without torques" else tmp_path / "plain_on.toml")
+            )
             joints, rep = tmp_path / "j.csv", tmp_path / "r.json"
-            _run([*LAUNCH, "verify-limits", *args, "--config", str(config), "--no-advice", "--quiet", "--force",
-                  "--joints-out", str(joints), "--report", str(rep)])  # fmt: skip
+            _run(
+                [
+                    *LAUNCH,
+                    "verify-limits",
+                    *args,
+                    "--config",
+                    str(config),
+                    "--no-advice",
+                    "--quiet",
+                    "--force",
+                    "--joints-out",
+                    str(joints),
+                    "--report",
+                    str(rep),
+                ]
+            )
             checks = {c["id"]: c for c in json.loads(rep.read_text())["checks"]}
             torque, rate = _audit(joints)
             report(
@@ -135,8 +171,14 @@ def test_projection_against_daqp() -> None:
         x0 = rng.normal(0.0, 5.0, n)
         x = x0.copy()
         ok = _ik_kernel.project_torque(x, lo, hi, mass, low, high, np.empty(4 * n))
-        xs, _, flag, _ = daqp.solve(np.eye(n), -x0, mass.copy(), np.concatenate([hi, high]),
-                                    np.concatenate([lo, low]), np.zeros(2 * n, dtype=np.intc))  # fmt: skip
+        xs, _, flag, _ = daqp.solve(
+            np.eye(n),
+            -x0,
+            mass.copy(),
+            np.concatenate([hi, high]),
+            np.concatenate([lo, low]),
+            np.zeros(2 * n, dtype=np.intc),
+        )
         assert ok == (flag == 1), seed
         if flag == 1:
             solved += 1
