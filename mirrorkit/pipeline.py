@@ -356,6 +356,7 @@ def load_arm(config: VerifyConfig) -> Robot:
         home=config.robot.home,
         limits_profile=config.robot.limits_profile,
         limits=config.limit_overrides or None,
+        payload=config.robot.payload,
     )
     require_pose_arm(robot)
     return robot
@@ -736,7 +737,6 @@ class JointMotion:
             joints.q,
             joints.dq,
             joints.ddq,
-            tau_d=tau,
             params=self.config.impedance,
             state=self._sim,
             lag=False,

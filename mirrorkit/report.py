@@ -16,6 +16,7 @@ import numpy as np
 from mirrorkit import attribution
 from mirrorkit.checks import round_for_report
 from mirrorkit.markdown_html import markdown_html
+from mirrorkit.payload import Payload
 
 if TYPE_CHECKING:
     from mirrorkit.advice import Advice
@@ -157,10 +158,16 @@ def _fmt(x: float | None, unit: str = "") -> str:
 
 
 def _margin(c: dict[str, Any]) -> str:
-    """The margin as a person reads it: the share of the limit left, or how far beyond it."""
+    """The margin as a person reads it: the share of the limit left, or how far beyond it; for a
+    limit the joint motion enforces, that it holds it and how long the arm ran there."""
     value, limit = c["value"], c["limit"]
     if value is None or limit is None:
         return "—"
+    if c.get("held_by_motion"):
+        at = c["details"]["at_limit"]
+        if at["samples"]:
+            return f"held by the motion: at the limit {_share(at['share'])} of the time"
+        return "held by the motion: never at the limit"
     if c["kind"] == "min":  # a quantity that must stay at least the limit
         unit = c["unit"].split()[0]
         unit = "percentage points" if unit == "%" else unit
@@ -185,9 +192,53 @@ def _home(robot: dict[str, Any]) -> str:
     return f"({values}): {robot.get('home_from') or 'as given'}"
 
 
+def _share(percent: float) -> str:
+    """A share of the duration: ``0 %``, ``< 0.1 %``, ``3.2 %``."""
+    if percent == 0.0:
+        return "0 %"
+    return "< 0.1 %" if percent < 0.1 else f"{percent:.1f} %"
+
+
+def _held_markdown(checks: list[dict[str, Any]]) -> list[str]:
+    """Where the arm ran at the limits the joint motion enforces, and which joints."""
+    held = [c for c in checks if c.get("held_by_motion") and c["details"]["at_limit"]["samples"]]
+    if not held:
+        return []
+    lines = [
+        "",
+        "## Held by the motion",
+        "",
+        "The joint motion keeps these limits on every sample by construction: these checks cannot "
+        "fail. Where the command asked for more, the arm ran at the limit, and fell behind or stayed "
+        "short there (`ik_residual` and the findings say by how much). The longest stretches:",
+        "",
+        "| check | at the limit | from | to | joints |",
+        "|---|---|---|---|---|",
+    ]
+    for c in held:
+        at = c["details"]["at_limit"]
+        first = True
+        for iv in at["intervals"]:
+            share = f"{_share(at['share'])} ({at['stretches']} stretches)" if first else ""
+            lines.append(
+                f"| {'`' + c['id'] + '`' if first else ''} | {share} | {iv['start_s']:.3f} s | "
+                f"{iv['end_s']:.3f} s | {', '.join(iv['joints'])} |"
+            )
+            first = False
+    return lines
+
+
 def _t(t_ns: int | None, t0: int | None) -> str:
     """A report time as seconds from the first command sample, or a dash."""
     return "—" if t_ns is None or t0 is None else f"{(t_ns - t0) * 1e-9:.3f} s"
+
+
+def _payload_text(payload: dict[str, Any] | None) -> str:
+    """What the tool carries, in words: ``no payload``, or ``payload 1 kg at (…) m …``."""
+    if payload is None:
+        return "no payload"
+    x, y, z = payload["com_m"]
+    return "payload " + Payload(payload["mass_kg"], (x, y, z), payload["inertia_kg_m2"]).describe()
 
 
 def report_markdown(report: dict[str, Any], figures: Sequence[tuple[str, str]] = ()) -> str:
@@ -206,8 +257,8 @@ def report_markdown(report: dict[str, Any], figures: Sequence[tuple[str, str]] =
         f"Input `{inp['file']}` ({inp['format']}, stream `{inp['stream']}`): {inp['samples']} samples "
         f"({inp['valid_samples']} valid), {inp['duration_s']:.3f} s, estimated rate "
         f"{_fmt(report['rate']['rate_hz'], 'Hz')}. Robot `{report['robot']['name']}` "
-        f"(tool `{report['robot']['ee_frame']}`, limits `{report['robot']['limits']['profile']}`; "
-        f"home {_home(report['robot'])}). "
+        f"(tool `{report['robot']['ee_frame']}`, limits `{report['robot']['limits']['profile']}`, "
+        f"{_payload_text(report['robot'].get('payload'))}; home {_home(report['robot'])}). "
         f"Command: {report['summary']['command_samples']} samples over "
         f"{report['summary']['command_duration_s']:.3f} s.",
         "",
@@ -243,6 +294,7 @@ def report_markdown(report: dict[str, Any], figures: Sequence[tuple[str, str]] =
             f"{_margin(c)} | {_t(c['t_ns'], t0)} | {c['joint'] or '—'} | {c['violations']} | {first} |"
         )
     lines += _why_markdown(report["checks"])
+    lines += _held_markdown(report["checks"])
     lines += _demand_markdown(report["checks"])
     lines += _figures_markdown(figures)
     lines += ["", "## Findings", ""]

@@ -28,6 +28,7 @@ from mirrorkit.config import KEYS
 from mirrorkit.errors import ConfigError, ModelError, NotWithinLimits
 from mirrorkit.limit_profiles import FRANKA_JOINT_LIMITS, JOINT_PROFILES
 from mirrorkit.robot_xml import RobotXml, check_srdf_states, read_robot_xml, urdfdom_complaint
+from mirrorkit.payload import Payload, attach
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -221,6 +222,7 @@ class Robot:
         chain: The chain as arrays for the compiled kernels (:class:`KinematicChain`).
         massless_links: The links moved by a joint of the arm whose body (the link and the links
             fixed to it) has no mass, base to tool (the report's robot section lists them).
+        payload: What the tool carries (in ``model`` and ``chain`` already), or None.
     """
 
     name: str
@@ -238,6 +240,7 @@ class Robot:
     chain: KinematicChain = field(repr=False)
     massless_links: tuple[str, ...] = ()
     home_from: str = ""
+    payload: Payload | None = None
 
     @property
     def nq(self) -> int:
@@ -283,6 +286,7 @@ class Robot:
             "home_from": self.home_from,
             "limits": self.limits.to_json(),
             "massless_links": list(self.massless_links),
+            "payload": None if self.payload is None else self.payload.to_json(),
         }
 
 
@@ -324,6 +328,7 @@ def load_robot(
     home: str | Sequence[float] | None = None,
     limits_profile: str | None = None,
     limits: Mapping[str, float | Sequence[float]] | None = None,
+    payload: Payload | None = None,
 ) -> Robot:
     """Load an arm.
 
@@ -340,6 +345,7 @@ def load_robot(
         limits_profile: ``"urdf"`` or ``"franka"`` (libfranka's joint limits, adds acceleration, jerk and
             torque rate; 7 joints only). Default ``"franka"`` for the Panda, ``"urdf"`` otherwise.
         limits: Overrides, e.g. ``{"dq_max": 1.0, "tau_max": [87, 87, 87, 87, 12, 12, 12]}``.
+        payload: What the tool carries (:mod:`mirrorkit.payload`), added to the last link.
 
     Raises:
         ModelError: Unknown name, unreadable URDF/SRDF, missing frame or state (listing the ones that
@@ -354,6 +360,8 @@ def load_robot(
     model, q_home, home_name = _reduce(full, ee_id, states, where)
     joint_limits = _joint_limits(model, where.profile, limits or {}, where.urdf_path)
     ee_frame_id = _frame_id(model, full.frames[ee_id].name, where.urdf_path, name)
+    if payload is not None:
+        attach(model, ee_frame_id, payload)
     chain = _chain(model, ee_frame_id, where.urdf_path)
     home_from = _home_from(where, home_name, states)
     if where.home is None and home_name is None:
@@ -384,6 +392,7 @@ def load_robot(
         chain=chain,
         massless_links=massless,
         home_from=home_from,
+        payload=payload,
     )
 
 
