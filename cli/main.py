@@ -7,13 +7,11 @@ Exit codes (docs/cli.md): 0 ok · 1 a check failed · 2 usage error · 3 bad inp
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
 import sys
 import traceback
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from functools import wraps
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
@@ -161,6 +159,7 @@ def info(
     jobs: int | None,
     scheduler: str | None,
     skip_existing: bool,
+    manifest: Path | None,
     **kwargs: Any,
 ) -> None:
     """Show the streams of LOG and the timing, gaps and findings of the selected one.
@@ -174,10 +173,10 @@ def info(
     from .text import format_info
 
     selection = make_selection(kwargs)
-    if many.is_batch(logs, out_dir, scheduler):
+    if many.is_batch(logs, out_dir, scheduler, manifest):
         many.run(
             "info", logs, selection=selection, params=None, out_dir=out_dir, jobs=jobs, scheduler=scheduler,
-            skip_existing=skip_existing, force=False, quiet=False, as_json=as_json,
+            skip_existing=skip_existing, force=False, quiet=False, as_json=as_json, manifest=manifest,
         )  # fmt: skip
         return
     many.refuse_batch_options()
@@ -253,7 +252,7 @@ def robot_options(func: F) -> F:
         click.option("--srdf", type=click.Path(path_type=Path), help="SRDF with the named home state."),
         click.option("--home", help="Home: an SRDF state name or comma-separated joint values [rad]."),
         click.option(
-            "--mirror", is_flag=True, default=None, help="Mirror the motion (operator facing the robot)."
+            "--mirror/--no-mirror", default=None, help="Mirror the motion (operator facing the robot)."
         ),
         click.option("--scale", type=float, help="Scale of the hand's displacements (default 1)."),
         click.option("--up", type=click.Choice(["z", "y"]), help="The tracker's vertical axis (default z)."),
@@ -313,9 +312,12 @@ def _upsample_overrides(kwargs: dict[str, Any]) -> tuple[dict[str, Any], str | N
     return given, kwargs.pop("limits_profile")
 
 
-def _verify_config(kwargs: dict[str, Any], config_path: Path | None) -> VerifyConfig:
-    """Pop the options of verify-limits and render from a command's kwargs into the parameters
-    in force (:func:`mirrorkit.config.load_verify`)."""
+def _verify_config(
+    kwargs: dict[str, Any], config_path: Path | None
+) -> Callable[[Mapping[str, Any]], VerifyConfig]:
+    """Pop the options of verify-limits and render from a command's kwargs; return the parameters
+    in force (:func:`mirrorkit.config.load_verify`) for a log's own settings (a manifest row's:
+    ``config``, the retargeting keys, ``robot``; ``{}`` for none), which override the options."""
     from mirrorkit.config import load_verify
 
     upsample, profile = _upsample_overrides(kwargs)
@@ -333,8 +335,17 @@ def _verify_config(kwargs: dict[str, Any], config_path: Path | None) -> VerifyCo
         "home": home,
     }
     retarget = {key: kwargs.pop(key) for key in RETARGET_KEYS}
-    overrides = {"upsample": upsample, "robot": _given(robot), "retarget": _given(retarget)}
-    return load_verify(config_path, overrides, profile=profile)
+
+    def config_for(settings: Mapping[str, Any]) -> VerifyConfig:
+        own = {key: settings[key] for key in RETARGET_KEYS if key in settings}
+        overrides = {
+            "upsample": upsample,
+            "robot": _given({**robot, "name": settings.get("robot", robot["name"])}),
+            "retarget": _given({**retarget, **own}),
+        }
+        return load_verify(settings.get("config", config_path), overrides, profile=profile)
+
+    return config_for
 
 
 def _delay_text(st: UpsampleStats, params: UpsampleParams) -> str:
@@ -397,6 +408,7 @@ def upsample(
     jobs: int | None,
     scheduler: str | None,
     skip_existing: bool,
+    manifest: Path | None,
     **kwargs: Any,
 ) -> None:
     """Up-sample LOG to a smooth, velocity-limited command (filtered SLERP) and write it to OUT.
@@ -409,13 +421,18 @@ def upsample(
     overrides, profile = _upsample_overrides(kwargs)
     params = load_upsample(config_path, overrides, profile=profile)
     selection = make_selection(kwargs)
-    if many.is_batch(logs, out_dir, scheduler):
+    if many.is_batch(logs, out_dir, scheduler, manifest):
         many.refuse(**{"-o/--output": output})
         if out_dir is None:
             raise click.UsageError("several logs need --out-dir DIR (each is written to DIR/<log>.<format>)")
+
+        def params_for(settings: Mapping[str, Any]) -> Any:  # a log's own config file; no retargeting
+            return load_upsample(settings.get("config", config_path), overrides, profile=profile)
+
         many.run(
             "upsample", logs, selection=selection, params=params, out_dir=out_dir, jobs=jobs,
             scheduler=scheduler, skip_existing=skip_existing, force=force, quiet=quiet, fmt=fmt,
+            manifest=manifest, params_for=params_for,
         )  # fmt: skip
         return
     many.refuse_batch_options(
@@ -452,14 +469,20 @@ def _inputs(log: Path, config_path: Path | None, config: VerifyConfig) -> tuple[
 @click.option(
     "--plots",
     "plots_dir",
+    is_flag=False,
+    flag_value=many.PER_LOG,
     type=click.Path(path_type=Path),
-    help="Write SVG figures into this folder (made if missing), linked from --markdown.",
+    help="Write SVG figures into this folder (made if missing), linked from --markdown; in a batch a "
+    "flag: DIR/<log>.figures/.",
 )
 @click.option(
     "--html",
     "html_path",
+    is_flag=False,
+    flag_value=many.PER_LOG,
     type=click.Path(path_type=Path),
-    help="Write the report as one self-contained HTML file, figures inline.",
+    help="Write the report as one self-contained HTML file, figures inline; in a batch a flag: "
+    "DIR/<log>.report.html.",
 )
 @click.option(
     "--joints-out",
@@ -491,6 +514,7 @@ def verify_limits(
     jobs: int | None,
     scheduler: str | None,
     skip_existing: bool,
+    manifest: Path | None,
     **kwargs: Any,
 ) -> None:
     """Check that a robot arm can follow LOG within its limits; exit 1 when a check fails.
@@ -499,38 +523,37 @@ def verify_limits(
     `mirrorkit upsample` (taken as the command as it is). Several logs (or folders of logs) give a
     summary, and with --out-dir DIR/<log>.report.json and .report.md for each.
     """
-    from mirrorkit import pipeline, plots
-    from mirrorkit.io.outputs import Outputs
-    from mirrorkit.report import (
-        build_report,
-        report_html,
-        report_json,
-        report_markdown,
-        summary_text,
-    )
+    from mirrorkit import plots
+    from mirrorkit.batch import verify_to_files
+    from mirrorkit.report import summary_text
 
     if joints_path is not None and joints_path.suffix.lower() not in (".csv", ".mcap"):
         raise click.BadParameter(
             f"{joints_path}: unknown suffix {joints_path.suffix or '(none)'}; use OUT.csv or OUT.mcap",
             param_hint="--joints-out",
         )
-    config = _verify_config(kwargs, config_path)
+    config_for = _verify_config(kwargs, config_path)
+    config = config_for({})
     selection = make_selection(kwargs)
-    if many.is_batch(logs, out_dir, scheduler):
-        many.refuse(
-            **{
-                "--report": report_path,
-                "--markdown": markdown_path,
-                "--html": html_path,
-                "--joints-out": joints_path,
-                "--plots": plots_dir,
-            }
-        )
+    if many.is_batch(logs, out_dir, scheduler, manifest):
+        many.refuse(**{"--report": report_path, "--markdown": markdown_path, "--joints-out": joints_path})
+        html = many.per_log_flag("--html", html_path, out_dir, "HTML report (DIR/<log>.report.html)")
+        figures = many.per_log_flag("--plots", plots_dir, out_dir, "figures (DIR/<log>.figures/)")
+        if html:
+            plots.require("--html")
+        if figures:
+            plots.require("--plots")
+        ctx = click.get_current_context()
+        drop = (*VERIFY_OUTPUT_OPTIONS, *many.BATCH_PARAMETERS, "logs", "with_joints")
         many.run(
             "verify-limits", logs, selection=selection, params=config, out_dir=out_dir, jobs=jobs,
             scheduler=scheduler, skip_existing=skip_existing, force=force, quiet=quiet, joints=with_joints,
+            manifest=manifest, params_for=config_for, html=html, figures=figures,
+            command_line=None if no_advice else lambda own: _command_line(ctx, drop=(*drop, *own)),
         )  # fmt: skip
         return
+    html_path = many.single_path("--html", html_path, "OUT.html")
+    plots_dir = many.single_path("--plots", plots_dir, "DIR")
     many.refuse_batch_options(
         with_joints="--joints writes DIR/<log>.joints.csv with --out-dir; "
         "for one log use --joints-out OUT.csv"
@@ -543,67 +566,29 @@ def verify_limits(
         "joints": joints_path,
         "figures": plots_dir,
     }
-    options = {"report": "--report", "markdown": "--markdown", "html": "--html", "joints": "--joints-out"}
     if plots_dir is not None:
         plots.require("--plots")
-        plots.check_folder(plots_dir, force=force)
     if html_path is not None:
         plots.require("--html")
     # One transaction: every output of the run appears at its end, or none does.
     from mirrorkit import _jit_cache
 
     kernels = _jit_cache.for_verify()
-    with (
-        Outputs(inputs=_inputs(log, config_path, config), force=force) as outs,
-        progress_bar(quiet, kernels) as bar,
-    ):
-        for role, out in outputs.items():
-            if out is not None and role != "figures":
-                outs.add(out, options[role])
-        if plots_dir is not None or html_path is not None:
-            # The figures draw the whole run's arrays.
-            run: Any = pipeline.verify(log, selection, config, progress=bar)
-        else:
-            # Piece by piece, in bounded memory: the joint motion goes to --joints-out as it comes.
-            with contextlib.ExitStack() as stack:
-                joints = None
-                if joints_path is not None:
-                    from mirrorkit.io.joints_out import open_joints
-
-                    names = pipeline.load_arm(config).joint_names
-                    joints = stack.enter_context(open_joints(joints_path, names, outputs=outs))
-                run = pipeline.verify_streamed(log, selection, config, joints_out=joints, progress=bar)
-        advice = None
-        if not run.passed and not no_advice:
-            from mirrorkit.advice import advise
-
-            argv = _command_line(click.get_current_context(), drop=VERIFY_OUTPUT_OPTIONS)
-            if not run.inspection.poses:  # the streamed run let them go
-                run = pipeline.with_poses(run, log, selection)
-            advice = advise(run, config, argv, progress=bar)
-        report = build_report(run, advice)
-        figures = plots.verify_figures(run, report) if plots_dir or html_path else []
-        if report_path is not None:
-            outs.write_text(report_path, report_json(report))
-        links: list[tuple[str, str]] = []
-        if plots_dir is not None:
-            plots_dir.mkdir(exist_ok=True)
-            for name, caption, svg in figures:
-                outs.write_text(outs.add(plots_dir / name, "--plots"), svg)
-                where = markdown_path.parent if markdown_path is not None else Path()
-                links.append((caption, Path(os.path.relpath(plots_dir / name, where)).as_posix()))
-        if markdown_path is not None:
-            outs.write_text(markdown_path, report_markdown(report, links))
-        if html_path is not None:
-            outs.write_text(html_path, report_html(report, figures))
-        if joints_path is not None and (plots_dir is not None or html_path is not None):
-            from mirrorkit.io.joints_out import open_joints
-
-            with open_joints(joints_path, run.robot.joint_names, outputs=outs) as sink:
-                sink.write(run.joints.t_ns, run.joints.q, run.joints.dq, run.tau)
+    with progress_bar(quiet, kernels) as bar:
+        argv = None if no_advice else _command_line(click.get_current_context(), drop=VERIFY_OUTPUT_OPTIONS)
+        report, passed = verify_to_files(
+            log,
+            selection,
+            config,
+            outputs,
+            advice_argv=argv,
+            force=force,
+            inputs=_inputs(log, config_path, config),
+            progress=bar,
+        )
     if not quiet:
         click.echo(summary_text(report, outputs), err=True)
-    if not run.passed:
+    if not passed:
         sys.exit(1)
 
 
@@ -632,6 +617,7 @@ def render(
     jobs: int | None,
     scheduler: str | None,
     skip_existing: bool,
+    manifest: Path | None,
     **kwargs: Any,
 ) -> None:
     """Write a rerun recording of LOG: the hand, the 1 kHz command, the arm following it, and plots.
@@ -644,16 +630,17 @@ def render(
     from mirrorkit.io.outputs import Outputs
     from mirrorkit.render import check_rate_3d
 
-    config = _verify_config(kwargs, config_path)
+    config_for = _verify_config(kwargs, config_path)
+    config = config_for({})
     selection = make_selection(kwargs)
-    if many.is_batch(logs, out_dir, scheduler):
+    if many.is_batch(logs, out_dir, scheduler, manifest):
         many.refuse(**{"-o/--output": output})
         if out_dir is None:
             raise click.UsageError("several logs need --out-dir DIR (each is written to DIR/<log>.rrd)")
         many.run(
             "render", logs, selection=selection, params=config, out_dir=out_dir, jobs=jobs,
             scheduler=scheduler, skip_existing=skip_existing, force=force, quiet=quiet,
-            options={"rate_3d_hz": rate_3d_hz},
+            options={"rate_3d_hz": rate_3d_hz}, manifest=manifest, params_for=config_for,
         )  # fmt: skip
         return
     many.refuse_batch_options()
@@ -735,6 +722,8 @@ def _command_line(ctx: click.Context, drop: tuple[str, ...]) -> list[str]:
             if param.is_flag:
                 if value:
                     argv.append(param.opts[0])
+                elif param.secondary_opts:
+                    argv.append(param.secondary_opts[0])
             else:
                 argv += [param.opts[0], _token(value)]
     return argv

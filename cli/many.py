@@ -19,10 +19,13 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 
 def logs_argument(func: F) -> F:
-    """LOG…: one or more log files, ROS 2 bag folders or folders to search for logs."""
-    return click.argument("logs", metavar="LOG...", nargs=-1, required=True, type=click.Path(path_type=Path))(
-        func
-    )
+    """LOG…: one or more log files, ROS 2 bag folders or folders to search for logs (none with
+    ``--manifest``: its logs)."""
+    return click.argument("logs", metavar="LOG...", nargs=-1, type=click.Path(path_type=Path))(func)
+
+
+#: The parameters of :func:`many_options` (a log's own command line, the advice's, leaves them out).
+BATCH_PARAMETERS = ("out_dir", "jobs", "scheduler", "skip_existing", "manifest")
 
 
 def many_options(func: F) -> F:
@@ -51,6 +54,12 @@ def many_options(func: F) -> F:
             is_flag=True,
             help="With --out-dir: pass over logs whose outputs are all there (resume a batch).",
         ),
+        click.option(
+            "--manifest",
+            type=click.Path(path_type=Path, dir_okay=False),
+            help="CSV of logs, one row each, with their own selection and settings (docs/cli.md); "
+            "without LOGs, its logs.",
+        ),
     ]
     for option in reversed(options):
         func = option(func)
@@ -68,13 +77,23 @@ def _from_environment(name: str) -> bool:
     return ctx is not None and ctx.get_parameter_source(name) is ParameterSource.ENVIRONMENT
 
 
-def is_batch(logs: tuple[Path, ...], out_dir: Path | None, scheduler: str | None) -> bool:
-    """A batch: several LOGs, a folder that is not one ROS 2 bag, ``--out-dir`` or ``--scheduler``.
+def is_batch(
+    logs: tuple[Path, ...], out_dir: Path | None, scheduler: str | None, manifest: Path | None = None
+) -> bool:
+    """A batch: several LOGs, a folder that is not one ROS 2 bag, ``--out-dir``, ``--scheduler`` or
+    ``--manifest``.
 
     ``MIRRORKIT_SCHEDULER`` alone does not make one: it says where batches run, so one log with
     ``-o`` stays the single command whatever the variable holds.
+
+    Raises:
+        click.UsageError: no LOG and no ``--manifest``.
     """
-    if len(logs) > 1 or out_dir is not None or (scheduler and not _from_environment("scheduler")):
+    if not logs and manifest is None:
+        raise click.UsageError("Missing argument 'LOG...' (or --manifest FILE).")
+    if len(logs) != 1 or out_dir is not None or manifest is not None:
+        return True
+    if scheduler and not _from_environment("scheduler"):
         return True
     log = logs[0]
     return log.is_dir() and not (log / "metadata.yaml").is_file()
@@ -121,6 +140,89 @@ def refuse_batch_options(**hints: str) -> None:
             raise click.UsageError(message)
 
 
+#: The parameter of the command behind a manifest column, where its name differs.
+_PARAMETERS = {"time": "time_source", "config": "config_path"}
+#: What ``--html`` and ``--plots`` hold when given as flags (``flag_value``): per log, in --out-dir.
+PER_LOG = "<per-log>"
+
+
+def per_log_flag(option: str, value: Path | None, out_dir: Path | None, what: str) -> bool:
+    """Whether a batch writes ``what`` per log: ``--html``/``--plots`` as a flag, with ``--out-dir``.
+
+    Raises:
+        click.UsageError: a path given to it in a batch, or no ``--out-dir``.
+    """
+    if value is None:
+        return False
+    if str(value) != PER_LOG:
+        raise click.UsageError(
+            f"{option} {value}: with several logs {option} is a flag, each log's {what} goes to "
+            f"--out-dir DIR (give {option} after the LOGs or before another option)"
+        )
+    if out_dir is None:
+        raise click.UsageError(f"{option} in a batch writes each log's {what} into --out-dir DIR: give it")
+    return True
+
+
+def single_path(option: str, value: Path | None, example: str) -> Path | None:
+    """``--html``/``--plots`` of one log: the path it names (as a flag it names none: exit 2)."""
+    if value is not None and str(value) == PER_LOG:
+        raise click.UsageError(
+            f"{option} names the output for one log ({option} {example}); as a flag it writes each "
+            "log's into --out-dir DIR"
+        )
+    return value
+
+
+def _manifest_jobs(
+    manifest: Any,
+    found: Any,
+    given_logs: bool,
+    selection: Any,
+    params: Any,
+    params_for: Callable[[Any], Any] | None,
+) -> list[tuple[Any, Any, Any]]:
+    """Per log: its selection, its parameters and its manifest entry
+    (None for a log the manifest does not list), every row checked before anything runs.
+
+    Raises:
+        UsageError: a row whose log is not among the LOGs given, or whose settings are rejected
+            (exit 2, naming the row and the column).
+    """
+    import dataclasses
+    import os
+
+    from mirrorkit.errors import ConfigError
+
+    entries = {os.path.realpath(e.log): e for e in (manifest.entries if manifest is not None else ())}
+    if given_logs:
+        known = {os.path.realpath(log) for log, _ in found.logs}
+        for real, entry in entries.items():
+            if real not in known:
+                raise manifest.error(
+                    entry,
+                    "log",
+                    f"unknown log {entry.log}: not among the LOGs given",
+                    "give it as a LOG too, or give no LOG to run the manifest's logs",
+                )
+    out: list[tuple[Any, Any, Any]] = []
+    for log, _ in found.logs:
+        entry = entries.get(os.path.realpath(log))
+        if entry is None:
+            out.append((selection, params, None))
+            continue
+        own = dataclasses.replace(selection, **entry.selection)
+        try:
+            log_params = params if params_for is None else params_for(entry.settings)
+        except ConfigError as exc:
+            column = next(
+                (c for c in entry.settings if c in exc.what), "config" if "config" in entry.settings else None
+            )
+            raise manifest.error(entry, column, exc.one_line()) from None
+        out.append((own, log_params, entry))
+    return out
+
+
 def run(
     command: str,
     logs: tuple[Path, ...],
@@ -137,34 +239,67 @@ def run(
     joints: bool = False,
     options: dict[str, Any] | None = None,
     as_json: bool = False,
+    manifest: Path | None = None,
+    params_for: Callable[[Any], Any] | None = None,
+    command_line: Callable[[tuple[str, ...]], list[str]] | None = None,
+    html: bool = False,
+    figures: bool = False,
 ) -> None:
     """Run a batch and exit with its code (0 all ok, 1 a check failed, 3 a log unreadable, 4 a bug).
     The summary goes to stdout as a Markdown table, or with ``as_json`` (``info --json``) as the
-    JSON of summary.json."""
+    JSON of summary.json.
+
+    Args:
+        manifest: A manifest (:mod:`mirrorkit.manifest`): its logs when ``logs`` is empty, and
+            each listed log's own selection and settings.
+        params_for: The parameters for a log's own settings (``{}``: the command line's); None:
+            ``params`` for every log.
+        command_line: verify-limits with the advice: the command line of one log, without the
+            parameters named (those a manifest row sets), without the LOGs; None: no advice.
+        html, figures: verify-limits: write ``DIR/<key>.report.html``, ``DIR/<key>.figures/``.
+    """
     from mirrorkit import batch
+    from mirrorkit.manifest import SETTING_COLUMNS, read_manifest
 
     if skip_existing and out_dir is None:
         raise click.UsageError("--skip-existing needs --out-dir")
     scheduler = scheduler_address(scheduler)
-    found = batch.find_logs(logs, exclude=out_dir)
+    listed = read_manifest(manifest) if manifest is not None else None
+    if logs or listed is None:
+        found = batch.find_logs(logs, exclude=out_dir)
+    else:
+        found = batch.listed_logs([e.log for e in listed.entries], listed.path.parent)
+    per_log = _manifest_jobs(listed, found, bool(logs), selection, params, params_for)
+    todo = []
+    for (log, key), (log_selection, log_params, entry) in zip(found.logs, per_log, strict=True):
+        job_options = dict(options or {})
+        own = () if entry is None else entry.options()
+        settings = () if entry is None else entry.options(SETTING_COLUMNS)
+        if command_line is not None:
+            drop = tuple(_PARAMETERS.get(c, c) for c in (*entry.selection, *entry.settings)) if entry else ()
+            argv = command_line(drop)
+            job_options.update(advice=True, argv=[*argv[:2], log, *argv[2:], *own])
+        outputs = (
+            {}
+            if out_dir is None
+            else batch.outputs_for(command, out_dir, key, fmt=fmt, joints=joints, html=html, figures=figures)
+        )
+        todo.append(
+            batch.Job(
+                command=command,
+                log=log,
+                key=key,
+                selection=log_selection,
+                params=log_params,
+                outputs=outputs,
+                force=force,
+                options=job_options,
+                settings=settings,
+            )
+        )
     if out_dir is not None:
         # Checked before anything is created: never inside an input (a bag folder).
         batch.prepare_out_dir(out_dir, [log for log, _ in found.logs], force=force or skip_existing)
-    todo = [
-        batch.Job(
-            command=command,
-            log=log,
-            key=key,
-            selection=selection,
-            params=params,
-            outputs={}
-            if out_dir is None
-            else batch.outputs_for(command, out_dir, key, fmt=fmt, joints=joints),
-            force=force,
-            options=options or {},
-        )
-        for log, key in found.logs
-    ]
     done: dict[int, batch.Row] = {}
     if skip_existing:
         remaining, done = batch.skip_done(todo)
@@ -194,6 +329,7 @@ def run(
             figure=command == "verify-limits",
             force=force or skip_existing,
             passed_over=found.passed_over,
+            html_reports=html,
         )
         if not quiet:
             skipped = f" ({len(done)} skipped: outputs there)" if done else ""

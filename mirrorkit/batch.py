@@ -25,10 +25,11 @@ import io
 import json
 import math
 import os
+import shlex
 import stat
 import time
 from collections import Counter
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -43,6 +44,9 @@ COLUMNS = (
     "key",
     "verdict",
     "exit_code",
+    "stream",
+    "selection",
+    "settings",
     "failing_checks",
     "worst_margins",
     "duration_s",
@@ -75,7 +79,10 @@ class Job:
         outputs: Output role → file: ``output`` (upsample, render), ``report``, ``markdown``,
             ``joints`` (verify-limits), ``info`` (info), ``row`` (the summary row of this log).
         force: Overwrite existing outputs.
-        options: Further command options (``rate_3d_hz`` of render).
+        options: Further command options: ``rate_3d_hz`` (render); ``advice`` (verify-limits: search
+            settings that pass when the log fails) and ``argv``, the log's own command line, which
+            the advice's suggestions extend.
+        settings: The log's own settings from a manifest, as options (``--scale 0.5``), for its row.
     """
 
     command: str
@@ -86,6 +93,7 @@ class Job:
     outputs: dict[str, str] = field(default_factory=dict)
     force: bool = False
     options: dict[str, Any] = field(default_factory=dict)
+    settings: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -97,6 +105,10 @@ class Row:
         key: Its outputs' base name.
         verdict: ``passed`` / ``failed`` (checks), ``ok`` (info, upsample), ``error``.
         exit_code: The log's exit code: 0 ok, 1 a check failed, 3 bad input, 4 a bug.
+        stream: The stream read (``groundtruth``, ``Hand:Hand``), if the log was read.
+        selection: The options that selected it, those of the log's format (``--topic
+            groundtruth``); empty: automatic, the log's only stream.
+        settings: The log's own settings (a manifest's cells, ``--scale 0.5``), empty for none.
         failing_checks: Ids of the failing checks.
         worst_margins: The checks (or limits) closest to or furthest beyond their limits, in words.
         duration_s: The log's duration [s], if it was read.
@@ -109,6 +121,9 @@ class Row:
     key: str
     verdict: str
     exit_code: int
+    stream: str = ""
+    selection: str = ""
+    settings: str = ""
     failing_checks: tuple[str, ...] = ()
     worst_margins: tuple[str, ...] = ()
     duration_s: float | None = None
@@ -321,12 +336,29 @@ def _keys(found: list[tuple[Path, Path]]) -> list[str]:
     return out
 
 
+def listed_logs(logs: Sequence[str], root: Path) -> Found:
+    """The logs a manifest lists (each a file or a ROS 2 bag folder), in its order, with their keys
+    made as :func:`find_logs` makes them: relative to ``root`` (the manifest's folder) for a log
+    inside it, else the log's name."""
+    base = Path(os.path.realpath(root))
+    found = [(Path(os.path.realpath(log)), base) for log in logs]
+    return Found(list(zip(logs, _keys(found), strict=True)))
+
+
 def outputs_for(
-    command: str, out_dir: Path, key: str, *, fmt: str = "csv", joints: bool = False
+    command: str,
+    out_dir: Path,
+    key: str,
+    *,
+    fmt: str = "csv",
+    joints: bool = False,
+    html: bool = False,
+    figures: bool = False,
 ) -> dict[str, str]:
     """The files a job writes in ``out_dir`` (docs/cluster.md): ``<key>.<fmt>`` (upsample), ``<key>.rrd``
-    (render), ``<key>.report.json`` and ``<key>.report.md`` (+ ``<key>.joints.csv``) (verify-limits),
-    ``<key>.info.json`` (info), and always ``<key>.summary.json``, its summary row, written last."""
+    (render), ``<key>.report.json`` and ``<key>.report.md`` (+ ``<key>.joints.csv``,
+    ``<key>.report.html``, the folder ``<key>.figures``) (verify-limits), ``<key>.info.json``
+    (info), and always ``<key>.summary.json``, its summary row, written last."""
     base = out_dir / key
     files = {
         "info": {"info": f"{base}.info.json"},
@@ -334,8 +366,13 @@ def outputs_for(
         "render": {"output": f"{base}.rrd"},
         "verify-limits": {"report": f"{base}.report.json", "markdown": f"{base}.report.md"},
     }[command]
-    if command == "verify-limits" and joints:
-        files["joints"] = f"{base}.joints.csv"
+    if command == "verify-limits":
+        wanted = {
+            "joints": (joints, ".joints.csv"),
+            "html": (html, ".report.html"),
+            "figures": (figures, ".figures"),
+        }
+        files.update({role: f"{base}{suffix}" for role, (given, suffix) in wanted.items() if given})
     return {**files, "row": f"{base}{ROW_SUFFIX}"}
 
 
@@ -356,17 +393,28 @@ def run_job(job: Job) -> Row:
 
     began = time.perf_counter()
     digest = options_digest(job)
+    used = job.selection
     try:
         for role, path in job.outputs.items():
-            if role != "row":
+            if role not in ("row", "figures"):
                 _check_output(path, job)
+        if "figures" in job.outputs:
+            from mirrorkit import plots
+
+            plots.check_folder(Path(job.outputs["figures"]), force=job.force)
         # --subject picks in the VICON and OptiTrack files, --topic/--frame in the bags and MCAP.
-        row = _RUNNERS[job.command](replace(job, selection=selection_for(job.log, job.selection)))
+        used = selection_for(job.log, job.selection)
+        row = _RUNNERS[job.command](replace(job, selection=used))
     except MirrorkitError as exc:
         row = Row(job.log, job.key, "error", exc.exit_code, error=exc.one_line())
     except OSError as exc:
         row = Row(job.log, job.key, "error", 3, error=f"{exc.filename or job.log}: {exc.strerror or exc}")
-    row = replace(row, seconds=round(time.perf_counter() - began, 3))
+    row = replace(
+        row,
+        selection=shlex.join(selection_options(used)),
+        settings=shlex.join(job.settings),
+        seconds=round(time.perf_counter() - began, 3),
+    )
     if "row" in job.outputs and row.exit_code in (0, 1):
         from mirrorkit.io.outputs import write_text
 
@@ -376,6 +424,21 @@ def run_job(job: Job) -> Row:
         except MirrorkitError as exc:  # a full disk, say: this log's error, not the batch's end
             row = replace(row, verdict="error", exit_code=exc.exit_code, error=exc.one_line())
     return row
+
+
+def selection_options(selection: Selection) -> tuple[str, ...]:
+    """The SELECT options of ``selection`` as typed (``--topic groundtruth``, ``--time log``);
+    none for the automatic selection."""
+    out: list[str] = []
+    for name in ("topic", "frame", "parent", "subject"):
+        value = getattr(selection, name)
+        if value is not None:
+            out += [f"--{name}", value]
+    if selection.markers:
+        out += ["--markers", ",".join(selection.markers)]
+    if selection.time != "header":
+        out += ["--time", selection.time]
+    return tuple(out)
 
 
 def _check_output(path: str, job: Job) -> None:
@@ -392,7 +455,15 @@ def _info(job: Job) -> Row:
     info = inspection.to_json()
     if "info" in job.outputs:
         write_text(job.outputs["info"], json.dumps(info, indent=2, sort_keys=True) + "\n", force=job.force)
-    return Row(job.log, job.key, "ok", 0, duration_s=info["duration_s"], rate_hz=info["rate_hz"])
+    return Row(
+        job.log,
+        job.key,
+        "ok",
+        0,
+        stream=info["selected"],
+        duration_s=info["duration_s"],
+        rate_hz=info["rate_hz"],
+    )
 
 
 def _upsample(job: Job) -> Row:
@@ -408,35 +479,128 @@ def _upsample(job: Job) -> Row:
         f"max |w| {_percent(st.max_omega_rad_s, w_max)} the limit {w_max:g} rad/s",
         f"max |v| {_percent(st.max_v_m_s, v_max)} the limit {v_max:g} m/s",
     )
-    return Row(job.log, job.key, "ok", 0, (), worst, info["duration_s"], info["rate_hz"])
+    return Row(
+        job.log,
+        job.key,
+        "ok",
+        0,
+        stream=info["selected"],
+        worst_margins=worst,
+        duration_s=info["duration_s"],
+        rate_hz=info["rate_hz"],
+    )
+
+
+#: The outputs of one verify-limits run, by role, and the option each is named after in an error.
+VERIFY_OUTPUTS = {
+    "report": "--report",
+    "markdown": "--markdown",
+    "html": "--html",
+    "joints": "--joints-out",
+    "figures": "--plots",
+}
+
+
+def verify_to_files(
+    log: str | Path,
+    selection: Selection,
+    config: Any,
+    outputs: Mapping[str, str | Path | None],
+    *,
+    advice_argv: Sequence[str] | None = None,
+    force: bool = False,
+    inputs: Iterable[str | Path | None] = (),
+    options: Mapping[str, str] = VERIFY_OUTPUTS,
+    progress: Any = None,
+) -> tuple[dict[str, Any], bool]:
+    """verify-limits of one log and its outputs (``mirrorkit verify-limits`` and a batch's job):
+    the report (``report`` JSON, ``markdown``, ``html``), the figures (``figures``, a folder) and
+    the joint motion (``joints``), all placed together at the end or none.
+
+    Without figures the run streams (:func:`mirrorkit.pipeline.verify_streamed`: memory bounded
+    whatever the log's length, the joint motion written as it comes); the figures draw the whole
+    run's arrays (:func:`mirrorkit.pipeline.verify`, the log's 1 kHz arrays in memory).
+
+    Args:
+        outputs: Role (:data:`VERIFY_OUTPUTS`) → path, None or absent for none.
+        advice_argv: On failure, search settings that pass (:func:`mirrorkit.advice.advise`),
+            extending this command line; None: no advice.
+        inputs: The files the run reads (no output may be one of them).
+        options: The option that names each role, for errors.
+        progress: Told ``(stage, fraction)``.
+
+    Returns:
+        The report and whether every check passed.
+
+    Raises:
+        MirrorkitError: as the pipeline and :class:`mirrorkit.io.outputs.Outputs`.
+    """
+    from mirrorkit import pipeline, plots
+    from mirrorkit.io.outputs import Outputs
+    from mirrorkit.report import build_report, report_html, report_json, report_markdown
+
+    out = {role: Path(path) for role, path in outputs.items() if path is not None}
+    figures_dir, markdown, html = out.get("figures"), out.get("markdown"), out.get("html")
+    drawn = figures_dir is not None or html is not None
+    if figures_dir is not None:
+        plots.check_folder(figures_dir, force=force)
+    with Outputs(inputs=(log, *inputs), force=force) as outs:
+        for role, path in out.items():
+            if role != "figures":
+                outs.add(path, options[role])
+        if drawn:
+            run: Any = pipeline.verify(log, selection, config, progress=progress)
+        else:
+            with contextlib.ExitStack() as stack:
+                joints = None
+                if "joints" in out:
+                    from mirrorkit.io.joints_out import open_joints
+
+                    names = pipeline.load_arm(config).joint_names
+                    joints = stack.enter_context(open_joints(out["joints"], names, outputs=outs))
+                run = pipeline.verify_streamed(log, selection, config, joints_out=joints, progress=progress)
+        advice = None
+        if not run.passed and advice_argv is not None:
+            from mirrorkit.advice import advise
+
+            if not run.inspection.poses:  # the streamed run let them go
+                run = pipeline.with_poses(run, log, selection)
+            advice = advise(run, config, advice_argv, progress=progress)
+        report = build_report(run, advice)
+        figures = plots.verify_figures(run, report) if drawn else []
+        if "report" in out:
+            outs.write_text(out["report"], report_json(report))
+        links: list[tuple[str, str]] = []
+        if figures_dir is not None:
+            figures_dir.mkdir(exist_ok=True)
+            where = markdown.parent if markdown is not None else Path()
+            for name, caption, svg in figures:
+                outs.write_text(outs.add(figures_dir / name, options["figures"]), svg)
+                links.append((caption, Path(os.path.relpath(figures_dir / name, where)).as_posix()))
+        if markdown is not None:
+            outs.write_text(markdown, report_markdown(report, links))
+        if html is not None:
+            outs.write_text(html, report_html(report, figures))
+        if "joints" in out and drawn:
+            from mirrorkit.io.joints_out import open_joints
+
+            with open_joints(out["joints"], run.robot.joint_names, outputs=outs) as sink:
+                sink.write(run.joints.t_ns, run.joints.q, run.joints.dq, run.tau)
+    return report, bool(run.passed)
+
+
+#: The options that name a batch job's outputs, in its errors.
+_BATCH_OUTPUTS = {**VERIFY_OUTPUTS, "joints": "--joints"}
 
 
 def _verify(job: Job) -> Row:
-    """verify-limits of one log, streamed as ``mirrorkit verify-limits`` without figures runs it
-    (:func:`mirrorkit.pipeline.verify_streamed`): memory bounded whatever the log's length, the
-    joint motion written as it comes, every output of the log placed together at the end."""
-    from mirrorkit import pipeline
-    from mirrorkit.io.outputs import Outputs
-    from mirrorkit.report import build_report, report_json, report_markdown
-
-    out = job.outputs
-    with Outputs(inputs=(job.log,), force=job.force) as outs:
-        for role, option in (("report", "--report"), ("markdown", "--markdown"), ("joints", "--joints")):
-            if role in out:
-                outs.add(out[role], option)
-        with contextlib.ExitStack() as stack:
-            joints = None
-            if "joints" in out:
-                from mirrorkit.io.joints_out import open_joints
-
-                names = pipeline.load_arm(job.params).joint_names
-                joints = stack.enter_context(open_joints(out["joints"], names, outputs=outs))
-            run = pipeline.verify_streamed(job.log, job.selection, job.params, joints_out=joints)
-        report = build_report(run)
-        if "report" in out:
-            outs.write_text(out["report"], report_json(report))
-        if "markdown" in out:
-            outs.write_text(out["markdown"], report_markdown(report))
+    """verify-limits of one log (:func:`verify_to_files`), with the advice unless ``--no-advice``;
+    every output of the log placed together at the end."""
+    outputs = {role: path for role, path in job.outputs.items() if role in VERIFY_OUTPUTS}
+    argv = job.options.get("argv") if job.options.get("advice") else None
+    report, _ = verify_to_files(
+        job.log, job.selection, job.params, outputs, advice_argv=argv, force=job.force, options=_BATCH_OUTPUTS
+    )
     return row_from_report(job.log, job.key, report)
 
 
@@ -473,10 +637,11 @@ def row_from_report(log: str, key: str, report: dict[str, Any]) -> Row:
         key,
         "passed" if passed else "failed",
         0 if passed else 1,
-        tuple(c["id"] for c in report["checks"] if not c["passed"]),
-        tuple(_margin_text(c) for c in checks[:WORST_SHOWN]),
-        report["input"]["duration_s"],
-        report["rate"]["rate_hz"],
+        stream=report["input"]["stream"],
+        failing_checks=tuple(c["id"] for c in report["checks"] if not c["passed"]),
+        worst_margins=tuple(_margin_text(c) for c in checks[:WORST_SHOWN]),
+        duration_s=report["input"]["duration_s"],
+        rate_hz=report["rate"]["rate_hz"],
     )
 
 
@@ -859,20 +1024,43 @@ def summary_json(rows: Sequence[Row], passed_over: Sequence[tuple[str, str]] = (
     )
 
 
-def summary_markdown(rows: Sequence[Row], passed_over: Sequence[tuple[str, str]] = ()) -> str:
+def selection_text(row: Row) -> str:
+    r"""The Markdown of a row's selection: ``\`groundtruth\` (--topic groundtruth; --scale 0.5)``,
+    the stream read and how it was chosen (``automatic``: the log's only stream), and the log's own
+    settings."""
+    how = "; ".join(
+        part for part in (row.selection or ("automatic" if row.stream else ""), row.settings) if part
+    )
+    if not row.stream:
+        return how or "—"
+    return f"`{row.stream}`" + (f" ({how})" if how else "")
+
+
+def summary_markdown(
+    rows: Sequence[Row], passed_over: Sequence[tuple[str, str]] = (), *, reports: str | None = None
+) -> str:
     """The summary as a Markdown table, one row per log, and the files passed over (the first
-    :data:`PASSED_OVER_SHOWN`; summary.json has them all)."""
+    :data:`PASSED_OVER_SHOWN`; summary.json has them all).
+
+    Args:
+        reports: The suffix of the logs' reports beside the summary (``.report.md``): a column links
+            each log's; None: no such column.
+    """
+    from urllib.parse import quote
+
     counts: dict[str, int] = {}
     for r in rows:
         counts[r.verdict] = counts.get(r.verdict, 0) + 1
     tally = ", ".join(f"{n} {verdict}" for verdict, n in sorted(counts.items()))
+    columns = ["log", "verdict", "selection", "failing checks", "worst margins", "duration", "rate", "time"]
+    columns += ["error"] + (["report"] if reports else [])
     lines = [
         "# mirrorkit batch summary",
         "",
         f"{len(rows)} log{'' if len(rows) == 1 else 's'}: {tally}; exit code {exit_code(rows)}.",
         "",
-        "| log | verdict | failing checks | worst margins | duration | rate | time | error |",
-        "|---|---|---|---|---|---|---|---|",
+        "| " + " | ".join(columns) + " |",
+        "|" + "---|" * len(columns),
     ]
 
     def esc(text: str) -> str:
@@ -881,10 +1069,15 @@ def summary_markdown(rows: Sequence[Row], passed_over: Sequence[tuple[str, str]]
     for r in rows:
         duration = "—" if r.duration_s is None else f"{r.duration_s:.1f} s"
         rate = "—" if r.rate_hz is None else f"{r.rate_hz:.4g} Hz"
+        report = ""
+        if reports:
+            has = r.verdict in ("passed", "failed")
+            report = f" [{esc(r.key)}]({quote(r.key + reports)}) |" if has else " — |"
         lines.append(
-            f"| `{esc(r.log)}` | {r.verdict} | {esc(', '.join(r.failing_checks)) or '—'} | "
+            f"| `{esc(r.log)}` | {r.verdict} | {esc(selection_text(r))} | "
+            f"{esc(', '.join(r.failing_checks)) or '—'} | "
             f"{esc('; '.join(r.worst_margins)) or '—'} | {duration} | {rate} | {r.seconds:.1f} s | "
-            f"{esc(r.error) or '—'} |"
+            f"{esc(r.error) or '—'} |{report}"
         )
     if passed_over:
         n = len(passed_over)
@@ -988,6 +1181,7 @@ def write_summary(
     figure: bool = False,
     force: bool = True,
     passed_over: Sequence[tuple[str, str]] = (),
+    html_reports: bool = False,
 ) -> list[Path]:
     """Write ``summary.csv``, ``summary.md``, ``summary.json`` and ``summary.html`` in ``out_dir``,
     all together or none.
@@ -999,6 +1193,8 @@ def write_summary(
         force: Replace existing summaries; without it a summary that another batch placed since
             :func:`check_summary` is refused (OutputError), atomically, and left as it is.
         passed_over: The files named like logs that are none (:attr:`Found.passed_over`).
+        html_reports: The logs' reports include ``<key>.report.html``, which summary.html links
+            (summary.md links ``<key>.report.md``).
 
     Returns:
         The files written.
@@ -1007,18 +1203,22 @@ def write_summary(
     from mirrorkit.io.outputs import Outputs
     from mirrorkit.markdown_html import markdown_html
 
-    markdown = summary_markdown(rows, passed_over)
+    markdown = summary_markdown(rows, passed_over, reports=".report.md" if figure else None)
+    page = summary_markdown(
+        rows, passed_over, reports=(".report.html" if html_reports else ".report.md") if figure else None
+    )
     svg = None
     if figure:
         if plots.available():
             svg = plots.summary_figure(summary_reports(out_dir, rows), [r.key for r in rows])
         markdown += figure_markdown(svg is not None)
+        page += figure_markdown(svg is not None)
     texts = {
         "summary.csv": summary_csv(rows),
         "summary.md": markdown,
         "summary.json": summary_json(rows, passed_over),
         "summary.html": markdown_html(
-            markdown, "mirrorkit batch summary", {SUMMARY_FIGURE: svg} if svg is not None else None
+            page, "mirrorkit batch summary", {SUMMARY_FIGURE: svg} if svg is not None else None
         ),
     }
     if svg is not None:

@@ -25,17 +25,19 @@ _IMAGE = re.compile(r"^!\[(?P<alt>[^\]]*)\]\((?P<src>[^)]+)\)$")
 _CELL_SPLIT = re.compile(r"(?<!\\)\|")
 
 
+_LINK = re.compile(r"\[([^\]]+)\]\(([^)\s]+)\)")
+
+
 def _inline(text: str) -> str:
-    """Escaped text with Markdown's inline code and bold."""
+    """Escaped text with Markdown's inline code, bold and links (``[text](href)``)."""
     parts = re.split(r"(`[^`]*`)", text)
     out = []
     for part in parts:
         if part.startswith("`") and part.endswith("`") and len(part) >= 2:
             out.append(f"<code>{html.escape(part[1:-1])}</code>")
         else:
-            out.append(
-                re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", html.escape(part.replace("\\|", "|")))
-            )
+            escaped = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", html.escape(part.replace("\\|", "|")))
+            out.append(_LINK.sub(r'<a href="\2">\1</a>', escaped))  # the href escaped with the text
     return "".join(out)
 
 
