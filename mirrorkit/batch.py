@@ -476,8 +476,8 @@ def _upsample(job: Job) -> Row:
     st, par = run.result.stats, job.params
     w_max, v_max = par.omega_max_rad_s, par.v_max_m_s
     worst = (
-        f"max |w| {_percent(st.max_omega_rad_s, w_max)} the limit {w_max:g} rad/s",
-        f"max |v| {_percent(st.max_v_m_s, v_max)} the limit {v_max:g} m/s",
+        _limit_text("max |w|", st.max_omega_rad_s, w_max, "rad/s"),
+        _limit_text("max |v|", st.max_v_m_s, v_max, "m/s"),
     )
     return Row(
         job.log,
@@ -653,22 +653,29 @@ def _closeness(check: dict[str, Any]) -> float:
     return value / limit if limit > 0 else float("inf")
 
 
-def _percent(value: float, limit: float) -> str:
-    """``97% of`` within the limit, ``9.29×`` beyond it (as the report says): how a value compares
-    with its limit."""
-    ratio = value / limit if limit else float("inf")
-    return f"{ratio:.3g}×" if ratio > 1.0 else f"{100 * ratio:.0f}% of"
-
-
 def _margin_text(check: dict[str, Any]) -> str:
-    joint = f" ({check['joint']})" if check.get("joint") else ""
-    unit = f" {check['unit'].replace('*', '·')}" if check["unit"] else ""  # N·m, as the report writes it
-    if check["kind"] == "min":
-        return f"{check['id']} {check['value']:.3g}{unit} (needs at least {check['limit']:.3g}{unit}){joint}"
+    """A check's worst margin in the report's words (:func:`mirrorkit.report.margin_text`: the
+    share of the limit left, how many times the limit beyond it, or how far above or below a
+    minimum), with its limit and joint: ``joint_velocity margin 3.0 % (limit 2.61 rad/s,
+    panda_joint4)``, ``torque_rate 4.75× the limit 1000 N·m/s (panda_joint2)``."""
+    from mirrorkit.report import margin_text
+
+    joint = f", {check['joint']}" if check.get("joint") else ""
+    unit = f" {check['unit'].split()[0].replace('*', '·')}" if check["unit"] else ""  # N·m, as the report
+    limit = f"{check['limit']:.4g}{unit}"
     if not math.isfinite(float(check["value"])):
         return f"{check['id']} at an exact singularity (rank lost){joint}"
-    compared = _percent(check["value"], check["limit"])
-    return f"{check['id']} {compared} the limit {check['limit']:.4g}{unit}{joint}"
+    margin = margin_text(check)
+    if margin == "0.0 %":  # within a twentieth of a percent of the limit
+        return f"{check['id']} at the limit {limit}" + (f" ({joint[2:]})" if joint else "")
+    if check["kind"] == "min" or margin.endswith("the limit"):  # below a minimum, beyond a limit
+        return f"{check['id']} {margin} {limit}" + (f" ({joint[2:]})" if joint else "")
+    return f"{check['id']} margin {margin} (limit {limit}{joint})"
+
+
+def _limit_text(name: str, value: float, limit: float, unit: str) -> str:
+    """An up-sampler's peak against its limit, as :func:`_margin_text` says it."""
+    return _margin_text({"id": name, "value": value, "limit": limit, "unit": unit, "kind": "max"})
 
 
 # ---------------------------------------------------------------------------------------------

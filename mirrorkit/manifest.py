@@ -160,11 +160,22 @@ def _check_header(manifest: Manifest, header: list[str]) -> None:
         raise manifest.error(1, None, "no 'log' column", "name the logs in a column 'log'")
 
 
+def _under(root: Path, text: str) -> Path:
+    """A path of the manifest, relative to its folder, without ``a/../`` where that names the same
+    file (a link in the way keeps it as written)."""
+    joined = root / text
+    short = Path(os.path.normpath(joined))
+    try:
+        return short if os.path.samefile(short, joined) else joined
+    except OSError:
+        return joined
+
+
 def _entry(manifest: Manifest, row: int, values: Mapping[str, str], root: Path) -> Entry:
     """One row's values, each checked and converted."""
     if "log" not in values:
         raise manifest.error(row, "log", "no log named", "give the log's path, relative to the manifest")
-    log = root / values["log"]
+    log = _under(root, values["log"])
     if not log.exists():
         raise manifest.error(row, "log", f"unknown log {values['log']}: no such file or folder under {root}")
     selection: dict[str, Any] = {}
@@ -197,7 +208,7 @@ def _setting_value(manifest: Manifest, row: int, column: str, text: str, root: P
     from mirrorkit.config import KEYS, check_value, load_config
 
     if column == "config":
-        path = root / text
+        path = _under(root, text)
         if not path.is_file():
             raise manifest.error(row, column, f"no such config file {text} under {root}")
         try:
@@ -234,7 +245,7 @@ def _robot(manifest: Manifest, row: int, text: str, root: Path) -> str:
 
     if text in BUILTIN_ROBOTS:
         return text
-    path = root / text
+    path = _under(root, text)
     if not path.is_file():
         raise manifest.error(
             row,

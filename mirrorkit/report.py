@@ -123,7 +123,7 @@ def _fmt(x: float | None, unit: str = "") -> str:
     return f"{text} {unit}".strip()
 
 
-def _margin(c: dict[str, Any]) -> str:
+def margin_text(c: dict[str, Any]) -> str:
     """The margin as a person reads it: the share of the limit left, or how far beyond it."""
     value, limit = c["value"], c["limit"]
     if value is None or limit is None:
@@ -190,7 +190,7 @@ def report_markdown(report: dict[str, Any], figures: Sequence[tuple[str, str]] =
         first = _t(c["first_violation_t_ns"], t0)
         lines.append(
             f"| `{c['id']}` | {result} | {_fmt(c['value'], c['unit'])} | {_fmt(c['limit'], c['unit'])} | "
-            f"{_margin(c)} | {_t(c['t_ns'], t0)} | {c['joint'] or '—'} | {c['violations']} | {first} |"
+            f"{margin_text(c)} | {_t(c['t_ns'], t0)} | {c['joint'] or '—'} | {c['violations']} | {first} |"
         )
     lines += _why_markdown(report["checks"])
     lines += _demand_markdown(report["checks"])

@@ -200,7 +200,9 @@ def test_a_log_of_a_batch_gets_the_bytes_of_a_single_run(tmp_path: Path, strict:
     assert code == (1 if strict else 0), err
     out = tmp_path / "out"
     out.mkdir()
-    code, _, err = run("verify-limits", log, "--config", str(config), "--out-dir", str(out), "--joints", "-q")
+    code, _, err = run(
+        "verify-limits", log, "--config", str(config), "--out-dir", str(out), "--joints", "--no-advice", "-q"
+    )
     assert code == (1 if strict else 0), err
     for name, path in one.items():
         assert (out / f"hand_tracker.{name}").read_bytes() == path.read_bytes(), name

@@ -318,7 +318,8 @@ def test_summary_figure_one_row_per_log_failing_first(failing: dict[str, Path]) 
     assert labels == [
         f"{reports[i]['input']['file']}  {'pass' if reports[i]['passed'] else 'FAIL'}" for i in order
     ]
-    assert [t for t in texts if t in {c["id"] for c in reports[0]["checks"]}] == [
+    columns = [t.split(" (")[0] for t in texts if " (" in t]  # the column names: "id (unit)"
+    assert [t for t in columns if t in {c["id"] for c in reports[0]["checks"]}] == [
         c["id"] for c in reports[0]["checks"]
     ]
     # The cell of the failing IK residual says how far beyond the limit it went.
@@ -327,6 +328,71 @@ def test_summary_figure_one_row_per_log_failing_first(failing: dict[str, Path]) 
     cell = _group(axes, f"cell-{row}-ik_residual")
     assert _texts(cell) == [f"{1 - residual['margin']:.3g}×"]
     assert ET.fromstring(plots.summary_figure(reports[:1])).tag == f"{SVG}svg"
+
+
+def _cell_fill(root: ET.Element, cell: ET.Element) -> str:
+    """The fill of the grid's rectangle under a cell's text."""
+    text = next(cell.iter(f"{SVG}text"))
+    x, y = float(text.get("x", "nan")), float(text.get("y", "nan")) - 4.0  # the baseline, a bit up
+    for path in _group(root, "QuadMesh_1").iter(f"{SVG}path"):
+        xs_ys = [float(v) for v in re.findall(r"-?\d+(?:\.\d+)?", path.get("d", ""))]
+        xs, ys = xs_ys[0::2], xs_ys[1::2]
+        if min(xs) <= x <= max(xs) and min(ys) <= y <= max(ys):
+            return re.search(r"fill: (#[0-9a-f]{6})", path.get("style", "")).group(1)  # type: ignore[union-attr]
+    raise AssertionError(f"no cell under {x}, {y}")
+
+
+def test_summary_grid_reads_in_the_reports_convention_with_units_a_key_and_text_of_10_px(
+    failing: dict[str, Path],
+) -> None:
+    """One margin convention (report.md's: the share of the limit left), the unit of each column,
+    a colour key, a cell at its limit that reads as at the limit (orange, ``at limit``), and no
+    text under 10 px."""
+    import copy
+
+    from mirrorkit import batch
+    from mirrorkit.report import report_markdown
+
+    reports = [json.loads(p.read_text()) for p in sorted((FIXTURES / "golden").glob("*.report.json"))][:3]
+    reports.append(_report(failing))
+    at_limit = copy.deepcopy(reports[0])
+    at_limit["input"]["file"] = "at_limit.csv"
+    velocity = _check(at_limit, "joint_velocity")
+    velocity["value"], velocity["margin"] = velocity["limit"], 0.0
+    reports.append(at_limit)
+    names = [f"log{i}" for i in range(len(reports))]
+    root = ET.fromstring(plots.summary_figure(reports, names))
+    sizes = [float(m) for m in re.findall(r"font-size: ([\d.]+)px", ET.tostring(root, encoding="unicode"))]
+    assert sizes and min(sizes) >= 10.0
+    axes = _group(root, "axes-summary")
+    columns = [t for t in _texts(axes) if t.endswith(")") and " (" in t]
+    units = {t.split(" (")[0]: t.split(" (")[1][:-1] for t in columns}
+    assert units["joint_position"] == "rad" and units["input_coverage"] == "pp"
+    assert {u for k, u in units.items() if k not in ("joint_position", "input_coverage")} == {"%"}
+    key = _texts(_group(root, "axes-summary-key"))
+    assert "at limit" in key and "100 % left" in key and any("share of the limit left" in t for t in key)
+    order = plots.summary_order(reports, names)
+    row = order.index(len(reports) - 1)
+    cell = _group(axes, f"cell-{row}-joint_velocity")
+    assert _texts(cell) == ["at limit"]
+    red, green, blue = (int(_cell_fill(root, cell)[i : i + 2], 16) for i in (1, 3, 5))
+    assert red > green > blue and green / red < 0.75  # orange, not the pale yellow of room left
+    # Every within-limit cell, the summary row and the report's margin column say the same number:
+    # the share of the limit left, recomputed here from the value and the limit.
+    report = reports[3]
+    row = order.index(3)
+    texts = batch.row_from_report("r", "r", report).worst_margins
+    md = report_markdown(report)
+    for c in report["checks"]:
+        if c["kind"] != "max" or c["value"] is None or not c["limit"] or c["value"] > c["limit"]:
+            continue
+        left = 100 * (1 - c["value"] / c["limit"])
+        if left >= 0.5:
+            assert _texts(_group(axes, f"cell-{row}-{c['id']}")) == [f"{left:.0f}"], c["id"]
+        assert f"| {left:.1f} % |" in md, c["id"]
+        for text in texts:
+            if text.startswith(c["id"] + " margin"):
+                assert f"margin {left:.1f} %" in text
 
 
 def test_html_of_the_markdown_mirrorkit_writes() -> None:
