@@ -142,6 +142,9 @@ def refuse_batch_options(**hints: str) -> None:
 
 #: The parameter of the command behind a manifest column, where its name differs.
 _PARAMETERS = {"time": "time_source", "config": "config_path"}
+#: The settings of a manifest that a command uses (the others are ignored, and not in its rows):
+#: info reads the log only, upsample does not retarget.
+_USED_SETTINGS: dict[str, tuple[str, ...]] = {"info": (), "upsample": ("config",)}
 #: What ``--html`` and ``--plots`` hold when given as flags (``flag_value``): per log, in --out-dir.
 PER_LOG = "<per-log>"
 
@@ -274,7 +277,7 @@ def run(
     for (log, key), (log_selection, log_params, entry) in zip(found.logs, per_log, strict=True):
         job_options = dict(options or {})
         own = () if entry is None else entry.options()
-        settings = () if entry is None else entry.options(SETTING_COLUMNS)
+        settings = () if entry is None else entry.options(_USED_SETTINGS.get(command, SETTING_COLUMNS))
         if command_line is not None:
             drop = tuple(_PARAMETERS.get(c, c) for c in (*entry.selection, *entry.settings)) if entry else ()
             argv = command_line(drop)

@@ -851,7 +851,11 @@ def _remove_orphans(job: Job) -> None:
     lives any more (a file of a live process, another batch's, is left alone)."""
     import glob
 
-    for output in job.outputs.values():
+    from mirrorkit.plots import FIGURES
+
+    figures = job.outputs.get("figures")
+    inside = [str(Path(figures) / name) for name, _ in FIGURES] if figures else []
+    for output in [*job.outputs.values(), *inside]:
         target = Path(output)
         with contextlib.suppress(OSError):
             for leftover in target.parent.glob(f".{glob.escape(target.name)}.*"):
