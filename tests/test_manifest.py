@@ -34,6 +34,16 @@ def write_manifest(path: Path, header: list[str], rows: list[list[str]]) -> Path
     return path
 
 
+def quick_batch(manifest: Path, out: Path, *args: str) -> Path:
+    """verify-limits of a manifest's logs, their first 2 s, into ``out``, without the advice."""
+    code, _, err = run(
+        "verify-limits", "--manifest", str(manifest), "--out-dir", str(out), *args, "--no-advice",
+        "--jobs", "1", "--max-duration", "2",
+    )  # fmt: skip
+    assert code in (0, 1), err
+    return out
+
+
 def rel(path: Path, manifest: Path) -> str:
     """``path`` as a manifest in ``manifest``'s folder names it."""
     return os.path.relpath(path, manifest.parent)
@@ -188,12 +198,7 @@ def test_each_log_runs_with_its_own_settings(tmp_path: Path) -> None:
         ["log", "scale", "mirror", "up", "orientation", "config", "place"],
         [[nexus, "0.25", "true", "", "yaw", "slow.toml", ""], [tracker, "", "", "", "", "", ""]],
     )
-    out = tmp_path / "out"
-    code, _, err = run(
-        "verify-limits", "--manifest", str(manifest), "--out-dir", str(out), "--scale", "0.4",
-        "--no-advice", "--jobs", "1", "--max-duration", "2",
-    )  # fmt: skip
-    assert code in (0, 1), err
+    out = quick_batch(manifest, tmp_path / "out", "--scale", "0.4")
     keys = sorted(p.name.removesuffix(".report.json") for p in out.glob("*.report.json"))
     assert keys == ["hand_nexus", "hand_tracker"]
     cal = {k: json.loads((out / f"{k}.report.json").read_text())["config"]["retarget"] for k in keys}
@@ -232,12 +237,7 @@ def test_a_batch_writes_a_report_a_page_and_figures_per_log_linked_from_its_summ
             [rel(FIXTURES / "hand_ros2_tf", manifest), "hand"],
         ],
     )
-    out = tmp_path / "out"
-    code, _, err = run(
-        "verify-limits", "--manifest", str(manifest), "--out-dir", str(out), "--html", "--plots",
-        "--no-advice", "--jobs", "1", "--max-duration", "2",
-    )  # fmt: skip
-    assert code in (0, 1), err
+    out = quick_batch(manifest, tmp_path / "out", "--html", "--plots")
     keys = ["hand_nexus", "hand_ros2_tf"]
     for key in keys:
         assert (out / f"{key}.report.json").is_file() and (out / f"{key}.report.md").is_file()
@@ -307,3 +307,30 @@ def test_the_manifest_columns_are_the_long_options(tmp_path: Path) -> None:
     text = CliRunner().invoke(cli, ["verify-limits", "--help"], terminal_width=200).stdout
     for column in COLUMNS[1:]:
         assert f"--{column.replace('_', '-')}" in text
+
+
+def test_upsample_takes_each_logs_config_and_selection_from_the_manifest(tmp_path: Path) -> None:
+    (tmp_path / "half.toml").write_text("[upsample]\nrate_hz = 500\n")
+    manifest = write_manifest(
+        tmp_path / "m.csv",
+        ["log", "subject", "config", "scale"],
+        [
+            [rel(FIXTURES / "hand_motive.csv", tmp_path / "m.csv"), "Hand", "half.toml", "0.5"],
+            [rel(FIXTURES / "hand_ros1.bag", tmp_path / "m.csv"), "", "", ""],
+        ],
+    )
+    out = tmp_path / "out"
+    code, _, err = run("upsample", "--manifest", str(manifest), "--out-dir", str(out), "--jobs", "1", "-q")
+    assert code == 0, err
+    rows = {r["key"]: r for r in json.loads((out / "summary.json").read_text())["logs"]}
+    assert rows["hand_motive"]["settings"] == f"--config {tmp_path / 'half.toml'}"  # no scale: not used
+    assert _step_ns(out / "hand_motive.csv") == 2_000_000  # 500 Hz, from the row's config
+    assert _step_ns(out / "hand_ros1.csv") == 1_000_000  # the command line's (the default)
+
+
+def _step_ns(path: Path) -> int:
+    """The time between the first two samples of a trajectory CSV [ns]."""
+    with open(path, encoding="utf-8") as f:
+        rows = csv.reader(f)
+        next(rows)
+        return -int(next(rows)[0]) + int(next(rows)[0])
