@@ -258,7 +258,8 @@ def run(
         params_for: The parameters for a log's own settings (``{}``: the command line's); None:
             ``params`` for every log.
         command_line: verify-limits with the advice: the command line of one log, without the
-            parameters named (those a manifest row sets), without the LOGs; None: no advice.
+            parameters named (those a manifest row sets), without the LOGs; None: no advice (nor
+            without ``out_dir``: there is no report to hold it).
         html, figures: verify-limits: write ``DIR/<key>.report.html``, ``DIR/<key>.figures/``.
     """
     from mirrorkit import batch
@@ -278,7 +279,7 @@ def run(
         job_options = dict(options or {})
         own = () if entry is None else entry.options()
         settings = () if entry is None else entry.options(_USED_SETTINGS.get(command, SETTING_COLUMNS))
-        if command_line is not None:
+        if command_line is not None and out_dir is not None:  # the advice lands in the log's report
             drop = tuple(_PARAMETERS.get(c, c) for c in (*entry.selection, *entry.settings)) if entry else ()
             argv = command_line(drop)
             job_options.update(advice=True, argv=[*argv[:2], log, *argv[2:], *own])
