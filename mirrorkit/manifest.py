@@ -148,6 +148,10 @@ def read_manifest(path: str | Path) -> Manifest:
 
 
 def _check_header(manifest: Manifest, header: list[str]) -> None:
+    if len(header) == 1 and (";" in header[0] or "\t" in header[0]):
+        raise manifest.error(
+            1, None, f"one column {header[0]!r}", "separate the columns with commas (a CSV file, as exported)"
+        )
     for i, column in enumerate(header):
         if column not in COLUMNS:
             known = ", ".join(COLUMNS)
@@ -178,6 +182,13 @@ def _entry(manifest: Manifest, row: int, values: Mapping[str, str], root: Path) 
     log = _under(root, values["log"])
     if not log.exists():
         raise manifest.error(row, "log", f"unknown log {values['log']}: no such file or folder under {root}")
+    if log.is_dir() and not (log / "metadata.yaml").is_file():
+        raise manifest.error(
+            row,
+            "log",
+            f"{values['log']} is a folder, not a ROS 2 bag",
+            "give each of its logs a row of its own",
+        )
     selection: dict[str, Any] = {}
     settings: dict[str, Any] = {}
     for column, text in values.items():

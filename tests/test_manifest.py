@@ -148,6 +148,8 @@ def test_a_manifest_adds_its_rows_to_the_logs_of_folders(tmp_path: Path) -> None
         (["log", "config"], ["hand_nexus.csv", "none.toml"], "row 2, column config", "no such config file"),
         (["log", "robot"], ["hand_nexus.csv", "r2d2"], "row 2, column robot", "neither a built-in robot"),
         (["scale"], ["0.5"], "row 1", "no 'log' column"),
+        (["log;scale"], ["hand_nexus.csv;0.5"], "row 1", "separate the columns with commas"),
+        (["log"], ["."], "row 2, column log", "is a folder, not a ROS 2 bag"),
     ],
 )
 def test_a_bad_row_is_exit_2_naming_row_and_column_before_anything_runs(
