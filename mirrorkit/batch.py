@@ -1035,6 +1035,13 @@ def summary_json(rows: Sequence[Row], passed_over: Sequence[tuple[str, str]] = (
     )
 
 
+#: What the worst margins say, under the summary's tally (report.md's margin column says the same).
+MARGINS_NOTE = (
+    " Margins as in each log's report: the share of the limit left, × the limit beyond it, or the"
+    " distance above a minimum."
+)
+
+
 def selection_text(row: Row) -> str:
     r"""The Markdown of a row's selection: ``\`groundtruth\` (--topic groundtruth; --scale 0.5)``,
     the stream read and how it was chosen (``automatic``: the log's only stream), and the log's own
@@ -1068,7 +1075,8 @@ def summary_markdown(
     lines = [
         "# mirrorkit batch summary",
         "",
-        f"{len(rows)} log{'' if len(rows) == 1 else 's'}: {tally}; exit code {exit_code(rows)}.",
+        f"{len(rows)} log{'' if len(rows) == 1 else 's'}: {tally}; exit code {exit_code(rows)}."
+        + (MARGINS_NOTE if any(r.worst_margins for r in rows) else ""),
         "",
         "| " + " | ".join(columns) + " |",
         "|" + "---|" * len(columns),
