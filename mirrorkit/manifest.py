@@ -1,4 +1,5 @@
-"""A batch's manifest: one CSV row per log, with the log's own selection and settings (docs/cli.md).
+"""A batch's manifest: one CSV row per log, with the log's own selection and settings (docs/cli.md);
+or the same as TOML, one ``[[logs]]`` table per log.
 
 The header names the columns: ``log`` (required), the SELECT options (:data:`SELECT_COLUMNS`) and
 the settings a user varies between recordings (:data:`SETTING_COLUMNS`), each the long option's
@@ -87,20 +88,28 @@ class Entry:
 
 @dataclass(frozen=True)
 class Manifest:
-    """A manifest read and checked: its file and its rows, in order."""
+    """A manifest read and checked: its file and its rows, in order.
+
+    Attributes:
+        toml: The TOML form (``[[logs]]`` tables, keys for columns) rather than CSV: its errors
+            name ``logs N, key K`` (the Nth table) instead of ``row N, column K``.
+    """
 
     path: Path
     entries: tuple[Entry, ...]
+    toml: bool = False
 
     def error(self, entry: Entry | int, column: str | None, what: str, hint: str | None = None) -> UsageError:
         """The usage error of a cell: ``M.csv:row 3, column scale: <what>; <hint>``."""
         row = entry.row if isinstance(entry, Entry) else entry
-        where = f"row {row}" + (f", column {column}" if column else "")
+        words = ("logs", "key") if self.toml else ("row", "column")
+        where = f"{words[0]} {row}" + (f", {words[1]} {column}" if column else "")
         return UsageError(what, path=self.path, where=where, hint=hint)
 
 
 def read_manifest(path: str | Path) -> Manifest:
-    """Read and check a manifest (module docstring).
+    """Read and check a manifest (module docstring): CSV, or TOML when its name ends in ``.toml``
+    (an array of tables ``[[logs]]``, each with the keys of :data:`COLUMNS`).
 
     Raises:
         UsageError: the file cannot be read or is no manifest (no ``log`` column, a column that is
@@ -108,43 +117,97 @@ def read_manifest(path: str | Path) -> Manifest:
             listed twice, a cell of the wrong type or out of range (exit 2, naming row and column).
     """
     p = Path(path)
+    toml = p.suffix.lower() == ".toml"
     try:
-        with open(p, encoding="utf-8-sig", newline="") as f:
-            reader = csv.reader(f)
-            header = [c.strip() for c in next(reader, [])]
-            rows = [(reader.line_num, cells) for cells in reader]
+        rows = _toml_rows(p) if toml else _csv_rows(p)
     except OSError as exc:
         raise UsageError(
             f"cannot read the manifest: {exc.strerror or exc}", path=p, hint="check --manifest"
         ) from None
-    except (UnicodeDecodeError, csv.Error) as exc:
-        raise UsageError(
-            f"not a CSV manifest ({exc})", path=p, hint="write it as UTF-8 CSV, a header row first"
-        ) from None
-    manifest = Manifest(p, ())
-    _check_header(manifest, header)
-    root = p.parent
+    manifest = Manifest(p, (), toml)
     entries: list[Entry] = []
     seen: dict[str, int] = {}
+    for row, values in rows:
+        entry = _entry(manifest, row, {k: v for k, v in values.items() if v}, p.parent)
+        real = os.path.realpath(entry.log)
+        if real in seen:
+            raise manifest.error(
+                row, "log", f"{entry.log} is listed already in row {seen[real]}", "give each log one row"
+            )
+        seen[real] = row
+        entries.append(entry)
+    if not entries:
+        raise UsageError("the manifest lists no log", path=p, hint="add a row per log under the header")
+    return Manifest(p, tuple(entries), toml)
+
+
+def _csv_rows(path: Path) -> list[tuple[int, dict[str, str]]]:
+    """``(row, {column: cell})`` of each row of a CSV manifest (its line; blank lines left out),
+    the header checked first (row 1)."""
+    manifest = Manifest(path, ())
+    try:
+        with open(path, encoding="utf-8-sig", newline="") as f:
+            reader = csv.reader(f)
+            header = [c.strip() for c in next(reader, [])]
+            rows = [(reader.line_num, cells) for cells in reader]
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise UsageError(
+            f"not a CSV manifest ({exc})", path=path, hint="write it as UTF-8 CSV, a header row first"
+        ) from None
+    _check_header(manifest, header)
+    out = []
     for line, cells in rows:
         if not any(c.strip() for c in cells):
             continue  # a blank line
         if len(cells) > len(header):
             raise manifest.error(line, None, f"{len(cells)} cells, the header names {len(header)} columns")
-        values = {
-            col: cells[i].strip() for i, col in enumerate(header) if i < len(cells) and cells[i].strip()
-        }
-        entry = _entry(manifest, line, values, root)
-        real = os.path.realpath(entry.log)
-        if real in seen:
-            raise manifest.error(
-                line, "log", f"{entry.log} is listed already in row {seen[real]}", "give each log one row"
-            )
-        seen[real] = line
-        entries.append(entry)
-    if not entries:
-        raise UsageError("the manifest lists no log", path=p, hint="add a row per log under the header")
-    return Manifest(p, tuple(entries))
+        out.append((line, {col: cells[i].strip() for i, col in enumerate(header) if i < len(cells)}))
+    return out
+
+
+def _toml_rows(path: Path) -> list[tuple[int, dict[str, str]]]:
+    """``(n, {key: value as text})`` of each ``[[logs]]`` table of a TOML manifest (from 1); a
+    list of markers becomes ``A,B,C``, a boolean ``true``/``false``."""
+    import tomllib
+
+    manifest = Manifest(path, (), toml=True)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise UsageError(f"not a TOML manifest ({exc})", path=path, hint="write [[logs]] tables") from None
+    tables = data.get("logs")
+    if set(data) != {"logs"} or not isinstance(tables, list):
+        raise UsageError(
+            "a TOML manifest holds an array of tables [[logs]] only",
+            path=path,
+            hint='write each log as a [[logs]] table with log = "PATH" and its keys',
+        )
+    out = []
+    for n, table in enumerate(tables, start=1):
+        if not isinstance(table, dict):
+            raise manifest.error(n, None, "not a table")
+        values = {}
+        for key, value in table.items():
+            if key not in COLUMNS:
+                raise _unknown(manifest, n, key)
+            if isinstance(value, bool):
+                text = "true" if value else "false"
+            elif isinstance(value, list) and key == "markers":
+                text = ",".join(str(v) for v in value)
+            elif isinstance(value, (str, int, float)):
+                text = str(value)
+            else:
+                raise manifest.error(n, key, f"{value!r} is not a text, a number or true/false")
+            values[key] = text.strip()
+        if "log" not in values:
+            raise manifest.error(n, "log", "no log named", "give the log's path, relative to the manifest")
+        out.append((n, values))
+    return out
+
+
+def _unknown(manifest: Manifest, row: int, column: str) -> UsageError:
+    word = "key" if manifest.toml else "column"
+    return manifest.error(row, column, f"unknown {word} {column!r}", f"the {word}s are " + ", ".join(COLUMNS))
 
 
 def _check_header(manifest: Manifest, header: list[str]) -> None:
@@ -154,10 +217,7 @@ def _check_header(manifest: Manifest, header: list[str]) -> None:
         )
     for i, column in enumerate(header):
         if column not in COLUMNS:
-            known = ", ".join(COLUMNS)
-            raise manifest.error(
-                1, column or f"{i + 1}", f"unknown column {column!r}", f"the columns are {known}"
-            )
+            raise _unknown(manifest, 1, column or f"{i + 1}")
         if column in header[:i]:
             raise manifest.error(1, column, "the column is named twice")
     if "log" not in header:

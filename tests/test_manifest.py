@@ -336,3 +336,33 @@ def _step_ns(path: Path) -> int:
         rows = csv.reader(f)
         next(rows)
         return -int(next(rows)[0]) + int(next(rows)[0])
+
+
+def test_a_toml_manifest_is_the_csv_one_in_tables(tmp_path: Path) -> None:
+    manifest = tmp_path / "m.toml"
+    motive, tf = rel(FIXTURES / "hand_motive.csv", manifest), rel(FIXTURES / "hand_ros2_tf", manifest)
+    markers = rel(FIXTURES / "hand_markers_nexus.csv", manifest)
+    manifest.write_text(
+        f'[[logs]]\nlog = "{motive}"\nsubject = "Hand"\nscale = 0.5\nmirror = true\n\n'
+        f'[[logs]]\nlog = "{tf}"\nframe = "hand"\n\n'
+        f'[[logs]]\nlog = "{markers}"\nmarkers = ["Hand:WRA", "Hand:WRB", "Hand:KNU"]\n'
+    )
+    entries = read_manifest(manifest).entries
+    assert [(e.row, e.selection, e.settings) for e in entries] == [
+        (1, {"subject": "Hand"}, {"scale": 0.5, "mirror": True}),
+        (2, {"frame": "hand"}, {}),
+        (3, {"markers": ("Hand:WRA", "Hand:WRB", "Hand:KNU")}, {}),
+    ]
+    code, out, err = run("info", "--manifest", str(manifest), "--json", "--jobs", "1")
+    assert code == 0, err
+    streams = [r["stream"] for r in json.loads(out)["logs"]]
+    assert streams == ["Hand", "world->hand", "Hand:WRA,Hand:WRB,Hand:KNU"]
+    manifest.write_text(f'[[logs]]\nlog = "{motive}"\nscale = 50\n')
+    code, _, err = run("verify-limits", "--manifest", str(manifest))
+    assert code == 2 and f"{manifest}:logs 1, key scale: scale must be" in err
+    manifest.write_text(f'[[logs]]\nlog = "{motive}"\ncolour = "red"\n')
+    code, _, err = run("info", "--manifest", str(manifest))
+    assert code == 2 and f"{manifest}:logs 1, key colour: unknown key 'colour'" in err
+    manifest.write_text('log = "x.csv"\n')
+    code, _, err = run("info", "--manifest", str(manifest))
+    assert code == 2 and "an array of tables [[logs]] only" in err
