@@ -17,9 +17,11 @@ combined                  only when none passes alone: scale, rotation scale    
 
 **Bounded search.** Each range is first tried at its safe end, then bisected — geometrically for
 the scale and the slow-down (to a ratio of 1.15 between the bounds), linearly for the rotation
-scale (to 0.05) — on a *preview*: :func:`mirrorkit.pipeline.verify_inspection` of the log already
-read, with the command at :data:`PREVIEW_RATE_HZ` instead of 1 kHz (a tenth of the IK, dynamics
-and checks), judged on every check but :data:`RATE_BOUND_CHECKS`. The best candidate is then
+scale (to 0.05) — on a *preview*: :func:`mirrorkit.pipeline.verify_inspection_streamed` of the
+log already read, with the command at :data:`PREVIEW_RATE_HZ` instead of 1 kHz (a tenth of the IK,
+dynamics and checks), judged on every check but :data:`RATE_BOUND_CHECKS`. Every run streams, as
+``verify-limits`` does, so the search's memory is that of one streamed run whatever the log's
+length (its time is not bounded yet: about ten plain runs). The best candidate is then
 verified at the run's own rate; if it fails there, at most :data:`FULL_RATE_RETRIES` safer values
 are tried at full rate. The number of runs is fixed (about 5 previews and 1 to 3 full runs per
 setting), which keeps the whole search near ten plain runs (docs/performance.md; a slow-down F
@@ -54,7 +56,8 @@ from mirrorkit.pipeline import (
     Inspection,
     Progress,
     VerifyRun,
-    verify_inspection,
+    VerifySummary,
+    verify_inspection_streamed,
 )
 from mirrorkit.retarget import vertical_axis_finding
 
@@ -203,7 +206,7 @@ def _failing(trial: _Trial) -> str:
 
 
 def advise(
-    run: VerifyRun,
+    run: VerifyRun | VerifySummary,
     config: VerifyConfig,
     argv: Sequence[str],
     *,
@@ -300,7 +303,9 @@ class _Search:
             self.previews += 1
         else:
             self.full_runs += 1
-        run = verify_inspection(self.inspection, self.robot, config)
+        # Streamed, as verify-limits runs a log: memory bounded whatever the log's length (the
+        # checks are the same bits as the whole run's).
+        run = verify_inspection_streamed(self.inspection, self.robot, config)
         if self.progress is not None:
             done = self.previews + self.full_runs
             self.progress("advice", min(done / _EXPECTED_RUNS, 0.99))
@@ -532,7 +537,7 @@ class _Trial:
     """One run of the search and the checks it is judged on (a preview: all but
     :data:`RATE_BOUND_CHECKS`)."""
 
-    run: VerifyRun
+    run: VerifySummary
     checks: tuple[Check, ...]
     preview: bool = False
 

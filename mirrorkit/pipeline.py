@@ -441,13 +441,40 @@ def verify_streamed(
         chunk_samples: Input samples up-sampled at a time (default: 20 s of the log); nothing
             depends on it.
     """
-    from mirrorkit.upsample import STREAM_MAX_TICKS, StreamedUpsample, Trajectory
-    from mirrorkit.verdict import Verdict
-
     report = progress or _no_progress
     report("read", 0.0)
     robot = load_arm(config)
     inspection = inspect(path, selection, orientation=config.calibration.uses_orientation)
+    return verify_inspection_streamed(
+        inspection,
+        robot,
+        config,
+        joints_out=joints_out,
+        recording=recording,
+        keep_stage1=keep_stage1,
+        chunk_samples=chunk_samples,
+        progress=progress,
+    )
+
+
+def verify_inspection_streamed(
+    inspection: Inspection,
+    robot: Robot,
+    config: VerifyConfig,
+    *,
+    joints_out: JointsSink | None = None,
+    recording: PieceSink | None = None,
+    keep_stage1: bool = False,
+    chunk_samples: int | None = None,
+    progress: Progress | None = None,
+) -> VerifySummary:
+    """:func:`verify_streamed` of a log already read and cleaned, on a loaded arm (the advice
+    search runs it again and again with other settings, in bounded memory); ``inspection`` is left
+    as it is."""
+    from mirrorkit.upsample import STREAM_MAX_TICKS, StreamedUpsample, Trajectory
+    from mirrorkit.verdict import Verdict
+
+    report = progress or _no_progress
     fitted = fit(inspection, robot, config)
     config = fitted.config
     if recording is not None:
