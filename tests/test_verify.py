@@ -298,10 +298,13 @@ def test_an_exact_singularity_reads_as_words_not_inf() -> None:
         "joint": None,
     }
     assert report._fmt(check["value"]) == "∞ (singular)"
-    assert report._margin(check) == "beyond any limit (rank lost)"
+    assert report.margin_text(check) == "beyond any limit (rank lost)"
     assert "inf" not in batch._margin_text(check)
     assert "exact singularity" in batch._margin_text(check)
     finite = dict(check, value=250.0)
-    assert report._margin(finite) == "2.5× the limit"
+    assert report.margin_text(finite) == "2.5× the limit"
     assert batch._margin_text(finite) == "singularity 2.5× the limit 100"  # as the report says it
-    assert batch._margin_text(dict(check, value=97.0, unit="N*m")) == "singularity 97% of the limit 100 N·m"
+    # Within the limit, the margin as the report's margin column says it: the share of the limit left.
+    within = dict(check, value=97.0, unit="N*m")
+    assert report.margin_text(within) == "3.0 %"
+    assert batch._margin_text(within) == "singularity margin 3.0 % (limit 100 N·m)"
