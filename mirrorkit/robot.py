@@ -27,8 +27,8 @@ from mirrorkit._stderr import native_stderr
 from mirrorkit.config import KEYS
 from mirrorkit.errors import ConfigError, ModelError, NotWithinLimits
 from mirrorkit.limit_profiles import FRANKA_JOINT_LIMITS, JOINT_PROFILES
-from mirrorkit.robot_xml import RobotXml, check_srdf_states, read_robot_xml, urdfdom_complaint
 from mirrorkit.payload import Payload, attach
+from mirrorkit.robot_xml import RobotXml, check_srdf_states, read_robot_xml, urdfdom_complaint
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -124,6 +124,8 @@ def test_the_markdown_margin_of_a_passing_check_at_its_limit_is_zero() -> None:
     assert held.passed and margin_text(held.to_json()) == "0.0 %"
     beyond = checks.bound("joint_velocity", "rad/s", T, [1.0, 3.0, 0.0, 0.0, 0.0], 2.0)
     assert margin_text(beyond.to_json()) == "1.5× the limit"
+
+
 def _at_limit_slow(t: np.ndarray, held: np.ndarray, names: list[str], join_s: float) -> dict:
     """The obvious AtLimit: walk the held samples one by one."""
     rows = [k for k in range(t.size) if held[k].any()]

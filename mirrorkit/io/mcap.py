@@ -149,8 +149,8 @@ def _as_command(contents: LogContents, reader: SeekingReader, summary: Summary |
     for record in reader.iter_metadata():
         if record.name == "mirrorkit":
             try:
-                meta = json.loads(record.metadata.get("parameters", "{}"))
-            except json.JSONDecodeError:
+                meta = bounds.loads_json(record.metadata.get("parameters", "{}"))
+            except ValueError:  # not JSON, or nested too deeply: no declared rate
                 meta = {}
     source = dataclasses.replace(
         contents.stream.source, format=FORMAT_COMMAND, declared_rate_hz=declared_rate(meta)
