@@ -121,7 +121,8 @@ def test_verify_limits_batch_exits_1_when_a_log_fails_and_resumes(tmp_path: Path
         assert (out / f"{key}.report.md").is_file()
     # The figure: one row per log, labelled with its key, linked from summary.md, inline in the page.
     svg = (out / "summary.svg").read_text()
-    assert _row_labels(ET.fromstring(svg)) == ["hand_odom  FAIL", "hand_tracker  FAIL"]  # by margin
+    # By margin: the tracking errors without the feed-forward, 129.02 mm (tracker) and 128.99 mm.
+    assert _row_labels(ET.fromstring(svg)) == ["hand_tracker  FAIL", "hand_odom  FAIL"]
     assert (
         "![Worst margin per check, one row per log, failing logs first](summary.svg)"
         in (out / "summary.md").read_text().splitlines()
