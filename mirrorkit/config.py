@@ -88,7 +88,7 @@ _WORDS = {
     "number": "a number",
     "integer": "a whole number",
     "bool": "true or false",
-    "text": "a name (up to 1,024 printable characters)",
+    "text": "a name",
     "numbers": "a list of {n} numbers",
 }
 

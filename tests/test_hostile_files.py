@@ -404,7 +404,7 @@ def test_config_names_a_file_system_cannot_hold_are_refused(
     config = tmp_path / "c.toml"
     config.write_text(f'[robot]\n{key} = "{value}"\n')
     mirrorkit("verify-limits", NEXUS, "--subject", "Hand", "--config", config, "-q").error(
-        3, f"[robot] {key} must be a name (up to 1,024 printable characters)", words
+        3, f"[robot] {key} must be a name", words
     )
 
 

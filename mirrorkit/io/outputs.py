@@ -520,7 +520,7 @@ def check_not_input(path: str | Path, inputs: Iterable[str | Path | None]) -> No
         OutputError: see :class:`Outputs`.
     """
     _check_not_input(Path(path), _protected(inputs))
-    if Path(path).is_dir():
+    if os.path.isdir(path):  # (False for a name the file system cannot take)
         _check_not_in_bag(Path(path), Path(path))
 
 
