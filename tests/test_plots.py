@@ -389,6 +389,10 @@ def test_summary_grid_reads_in_the_reports_convention_with_units_a_key_and_text_
         left = 100 * (1 - c["value"] / c["limit"])
         if left >= 0.5:
             assert _texts(_group(axes, f"cell-{row}-{c['id']}")) == [f"{left:.0f}"], c["id"]
+        if c.get("held_by_motion"):  # the report says that the motion holds it (issue 22), not a margin
+            row_md = next(line for line in md.splitlines() if line.startswith(f"| `{c['id']}` |"))
+            assert "held by the motion" in row_md, c["id"]
+            continue
         assert f"| {left:.1f} % |" in md, c["id"]
         for text in texts:
             if text.startswith(c["id"] + " margin"):
