@@ -28,7 +28,7 @@ from .progress import progress_bar
 if TYPE_CHECKING:
     from mirrorkit.config import VerifyConfig
     from mirrorkit.pipeline import UpsampleRun
-    from mirrorkit.upsample import UpsampleParams, UpsampleStats, UpsampleSummary
+    from mirrorkit.upsampling import UpsampleParams, UpsampleStats, UpsampleSummary
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -652,7 +652,7 @@ def render(
     from mirrorkit import pipeline
     from mirrorkit.config import load_config, section
     from mirrorkit.io.outputs import Outputs
-    from mirrorkit.render import check_rate_3d
+    from mirrorkit.recording import check_rate_3d
     from mirrorkit.report import checked_part
 
     config_for = _verify_config(kwargs, config_path)
@@ -763,9 +763,19 @@ def _token(value: Any) -> str:
     return str(value)
 
 
+def debug_first(args: list[str]) -> list[str]:
+    """``args`` with ``--debug`` moved before the command, where the group takes it, from wherever
+    it was given (``mirrorkit verify-limits LOG --debug``); nothing after a ``--`` is touched."""
+    end = args.index("--") if "--" in args else len(args)
+    if "--debug" not in args[:end]:
+        return args
+    rest = [a for a in args[:end] if a != "--debug"] + args[end:]
+    return ["--debug", *rest]
+
+
 def main() -> None:
     """Console-script entry point."""
     from mirrorkit._memory import map_large_blocks
 
     map_large_blocks()
-    cli(prog_name="mirrorkit")
+    cli(args=debug_first(sys.argv[1:]), prog_name="mirrorkit")

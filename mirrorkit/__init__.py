@@ -26,9 +26,9 @@ if TYPE_CHECKING:
     from mirrorkit.config import VerifyConfig
     from mirrorkit.errors import ConfigError, InputError, MirrorkitError, ModelError, OutputError
     from mirrorkit.pipeline import Inspection
-    from mirrorkit.render import RecordingInfo
+    from mirrorkit.recording import RecordingInfo
     from mirrorkit.stream import Finding, Selection
-    from mirrorkit.upsample import UpsampleResult
+    from mirrorkit.upsampling import UpsampleResult
 
 #: Each public name and the module that defines it.
 _HOME = {
@@ -41,10 +41,10 @@ _HOME = {
     "Selection": "mirrorkit.stream",
     "Finding": "mirrorkit.stream",
     "Inspection": "mirrorkit.pipeline",
-    "UpsampleResult": "mirrorkit.upsample",
+    "UpsampleResult": "mirrorkit.upsampling",
     "Check": "mirrorkit.checks",
     "VerifyConfig": "mirrorkit.config",
-    "RecordingInfo": "mirrorkit.render",
+    "RecordingInfo": "mirrorkit.recording",
     "MirrorkitError": "mirrorkit.errors",
     "InputError": "mirrorkit.errors",
     "ConfigError": "mirrorkit.errors",

@@ -75,7 +75,7 @@ class Spec:
 
 
 def _upsample_examples() -> dict[str, tuple[Any, ...]]:
-    """Arguments of the types the up-sampler passes (:class:`mirrorkit.upsample.Upsampler`)."""
+    """Arguments of the types the up-sampler passes (:class:`mirrorkit.upsampling.Upsampler`)."""
     inputs = tuple(
         layout.Inputs(
             np.zeros(1, dtype=np.int64),

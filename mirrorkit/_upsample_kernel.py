@@ -1,6 +1,6 @@
-"""The compiled hot loop of :mod:`mirrorkit.upsample` (numba): one output tick at a time.
+"""The compiled hot loop of :mod:`mirrorkit.upsampling` (numba): one output tick at a time.
 
-Imported lazily by :mod:`mirrorkit.upsample` (numba loads on first use). The algorithm and the
+Imported lazily by :mod:`mirrorkit.upsampling` (numba loads on first use). The algorithm and the
 velocity-bound argument are in ``docs/algorithm.md``; ``tests/reference_upsample.py`` is the slow
 obvious version this one is checked against. The state of a run is one record (:data:`STATE`), so
 that a log fed in chunks continues exactly where it stopped; the parameters are one of :data:`PARAMS`.

@@ -37,7 +37,7 @@ PARAMS = np.dtype(
         ("lag", np.float64),  # the filter's lag 1/a_slow [s]
         ("outlier_v", np.float64),  # the outlier speeds [m/s], [rad/s]
         ("outlier_w", np.float64),
-        ("eps", np.float64),  # the settling tolerance (mirrorkit.upsample.SETTLE_EPS)
+        ("eps", np.float64),  # the settling tolerance (mirrorkit.upsampling.SETTLE_EPS)
         ("period_ns", np.int64),  # the output period [ns]
         ("method", np.int64),  # FILTERED_SLERP, SLERP or FILTER
         ("sync", np.bool_),  # position and orientation pieces of stage 1 take the same time

@@ -25,9 +25,9 @@ if TYPE_CHECKING:
     from mirrorkit.checks import Check
     from mirrorkit.config import VerifyConfig
     from mirrorkit.pipeline import Inspection, VerifyRun
-    from mirrorkit.render import RecordingInfo
+    from mirrorkit.recording import RecordingInfo
     from mirrorkit.stream import Finding
-    from mirrorkit.upsample import UpsampleResult
+    from mirrorkit.upsampling import UpsampleResult
 
 
 def load_config(path: str | Path | None = None, **overrides: Any) -> VerifyConfig:
@@ -93,7 +93,7 @@ def upsample(
         log: What :func:`inspect` returned, or a log's path (then ``selection`` picks its stream).
         config: Its ``upsample`` parameters are used (rate, limits, method); None: the defaults.
     """
-    from mirrorkit.upsample import upsample as run
+    from mirrorkit.upsampling import upsample as run
 
     inspection = _inspection(log, selection)
     return run(inspection.stream, None if config is None else config.upsample)
@@ -231,6 +231,6 @@ def render(
     Returns:
         What was written: size, entities.
     """
-    from mirrorkit.render import render_recording
+    from mirrorkit.recording import render_recording
 
     return render_recording(result.run, path, force=force, rate_3d_hz=rate_3d_hz)

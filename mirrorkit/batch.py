@@ -76,7 +76,7 @@ class Job:
         log: The log file or ROS 2 bag folder.
         key: The base name of its outputs.
         selection: Which stream.
-        params: :class:`mirrorkit.upsample.UpsampleParams` (upsample), a
+        params: :class:`mirrorkit.upsampling.UpsampleParams` (upsample), a
             :class:`mirrorkit.config.VerifyConfig` (verify-limits, render) or None (info).
         outputs: Output role → file: ``output`` (upsample, render), ``report``, ``markdown``,
             ``joints`` (verify-limits), ``info`` (info), ``row`` (the summary row of this log).
@@ -634,7 +634,7 @@ def _verify(job: Job) -> Row:
 def _render(job: Job) -> Row:
     from mirrorkit import pipeline
     from mirrorkit.io.outputs import atomic_output
-    from mirrorkit.render import check_rate_3d
+    from mirrorkit.recording import check_rate_3d
     from mirrorkit.report import build_report
 
     rate = check_rate_3d(job.options.get("rate_3d_hz"))
@@ -854,7 +854,7 @@ def _init_worker() -> None:
         signal.signal(signum, _worker_signal)
     import mirrorkit.io.csv_format
     import mirrorkit.robot  # noqa: F401
-    from mirrorkit.upsample import _kernel
+    from mirrorkit.upsampling import _kernel
 
     _kernel()
 

@@ -7,7 +7,7 @@ gave.
 
 The file has one table per stage, whose keys are the fields of that stage's parameter dataclass::
 
-    [upsample]            # mirrorkit.upsample.UpsampleParams
+    [upsample]            # mirrorkit.upsampling.UpsampleParams
     omega_max_rad_s = 2.0
     v_max_m_s = 1.0
 
@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from mirrorkit.dynamics import ImpedanceParams
     from mirrorkit.ik import IKParams
     from mirrorkit.retarget import Calibration
-    from mirrorkit.upsample import UpsampleParams
+    from mirrorkit.upsampling import UpsampleParams
 
 T = TypeVar("T")
 
@@ -473,7 +473,7 @@ def load_upsample(
 
     Raises:
         ConfigError: as :func:`load_config`; an override out of :data:`KEYS`, an unknown profile,
-            or values :class:`~mirrorkit.upsample.UpsampleParams` rejects.
+            or values :class:`~mirrorkit.upsampling.UpsampleParams` rejects.
     """
     return _upsample_params(load_config(path), path, overrides or {}, profile)
 
@@ -481,7 +481,7 @@ def load_upsample(
 def _upsample_params(
     config: dict[str, dict[str, Any]], path: str | Path | None, overrides: Overrides, profile: str | None
 ) -> UpsampleParams:
-    from mirrorkit.upsample import UpsampleParams
+    from mirrorkit.upsampling import UpsampleParams
 
     if profile is not None and profile not in CARTESIAN_PROFILES:
         raise ConfigError(

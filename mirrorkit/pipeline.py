@@ -27,9 +27,9 @@ if TYPE_CHECKING:
     from mirrorkit.dynamics import Rollout, RolloutState
     from mirrorkit.ik import IKState, JointTrajectory
     from mirrorkit.io.outputs import TrajectoryLike
-    from mirrorkit.render import RecordingInfo
+    from mirrorkit.recording import RecordingInfo
     from mirrorkit.robot import Robot
-    from mirrorkit.upsample import UpsampleParams, UpsampleResult, UpsampleSummary
+    from mirrorkit.upsampling import UpsampleParams, UpsampleResult, UpsampleSummary
 
 
 #: :func:`verify_streamed` follows the command this many samples at a time (two pieces in flight:
@@ -169,7 +169,7 @@ def upsample_log(
     Args:
         progress: Told the stage and the fraction of this job done.
     """
-    from mirrorkit.upsample import upsample
+    from mirrorkit.upsampling import upsample
 
     report = progress or _no_progress
     report("read", 0.0)
@@ -199,14 +199,14 @@ def upsample_to_file(
         chunk_samples: Input samples up-sampled at a time (default: 20 s of the log); the output
             does not depend on it.
         keep_bytes: An output of at most this many bytes is computed once and kept in memory until
-            written (default :data:`mirrorkit.upsample.STREAM_KEEP_BYTES`); a longer one is computed
+            written (default :data:`mirrorkit.upsampling.STREAM_KEEP_BYTES`); a longer one is computed
             again piece by piece. The output does not depend on it.
 
     Raises:
         InputError: as :func:`inspect`. OutputError: as :func:`mirrorkit.io.outputs.open_trajectory`.
     """
     from mirrorkit.io.outputs import check_trajectory_output, open_trajectory
-    from mirrorkit.upsample import STREAM_KEEP_BYTES, StreamedUpsample
+    from mirrorkit.upsampling import STREAM_KEEP_BYTES, StreamedUpsample
 
     check_trajectory_output(output, force=force, inputs=(path,))
     report = progress or _no_progress
@@ -372,7 +372,7 @@ def verify_inspection(
 ) -> VerifyRun:
     """:func:`verify` of a log already read and cleaned, on a loaded arm (the advice search runs
     it again and again with other settings)."""
-    from mirrorkit.upsample import upsample
+    from mirrorkit.upsampling import upsample
     from mirrorkit.verdict import Verdict
 
     report = progress or _no_progress
@@ -474,7 +474,7 @@ def verify_inspection_streamed(
     """:func:`verify_streamed` of a log already read and cleaned, on a loaded arm (the advice
     search runs it again and again with other settings, in bounded memory); ``inspection`` is left
     as it is."""
-    from mirrorkit.upsample import STREAM_MAX_TICKS, StreamedUpsample, Trajectory
+    from mirrorkit.upsampling import STREAM_MAX_TICKS, StreamedUpsample, Trajectory
     from mirrorkit.verdict import Verdict
 
     report = progress or _no_progress
@@ -624,17 +624,17 @@ def render_streamed(
 ) -> tuple[VerifySummary, RecordingInfo]:
     """:func:`verify_streamed` with the SLERP stage, every piece logged to a rerun recording written
     to ``output`` as it comes (the caller makes the file atomic): bounded memory whatever the log's
-    length, and the data of :func:`mirrorkit.render.write_recording` of :func:`verify`'s run.
+    length, and the data of :func:`mirrorkit.recording.write_recording` of :func:`verify`'s run.
 
     Returns:
-        What :func:`verify_streamed` found, and what :func:`mirrorkit.render.write_recording` says
+        What :func:`verify_streamed` found, and what :func:`mirrorkit.recording.write_recording` says
         of the file.
 
     Raises:
         ConfigError: ``rate_3d_hz`` out of range (before any work). ModelError, InputError,
-        OSError: as :func:`verify_streamed` and :func:`mirrorkit.render.write_recording`.
+        OSError: as :func:`verify_streamed` and :func:`mirrorkit.recording.write_recording`.
     """
-    from mirrorkit.render import RecordingWriter
+    from mirrorkit.recording import RecordingWriter
 
     with RecordingWriter(output, rate_3d_hz=rate_3d_hz) as recording:
         summary = verify_streamed(
@@ -673,7 +673,7 @@ def fit(inspection: Inspection, robot: Robot, config: VerifyConfig) -> Fitted:
     """Retarget a log to the arm (placing it first with ``place = "auto"``)."""
     from mirrorkit.placement import place
     from mirrorkit.retarget import retarget, velocities, vertical_axis_finding
-    from mirrorkit.upsample import Trajectory, first_part
+    from mirrorkit.upsampling import Trajectory, first_part
 
     calibration = config.calibration
     hint = vertical_axis_finding(inspection.stream, calibration)

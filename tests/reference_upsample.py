@@ -18,7 +18,7 @@ import numpy as np
 from mirrorkit import quat
 from mirrorkit.rate import FrequencyObserver
 from mirrorkit.stream import PoseStream, Source
-from mirrorkit.upsample import Trajectory, UpsampleParams
+from mirrorkit.upsampling import Trajectory, UpsampleParams
 
 IGNORED, TARGET, REJECTED, JUMP = 0, 1, 2, 3
 GUARD_COUNT_REL = 1e-6
@@ -372,7 +372,7 @@ def random_log(
 
 
 def assert_guarantees(traj: Trajectory, params: UpsampleParams, *, rel: float = 1e-6) -> None:
-    """Assert what :mod:`mirrorkit.upsample` promises of every output (docs/algorithm.md).
+    """Assert what :mod:`mirrorkit.upsampling` promises of every output (docs/algorithm.md).
 
     The exact grid; unit quaternions (1e-12) in one hemisphere from sample to sample; the reported
     velocities are the finite differences of the poses; and for the limited methods |ω| ≤ ω_max and

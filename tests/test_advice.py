@@ -182,7 +182,7 @@ def test_the_up_axis_is_suggested_from_the_reader_or_the_positions() -> None:
     from mirrorkit.ik import IKParams
     from mirrorkit.retarget import Calibration
     from mirrorkit.stream import Selection
-    from mirrorkit.upsample import UpsampleParams
+    from mirrorkit.upsampling import UpsampleParams
 
     def config(up: str) -> VerifyConfig:
         return VerifyConfig(

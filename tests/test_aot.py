@@ -26,7 +26,7 @@ from test_upsample_properties import params_strategy
 
 from mirrorkit import _aot, pipeline
 from mirrorkit import _upsample_kernel as jit
-from mirrorkit import upsample as U
+from mirrorkit import upsampling as U
 from mirrorkit.io import _csv_kernel as csv_jit
 from mirrorkit.io import csv_format
 from mirrorkit.stream import PoseStream, Selection

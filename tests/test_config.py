@@ -18,7 +18,7 @@ from mirrorkit.errors import ConfigError
 from mirrorkit.ik import IKParams
 from mirrorkit.limit_profiles import FRANKA_CARTESIAN_LIMITS
 from mirrorkit.retarget import Calibration
-from mirrorkit.upsample import UpsampleParams
+from mirrorkit.upsampling import UpsampleParams
 
 LAYERS = ("profile", "file", "option")
 

@@ -11,7 +11,7 @@ import pytest
 from mirrorkit.errors import ConfigError, InputError, ModelError, NotWithinLimits, Place
 from mirrorkit.io import read_log
 from mirrorkit.stream import PoseStream, Source
-from mirrorkit.upsample import UpsampleParams, Upsampler
+from mirrorkit.upsampling import UpsampleParams, Upsampler
 
 
 @pytest.mark.parametrize(

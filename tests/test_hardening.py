@@ -491,7 +491,7 @@ def test_render_interrupted_midway_leaves_no_partial_recording(tmp_path: Path, t
     """A stop signal once the first bytes of the recording are in its temporary file, or all of
     them: exit 143, nothing left."""
     log = tracker_csv(tmp_path / "t.csv")
-    script = signal_script(f"mirrorkit.render:{target}", "SIGTERM")
+    script = signal_script(f"mirrorkit.recording:{target}", "SIGTERM")
     done = subprocess.run(
         [sys.executable, "-c", script, "render", str(log), "-o", "x.rrd", "-q"],
         capture_output=True,
@@ -814,7 +814,7 @@ def test_every_key_has_a_range_and_docs_cli_lists_it() -> None:
     from mirrorkit.ik import IKParams
     from mirrorkit.retarget import Calibration
     from mirrorkit.robot import LIMIT_KEYS
-    from mirrorkit.upsample import UpsampleParams
+    from mirrorkit.upsampling import UpsampleParams
 
     fields = {
         "upsample": UpsampleParams,

@@ -21,7 +21,7 @@ from mirrorkit.dynamics import ImpedanceParams
 from mirrorkit.errors import ConfigError, ModelError, OutputError
 from mirrorkit.ik import IKParams
 from mirrorkit.io.outputs import write_trajectory
-from mirrorkit.render import (
+from mirrorkit.recording import (
     DEFAULT_RATE_3D_HZ,
     RecordingInfo,
     recording_id,
@@ -32,7 +32,7 @@ from mirrorkit.render import (
 from mirrorkit.retarget import Calibration
 from mirrorkit.robot import forward_kinematics
 from mirrorkit.stream import Selection
-from mirrorkit.upsample import UpsampleParams
+from mirrorkit.upsampling import UpsampleParams
 
 RERUN = Path(sys.executable).parent / "rerun"
 LOG = FIXTURES / "hand_nexus.csv"
@@ -528,17 +528,17 @@ def test_the_bytes_reach_the_file_as_the_pieces_come(
 ) -> None:
     """The file grows piece by piece (rerun holds no whole recording), and is one RRD stream that
     rerun's CLI finds sound and equal to the whole run's recording, chunk for chunk."""
-    import mirrorkit.render
+    import mirrorkit.recording
 
     sizes: list[int] = []
-    add = mirrorkit.render.RecordingWriter.add
+    add = mirrorkit.recording.RecordingWriter.add
 
-    def measured(self: mirrorkit.render.RecordingWriter, *args: Any) -> None:
+    def measured(self: mirrorkit.recording.RecordingWriter, *args: Any) -> None:
         add(self, *args)
         self._rec.flush()
         sizes.append(self.path.stat().st_size)
 
-    monkeypatch.setattr(mirrorkit.render.RecordingWriter, "add", measured)
+    monkeypatch.setattr(mirrorkit.recording.RecordingWriter, "add", measured)
     out = tmp_path / "streamed.rrd"
     _, stats = pipeline.render_streamed(LOG, Selection(subject="Hand"), _config(), out)
     assert len(sizes) >= 2 and sizes == sorted(sizes) and sizes[0] < sizes[-1]
@@ -586,7 +586,7 @@ def test_render_of_many_logs_writes_one_recording_each(tmp_path: Path) -> None:
 
 
 def test_importing_the_module_does_not_import_rerun() -> None:
-    code = "import sys, mirrorkit.render; print('rerun' in sys.modules)"
+    code = "import sys, mirrorkit.recording; print('rerun' in sys.modules)"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "False"
 

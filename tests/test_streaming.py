@@ -13,7 +13,7 @@ from mirrorkit import pipeline
 from mirrorkit.errors import UsageError
 from mirrorkit.io.outputs import write_trajectory
 from mirrorkit.stream import PoseStream, Selection, Source
-from mirrorkit.upsample import StreamedUpsample, Trajectory, UpsampleParams, upsample
+from mirrorkit.upsampling import StreamedUpsample, Trajectory, UpsampleParams, upsample
 
 LOG = FIXTURES / "hand_nexus.csv"
 SELECT = Selection(subject="Hand")

@@ -18,7 +18,7 @@ from mirrorkit.ik import IKParams
 from mirrorkit.io.joints_out import open_joints
 from mirrorkit.retarget import Calibration
 from mirrorkit.stream import Selection
-from mirrorkit.upsample import UpsampleParams
+from mirrorkit.upsampling import UpsampleParams
 
 LOG = FIXTURES / "hand_nexus.csv"
 SELECT = Selection(subject="Hand")

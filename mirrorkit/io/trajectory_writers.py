@@ -55,7 +55,7 @@ float64 w
 
 
 class TrajectoryLike(Protocol):
-    """What the writers need of an up-sampled trajectory (see :class:`mirrorkit.upsample.Trajectory`)."""
+    """What the writers need of an up-sampled trajectory (see :class:`mirrorkit.upsampling.Trajectory`)."""
 
     @property
     def t_ns(self) -> npt.NDArray[np.int64]: ...

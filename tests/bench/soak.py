@@ -291,7 +291,7 @@ def joint_worker(seeds: Iterable[int]) -> JointSoakResult:
 
 
 def upsample_params(rng: np.random.Generator) -> Any:
-    from mirrorkit.upsample import UpsampleParams
+    from mirrorkit.upsampling import UpsampleParams
 
     a = float(rng.choice([5.0, 20.0, 50.0]))
     accel = rng.random() < 0.4
@@ -331,7 +331,7 @@ def upsample_worker(seeds: Iterable[int]) -> UpsampleSoakResult:
     """Up-sample the random logs of ``seeds`` and assert the guarantee of each."""
     from reference_upsample import assert_guarantees, random_log
 
-    from mirrorkit.upsample import Trajectory, Upsampler
+    from mirrorkit.upsampling import Trajectory, Upsampler
 
     out = UpsampleSoakResult()
     for seed in seeds:

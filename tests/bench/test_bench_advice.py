@@ -23,7 +23,7 @@ from mirrorkit.dynamics import ImpedanceParams
 from mirrorkit.ik import IKParams
 from mirrorkit.retarget import Calibration
 from mirrorkit.stream import Selection
-from mirrorkit.upsample import UpsampleParams
+from mirrorkit.upsampling import UpsampleParams
 
 MIRRORKIT = str(Path(sys.executable).parent / "mirrorkit")
 REALDATA = Path(__file__).resolve().parents[3] / "shared" / "realdata"

@@ -69,7 +69,7 @@ def test_verify_limits_one_minute(logs: dict[str, Path]) -> None:
     from mirrorkit.ik import IKParams
     from mirrorkit.retarget import Calibration
     from mirrorkit.stream import Selection
-    from mirrorkit.upsample import UpsampleParams
+    from mirrorkit.upsampling import UpsampleParams
 
     config_path = Path(__file__).resolve().parents[2] / "fixtures" / "demo.toml"
     cfg = load_config(config_path)

@@ -23,7 +23,7 @@ from mirrorkit.ik import IKParams
 from mirrorkit.report import build_report
 from mirrorkit.retarget import Calibration
 from mirrorkit.stream import Selection
-from mirrorkit.upsample import UpsampleParams
+from mirrorkit.upsampling import UpsampleParams
 
 ROOT = Path(__file__).resolve().parents[2]
 

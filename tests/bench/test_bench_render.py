@@ -19,10 +19,10 @@ from mirrorkit import pipeline
 from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig
 from mirrorkit.dynamics import ImpedanceParams
 from mirrorkit.ik import IKParams
-from mirrorkit.render import DEFAULT_RATE_3D_HZ, render_recording
+from mirrorkit.recording import DEFAULT_RATE_3D_HZ, render_recording
 from mirrorkit.retarget import Calibration
 from mirrorkit.stream import Selection
-from mirrorkit.upsample import UpsampleParams
+from mirrorkit.upsampling import UpsampleParams
 
 SECONDS = 60.0
 PERIOD_S = 9.0  # the fixtures' reach, grasp and return, repeated: it starts and ends at rest

@@ -28,7 +28,7 @@ def main(log: str, config_path: str) -> None:
     from mirrorkit.report import build_report, report_json
     from mirrorkit.retarget import Calibration
     from mirrorkit.stream import Selection
-    from mirrorkit.upsample import UpsampleParams
+    from mirrorkit.upsampling import UpsampleParams
 
     cfg = load_config(config_path)
     config = VerifyConfig(

@@ -630,7 +630,7 @@ class _JointsLike(Protocol):
 
 @dataclass(frozen=True)
 class _Command:
-    """A piece of a command (a slice of :class:`mirrorkit.upsample.Trajectory`)."""
+    """A piece of a command (a slice of :class:`mirrorkit.upsampling.Trajectory`)."""
 
     t_ns: IntArray
     p: FloatArray
