@@ -486,7 +486,13 @@ def _inputs(log: Path, config_path: Path | None, config: VerifyConfig) -> tuple[
 @select_options
 @robot_options
 @upsample_options
-@click.option("--report", "report_path", type=click.Path(path_type=Path), help="Write the JSON report here.")
+@click.option(
+    "--report",
+    "report_path",
+    type=click.Path(path_type=Path),
+    help="Write the JSON report here (- : stdout).",
+)
+@click.option("--json", "json_report", is_flag=True, help="Print the JSON report to stdout (as --report -).")
 @click.option(
     "--markdown", "markdown_path", type=click.Path(path_type=Path), help="Write a Markdown report here."
 )
@@ -528,6 +534,7 @@ def verify_limits(
     quiet: bool,
     config_path: Path | None,
     report_path: Path | None,
+    json_report: bool,
     markdown_path: Path | None,
     plots_dir: Path | None,
     html_path: Path | None,
@@ -560,7 +567,14 @@ def verify_limits(
     config = config_for({})
     selection = make_selection(kwargs)
     if many.is_batch(logs, out_dir, scheduler, manifest):
-        many.refuse(**{"--report": report_path, "--markdown": markdown_path, "--joints-out": joints_path})
+        many.refuse(
+            **{
+                "--report": report_path,
+                "--json": json_report or None,
+                "--markdown": markdown_path,
+                "--joints-out": joints_path,
+            }
+        )
         html = many.per_log_flag("--html", html_path, out_dir, "HTML report (DIR/<log>.report.html)")
         figures = many.per_log_flag("--plots", plots_dir, out_dir, "figures (DIR/<log>.figures/)")
         if html:
@@ -583,8 +597,9 @@ def verify_limits(
         "for one log use --joints-out OUT.csv"
     )
     log = logs[0]
+    to_stdout = json_report or (report_path is not None and str(report_path) == "-")
     outputs = {
-        "report": report_path,
+        "report": None if to_stdout else report_path,
         "markdown": markdown_path,
         "html": html_path,
         "joints": joints_path,
@@ -610,6 +625,10 @@ def verify_limits(
             inputs=_inputs(log, config_path, config),
             progress=bar,
         )
+    if to_stdout:
+        from mirrorkit.report import report_json
+
+        click.echo(report_json(report), nl=False)
     if not quiet:
         click.echo(summary_text(report, outputs), err=True)
     if not passed:
@@ -700,6 +719,7 @@ def render(
 #: Options left out of the command lines that the advice suggests: outputs and their handling.
 VERIFY_OUTPUT_OPTIONS = (
     "report_path",
+    "json_report",
     "markdown_path",
     "plots_dir",
     "html_path",

@@ -165,3 +165,38 @@ def test_debug_works_anywhere_on_the_line(tmp_path: Path) -> None:
 
     assert debug_first(["info", "x", "--", "--debug"]) == ["info", "x", "--", "--debug"]
     assert debug_first(["info", "--debug", "x"]) == ["--debug", "info", "x"]
+
+
+@pytest.mark.parametrize("flag", [["--report", "-"], ["--json"]])
+def test_the_report_goes_to_stdout_with_report_dash_or_json(tmp_path: Path, flag: list[str]) -> None:
+    args = [str(FIXTURES / "hand_nexus.csv"), "--subject", "Hand", "--config", str(FIXTURES / "demo.toml")]
+    done = subprocess.run(
+        [sys.executable, "-m", "mirrorkit", "verify-limits", *args, *flag, "--no-advice"],
+        cwd=tmp_path,
+        env=_environment(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    assert report["schema"] == "mirrorkit.report/1" and report["passed"] is True
+    assert list(tmp_path.iterdir()) == []  # no file named "-"
+    assert done.stderr.startswith("verify-limits: PASSED")
+    batch = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mirrorkit",
+            "verify-limits",
+            *args,
+            str(FIXTURES / "hand_tracker.csv"),
+            *flag,
+        ],
+        cwd=tmp_path,
+        env=_environment(),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert batch.returncode == 2 and "name one file" in batch.stderr, batch.stderr
