@@ -20,11 +20,17 @@ $(STAMP): setup.cfg pyproject.toml $(LOCK)
 	# No build isolation: the project is built with the locked setuptools and wheel, not the newest.
 	$(PIP) --no-build-isolation -e '.[dev,plots,cluster]'
 	$(BIN)/python tools/lock.py check $(LOCK)
-	# Compile the numba kernels once, now, so that the first command does not (docs/performance.md).
-	$(BIN)/mirrorkit warmup --no-aot
 	touch $(STAMP)
 
-$(AOT): $(STAMP) mirrorkit/_upsample_kernel.py mirrorkit/_upsample_layout.py mirrorkit/io/_csv_kernel.py \
+# Compile the numba kernels once, now, so that the first command does not (docs/performance.md);
+# again whenever a kernel's source changes (numba's cache would be stale: the first run compiles).
+WARM    := $(VENV)/.stamp-warm
+KERNELS := $(wildcard mirrorkit/_*_kernel.py mirrorkit/io/_*_kernel.py) mirrorkit/_numba_cache.py
+$(WARM): $(STAMP) $(KERNELS)
+	$(BIN)/mirrorkit warmup --no-aot
+	touch $(WARM)
+
+$(AOT): $(STAMP) $(WARM) mirrorkit/_upsample_kernel.py mirrorkit/_upsample_layout.py mirrorkit/io/_csv_kernel.py \
         mirrorkit/io/_csv_layout.py
 	$(BIN)/python -m mirrorkit._aot
 	touch $(AOT)
@@ -54,7 +60,7 @@ DEMO_TOO_MUCH := --scale 1
 DEMO_ADVISED := --scale 0.47
 README_FIGURE := joint_velocity.svg
 
-demo: $(STAMP) $(AOT)
+demo: $(STAMP) $(WARM) $(AOT)
 	mkdir -p out/demo
 	$(BIN)/mirrorkit info $(DEMO_LOG) $(DEMO_SELECT)
 	$(BIN)/mirrorkit upsample $(DEMO_LOG) $(DEMO_SELECT) --config $(DEMO_CONFIG) -o out/demo/hand_1khz.csv --force
@@ -68,14 +74,14 @@ demo: $(STAMP) $(AOT)
 
 # Each linter runs whatever another reported, and `make test` runs the tests whatever lint said: one
 # message never hides the state of the rest. Each fails at its end if anything failed.
-lint: $(STAMP) $(AOT)
+lint: $(STAMP) $(WARM) $(AOT)
 	@failed=0; \
 	$(BIN)/ruff check mirrorkit cli tests fixtures tools || failed=1; \
 	$(BIN)/ruff format --check mirrorkit cli tests fixtures tools || failed=1; \
 	$(BIN)/mypy mirrorkit cli || failed=1; \
 	exit $$failed
 
-test: $(STAMP) $(AOT)
+test: $(STAMP) $(WARM) $(AOT)
 	@lint=0; $(MAKE) --no-print-directory lint || lint=1; \
 	$(BIN)/python -m pytest -q tests --ignore=tests/bench; tests=$$?; \
 	if [ $$lint -ne 0 ]; then echo "make test: lint failed (its messages are above the tests)" >&2; fi; \
@@ -86,7 +92,7 @@ test: $(STAMP) $(AOT)
 warmup: $(STAMP)
 	$(BIN)/mirrorkit warmup
 
-bench: $(STAMP) $(AOT)
+bench: $(STAMP) $(WARM) $(AOT)
 	mkdir -p out
 	$(PIP) --no-build-isolation -e '.[dev,plots,cluster,bench]'
 	$(BIN)/python -m pytest -q -s tests/bench 2>&1 | tee out/bench.txt
