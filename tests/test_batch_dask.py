@@ -31,7 +31,12 @@ distributed = pytest.importorskip(
 
 
 def _http(conn: socket.socket) -> None:
-    conn.recv(1024)
+    # An HTTP server waits for a request that a Dask client never sends (the scheduler speaks
+    # first); this one times the idle connection out after 0.5 s with a 400, well within the
+    # client's 2 s, so that what the client reads is the server's answer, not its own timeout.
+    conn.settimeout(0.5)
+    with contextlib.suppress(TimeoutError):
+        conn.recv(1024)
     conn.sendall(b"HTTP/1.1 400 Bad Request\r\nContent-Length: 0\r\n\r\n")
 
 
