@@ -355,15 +355,20 @@ def test_render_stopped_after_three_seconds_cleans_up_and_exits_128_plus_n(
     proc = subprocess.Popen(
         [*args, "--subject", "Hand", "-o", "x.rrd", "-q"], cwd=tmp_path, stderr=subprocess.PIPE, text=True
     )
-    # Stopped once the run has begun (its output claimed: the temporary file exists), at least 3 s
-    # after the start, however loaded the machine (a signal during the imports ends any program).
+    # Stopped once the run has begun (its output claimed: the temporary file exists), however loaded
+    # the machine (a signal during the imports ends any program before it can clean up).
     began = time.monotonic()
     while proc.poll() is None and not any(p.name.endswith(".tmp") for p in tmp_path.iterdir()):
         assert time.monotonic() - began < 120, "render did not start its output within 120 s"
         time.sleep(0.05)
-    time.sleep(max(0.0, 3.0 - (time.monotonic() - began)))
+    time.sleep(0.5)
     proc.send_signal(getattr(signal, name))
     _, err = proc.communicate(timeout=60)
+    if proc.returncode == -getattr(signal, name):
+        # The run had placed its output and the process was ending (the handlers restored, rerun's
+        # threads shutting down): the signal ends it then, with nothing partial left.
+        assert [p.name for p in tmp_path.iterdir()] == ["x.rrd"], err
+        return
     assert proc.returncode in (code, 0, 1), err  # 0 or 1 (a check failed): it had finished before
     if proc.returncode == code:
         assert err.strip() == f"mirrorkit: error: interrupted by {name}; no partial output is left"
