@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.stamp-install
-# The kernels of `upsample` built ahead of time (mirrorkit/_aot.py), again whenever their sources change.
+# The kernels of `upsample` built ahead of time (mirrorkit/kernels/aot.py), again whenever their sources change.
 AOT    := $(VENV)/.stamp-aot
 DEMO_LOG := fixtures/hand_nexus.csv
 
@@ -25,16 +25,16 @@ $(STAMP): setup.cfg pyproject.toml $(LOCK)
 # Compile the numba kernels once, now, so that the first command does not (docs/performance.md);
 # again whenever a kernel's source changes (numba's cache would be stale: the first run compiles).
 WARM    := $(VENV)/.stamp-warm
-KERNELS := $(wildcard mirrorkit/_*_kernel.py mirrorkit/io/_*_kernel.py) mirrorkit/_numba_cache.py
+KERNELS := $(wildcard mirrorkit/kernels/*.py)
 $(WARM): $(STAMP) $(KERNELS)
 	$(BIN)/mirrorkit warmup --no-aot
 	touch $(WARM)
 
-$(AOT): $(STAMP) $(WARM) mirrorkit/_upsample_kernel.py mirrorkit/_upsample_layout.py mirrorkit/io/_csv_kernel.py \
-        mirrorkit/io/_csv_layout.py
-	$(BIN)/python -m mirrorkit._aot
+$(AOT): $(STAMP) $(WARM) mirrorkit/kernels/upsample.py mirrorkit/kernels/upsample_layout.py mirrorkit/kernels/csv_rows.py \
+        mirrorkit/kernels/csv_layout.py
+	$(BIN)/python -m mirrorkit.kernels.aot
 	touch $(AOT)
-$(AOT): mirrorkit/_aot.py  # a build is loaded only with the hash _aot.py records (issue 24)
+$(AOT): mirrorkit/kernels/aot.py  # a build is loaded only with the hash aot.py records (issue 24)
 
 # Every installed distribution at its locked version (the set-up runs it; `make lock-check` again).
 lock-check: $(STAMP)
@@ -130,4 +130,4 @@ golden: $(STAMP)
 	$(BIN)/python -m pytest -q tests/test_golden.py --update-golden
 
 clean:
-	rm -rf $(VENV) out build *.egg-info .pytest_cache .mypy_cache .ruff_cache mirrorkit/_aot
+	rm -rf $(VENV) out build *.egg-info .pytest_cache .mypy_cache .ruff_cache mirrorkit/kernels/_aot

@@ -18,9 +18,9 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
-from mirrorkit.errors import ConfigError, Interrupted, MirrorkitError
-from mirrorkit.limit_profiles import CARTESIAN_PROFILES, FRANKA_CARTESIAN_LIMITS
-from mirrorkit.signals import stop_on_signals
+from mirrorkit.core.errors import ConfigError, Interrupted, MirrorkitError
+from mirrorkit.core.limit_profiles import CARTESIAN_PROFILES, FRANKA_CARTESIAN_LIMITS
+from mirrorkit.core.signals import stop_on_signals
 
 from . import many
 from .progress import progress_bar
@@ -28,7 +28,7 @@ from .progress import progress_bar
 if TYPE_CHECKING:
     from mirrorkit.config import VerifyConfig
     from mirrorkit.pipeline import UpsampleRun
-    from mirrorkit.upsampling import UpsampleParams, UpsampleStats, UpsampleSummary
+    from mirrorkit.upsampling.upsampler import UpsampleParams, UpsampleStats, UpsampleSummary
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -121,8 +121,8 @@ def select_options(func: F) -> F:
 
 
 def make_selection(kwargs: dict[str, Any]) -> Any:
-    """Pop the SELECT options from a command's kwargs into a :class:`mirrorkit.stream.Selection`."""
-    from mirrorkit.stream import Selection
+    """Pop the SELECT options from a command's kwargs into a :class:`mirrorkit.core.stream.Selection`."""
+    from mirrorkit.core.stream import Selection
 
     markers = kwargs.pop("markers")
     return Selection(
@@ -466,7 +466,7 @@ def upsample(
     if output is None:
         raise click.UsageError("Missing option '-o' / '--output'.")
     log = logs[0]
-    from mirrorkit import _jit_cache
+    from mirrorkit.kernels import jit_cache as _jit_cache
 
     kernels = _jit_cache.for_upsample(csv=output.suffix.lower() == ".csv")
     with progress_bar(quiet, kernels) as bar:
@@ -554,9 +554,9 @@ def verify_limits(
     `mirrorkit upsample` (taken as the command as it is). Several logs (or folders of logs) give a
     summary, and with --out-dir DIR/<log>.report.json and .report.md for each.
     """
-    from mirrorkit import plots
-    from mirrorkit.batch import verify_to_files
-    from mirrorkit.report import summary_text
+    from mirrorkit.batch.runner import verify_to_files
+    from mirrorkit.reporting import plots
+    from mirrorkit.reporting.report import summary_text
 
     if joints_path is not None and joints_path.suffix.lower() not in (".csv", ".mcap"):
         raise click.BadParameter(
@@ -610,7 +610,7 @@ def verify_limits(
     if html_path is not None:
         plots.require("--html")
     # One transaction: every output of the run appears at its end, or none does.
-    from mirrorkit import _jit_cache
+    from mirrorkit.kernels import jit_cache as _jit_cache
 
     kernels = _jit_cache.for_verify()
     with progress_bar(quiet, kernels) as bar:
@@ -626,7 +626,7 @@ def verify_limits(
             progress=bar,
         )
     if to_stdout:
-        from mirrorkit.report import report_json
+        from mirrorkit.reporting.report import report_json
 
         click.echo(report_json(report), nl=False)
     if not quiet:
@@ -671,8 +671,8 @@ def render(
     from mirrorkit import pipeline
     from mirrorkit.config import load_config, section
     from mirrorkit.io.outputs import Outputs
-    from mirrorkit.recording import check_rate_3d
-    from mirrorkit.report import checked_part
+    from mirrorkit.reporting.recording import check_rate_3d
+    from mirrorkit.reporting.report import checked_part
 
     config_for = _verify_config(kwargs, config_path)
     config = config_for({})
@@ -696,7 +696,7 @@ def render(
     with Outputs(inputs=_inputs(log, config_path, config), force=force) as outs:
         outs.add(output, "-o", suffixes=(".rrd",))
         # Piece by piece, in bounded memory: each piece of the run is logged as it is computed.
-        from mirrorkit import _jit_cache
+        from mirrorkit.kernels import jit_cache as _jit_cache
 
         with progress_bar(quiet, _jit_cache.for_verify()) as bar, outs.writing(output) as tmp:
             run, stats = pipeline.render_streamed(
@@ -795,7 +795,7 @@ def debug_first(args: list[str]) -> list[str]:
 
 def main() -> None:
     """Console-script entry point."""
-    from mirrorkit._memory import map_large_blocks
+    from mirrorkit.core.memory import map_large_blocks
 
     map_large_blocks()
     cli(args=debug_first(sys.argv[1:]), prog_name="mirrorkit")

@@ -1,5 +1,5 @@
 """Several LOGs, folders of logs, ``--out-dir``, ``--jobs``, ``--scheduler``, ``--skip-existing``: the
-command line of :mod:`mirrorkit.batch` (docs/cli.md, MANY; docs/cluster.md). Options → jobs → one batch
+command line of :mod:`mirrorkit.batch.runner` (docs/cli.md, MANY; docs/cluster.md). Options → jobs → one batch
 call → the summary printed and written; the exit code is the worst of the logs."""
 
 from __future__ import annotations
@@ -195,7 +195,7 @@ def _manifest_jobs(
     import dataclasses
     import os
 
-    from mirrorkit.errors import ConfigError
+    from mirrorkit.core.errors import ConfigError
 
     entries = {os.path.realpath(e.log): e for e in (manifest.entries if manifest is not None else ())}
     if given_logs:
@@ -253,7 +253,7 @@ def run(
     JSON of summary.json.
 
     Args:
-        manifest: A manifest (:mod:`mirrorkit.manifest`): its logs when ``logs`` is empty, and
+        manifest: A manifest (:mod:`mirrorkit.batch.manifest`): its logs when ``logs`` is empty, and
             each listed log's own selection and settings.
         params_for: The parameters for a log's own settings (``{}``: the command line's); None:
             ``params`` for every log.
@@ -262,8 +262,8 @@ def run(
             without ``out_dir``: there is no report to hold it).
         html, figures: verify-limits: write ``DIR/<key>.report.html``, ``DIR/<key>.figures/``.
     """
-    from mirrorkit import batch
-    from mirrorkit.manifest import SETTING_COLUMNS, read_manifest
+    from mirrorkit.batch import runner as batch
+    from mirrorkit.batch.manifest import SETTING_COLUMNS, read_manifest
 
     if skip_existing and out_dir is None:
         raise click.UsageError("--skip-existing needs --out-dir")

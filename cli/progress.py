@@ -15,7 +15,7 @@ from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from typing import TextIO
 
-from mirrorkit import _jit_cache
+from mirrorkit.kernels import jit_cache as _jit_cache
 
 #: The bar appears once a job has run this long [s].
 SHOW_AFTER_S = 2.0
@@ -72,7 +72,7 @@ def progress_bar(quiet: bool, kernels: Iterable[tuple[str, str]] = ()) -> Iterat
 
     Args:
         quiet: No bar (``--quiet``); the first-run notice is printed all the same.
-        kernels: The numba kernels the command runs (:mod:`mirrorkit._jit_cache`): where numba's
+        kernels: The numba kernels the command runs (:mod:`mirrorkit.kernels.jit_cache`): where numba's
             cache lacks them, the notice is printed and the bar ticks while they compile.
     """
     bar = ProgressBar(sys.stderr, enabled=not quiet and sys.stderr.isatty())

@@ -10,7 +10,7 @@ the joints CSV and ``--place auto`` (its preview solves its poses in a kernel of
 lands where numba keeps it: beside the modules, in ``NUMBA_CACHE_DIR`` if set, or in numba's
 user-wide cache (``$XDG_CACHE_HOME/numba``, ``~/.cache/numba`` by default) when the package folder
 is read-only (docs/performance.md). Last (unless ``aot`` is off), the up-sampler's and the CSV
-formatter's kernels are built ahead of time (:mod:`mirrorkit._aot`): ``upsample`` then loads them
+formatter's kernels are built ahead of time (:mod:`mirrorkit.kernels.aot`): ``upsample`` then loads them
 without numba. With matplotlib installed (the ``plots`` extra) the figures' kernel is compiled too.
 """
 
@@ -47,7 +47,7 @@ def main(aot: bool = True) -> None:
     """Compile every kernel the commands run (and, with ``aot``, build the ahead-of-time ones)."""
     import importlib.util
 
-    from mirrorkit import _jit_cache
+    from mirrorkit.kernels import jit_cache as _jit_cache
 
     from .main import cli
 
@@ -89,7 +89,7 @@ def main(aot: bool = True) -> None:
                 if exc.code not in (0, 1, None):
                     raise
     if aot:
-        from mirrorkit import _aot
+        from mirrorkit.kernels import aot as _aot
 
         _aot.main()  # the kernels of upsample, ahead of time too (they load without numba)
     print(f"mirrorkit: compiled kernels ready in {time.perf_counter() - began:.1f} s", file=sys.stderr)

@@ -22,13 +22,13 @@ __version__ = "0.1.0"
 
 if TYPE_CHECKING:
     from mirrorkit.api import Result, inspect, load_config, render, upsample, verify
-    from mirrorkit.checks import Check
     from mirrorkit.config import VerifyConfig
-    from mirrorkit.errors import ConfigError, InputError, MirrorkitError, ModelError, OutputError
+    from mirrorkit.core.errors import ConfigError, InputError, MirrorkitError, ModelError, OutputError
+    from mirrorkit.core.stream import Finding, Selection
     from mirrorkit.pipeline import Inspection
-    from mirrorkit.recording import RecordingInfo
-    from mirrorkit.stream import Finding, Selection
-    from mirrorkit.upsampling import UpsampleResult
+    from mirrorkit.reporting.recording import RecordingInfo
+    from mirrorkit.upsampling.upsampler import UpsampleResult
+    from mirrorkit.verification.checks import Check
 
 #: Each public name and the module that defines it.
 _HOME = {
@@ -38,18 +38,18 @@ _HOME = {
     "verify": "mirrorkit.api",
     "render": "mirrorkit.api",
     "Result": "mirrorkit.api",
-    "Selection": "mirrorkit.stream",
-    "Finding": "mirrorkit.stream",
+    "Selection": "mirrorkit.core.stream",
+    "Finding": "mirrorkit.core.stream",
     "Inspection": "mirrorkit.pipeline",
-    "UpsampleResult": "mirrorkit.upsampling",
-    "Check": "mirrorkit.checks",
+    "UpsampleResult": "mirrorkit.upsampling.upsampler",
+    "Check": "mirrorkit.verification.checks",
     "VerifyConfig": "mirrorkit.config",
-    "RecordingInfo": "mirrorkit.recording",
-    "MirrorkitError": "mirrorkit.errors",
-    "InputError": "mirrorkit.errors",
-    "ConfigError": "mirrorkit.errors",
-    "ModelError": "mirrorkit.errors",
-    "OutputError": "mirrorkit.errors",
+    "RecordingInfo": "mirrorkit.reporting.recording",
+    "MirrorkitError": "mirrorkit.core.errors",
+    "InputError": "mirrorkit.core.errors",
+    "ConfigError": "mirrorkit.core.errors",
+    "ModelError": "mirrorkit.core.errors",
+    "OutputError": "mirrorkit.core.errors",
 }
 
 __all__ = [

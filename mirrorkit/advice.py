@@ -10,10 +10,10 @@ setting                   searched for                                          
 ``--scale S``             the largest displacement scale that passes             [0.01, S_given)
 ``--rotation-scale R``    the largest rotation scale (``--orientation scaled``)  [0, R_given)
 ``--time-scale F``        the smallest slow-down that passes                     (F_given, 10]
-``--place auto``          the placement search of :mod:`mirrorkit.placement`     —
+``--place auto``          the placement search of :mod:`mirrorkit.motion.placement`     —
 ``--home Q``              the best conditioned home within the limits, when the  —
                           home in force is near a singularity
-                          (:func:`mirrorkit.robot.conditioned_home`)
+                          (:func:`mirrorkit.robot.model.conditioned_home`)
 combined                  only when none passes alone: scale, rotation scale     λ ∈ [0, 1]
                           and slow-down moved together (:meth:`_Search.combined`)
 ========================  =====================================================  ================
@@ -50,10 +50,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mirrorkit import quat
-from mirrorkit.attribution import describe
 from mirrorkit.config import VerifyConfig
-from mirrorkit.errors import ConfigError
+from mirrorkit.core import quat
+from mirrorkit.core.errors import ConfigError
+from mirrorkit.motion.retarget import vertical_axis_finding
 from mirrorkit.pipeline import (
     UPSAMPLED_FORMATS,
     Inspection,
@@ -62,11 +62,11 @@ from mirrorkit.pipeline import (
     VerifySummary,
     verify_inspection_streamed,
 )
-from mirrorkit.retarget import vertical_axis_finding
+from mirrorkit.verification.attribution import describe
 
 if TYPE_CHECKING:
-    from mirrorkit.checks import Check
-    from mirrorkit.robot import Robot
+    from mirrorkit.robot.model import Robot
+    from mirrorkit.verification.checks import Check
 
 #: Output rate of the preview runs [Hz].
 PREVIEW_RATE_HZ = 100
@@ -489,7 +489,7 @@ class _Search:
     def home(self, argv: Sequence[str]) -> tuple[Suggestion, ...]:
         """The best conditioned home, when the home in force is near a singularity (above the
         singularity check's warning level) and was not chosen that way already."""
-        from mirrorkit.robot import condition_number, with_conditioned_home
+        from mirrorkit.robot.model import condition_number, with_conditioned_home
 
         warn = self.config.checks.singularity_warn
         if (

@@ -19,15 +19,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mirrorkit.stream import Selection
+from mirrorkit.core.stream import Selection
 
 if TYPE_CHECKING:
-    from mirrorkit.checks import Check
     from mirrorkit.config import VerifyConfig
+    from mirrorkit.core.stream import Finding
     from mirrorkit.pipeline import Inspection, VerifyRun
-    from mirrorkit.recording import RecordingInfo
-    from mirrorkit.stream import Finding
-    from mirrorkit.upsampling import UpsampleResult
+    from mirrorkit.reporting.recording import RecordingInfo
+    from mirrorkit.upsampling.upsampler import UpsampleResult
+    from mirrorkit.verification.checks import Check
 
 
 def load_config(path: str | Path | None = None, **overrides: Any) -> VerifyConfig:
@@ -93,7 +93,7 @@ def upsample(
         log: What :func:`inspect` returned, or a log's path (then ``selection`` picks its stream).
         config: Its ``upsample`` parameters are used (rate, limits, method); None: the defaults.
     """
-    from mirrorkit.upsampling import upsample as run
+    from mirrorkit.upsampling.upsampler import upsample as run
 
     inspection = _inspection(log, selection)
     return run(inspection.stream, None if config is None else config.upsample)
@@ -171,7 +171,7 @@ class Result:
     def to_json(self) -> dict[str, Any]:
         """The report (``mirrorkit.report/1``, docs/report.md) as a JSON-ready dict."""
         if "report" not in self._cache:
-            from mirrorkit.report import build_report
+            from mirrorkit.reporting.report import build_report
 
             self._cache["report"] = build_report(self.run, self.advice)
         report: dict[str, Any] = self._cache["report"]
@@ -179,20 +179,20 @@ class Result:
 
     def to_markdown(self) -> str:
         """The Markdown report (``--markdown``), without figures."""
-        from mirrorkit.report import report_markdown
+        from mirrorkit.reporting.report import report_markdown
 
         return report_markdown(self.to_json())
 
     def figures(self) -> list[tuple[str, str, str]]:
         """The figures (``--plots``) as (file name, caption, SVG text); needs matplotlib."""
-        from mirrorkit import plots
+        from mirrorkit.reporting import plots
 
         plots.require("figures")
         return plots.verify_figures(self.run, self.to_json())
 
     def write_json(self, path: str | Path, *, force: bool = False) -> Path:
         """Write the JSON report (``--report``); returns the path."""
-        from mirrorkit.report import report_json
+        from mirrorkit.reporting.report import report_json
 
         return self._write(path, "report", lambda: report_json(self.to_json()), force)
 
@@ -202,7 +202,7 @@ class Result:
 
     def write_html(self, path: str | Path, *, force: bool = False) -> Path:
         """Write the report as one self-contained HTML page with its figures (``--html``)."""
-        from mirrorkit.report import report_html
+        from mirrorkit.reporting.report import report_html
 
         return self._write(path, "html", lambda: report_html(self.to_json(), self.figures()), force)
 
@@ -231,6 +231,6 @@ def render(
     Returns:
         What was written: size, entities.
     """
-    from mirrorkit.recording import render_recording
+    from mirrorkit.reporting.recording import render_recording
 
     return render_recording(result.run, path, force=force, rate_3d_hz=rate_3d_hz)

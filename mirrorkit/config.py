@@ -7,7 +7,7 @@ gave.
 
 The file has one table per stage, whose keys are the fields of that stage's parameter dataclass::
 
-    [upsample]            # mirrorkit.upsampling.UpsampleParams
+    [upsample]            # mirrorkit.upsampling.upsampler.UpsampleParams
     omega_max_rad_s = 2.0
     v_max_m_s = 1.0
 
@@ -30,17 +30,17 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
-from mirrorkit import retarget
-from mirrorkit.checks import SINGULARITY_FAIL, SINGULARITY_WARN
-from mirrorkit.errors import ConfigError
-from mirrorkit.limit_profiles import CARTESIAN_PROFILES, JOINT_PROFILES
-from mirrorkit.payload import Payload
+from mirrorkit.core.errors import ConfigError
+from mirrorkit.core.limit_profiles import CARTESIAN_PROFILES, JOINT_PROFILES
+from mirrorkit.motion import retarget
+from mirrorkit.robot.payload import Payload
+from mirrorkit.verification.checks import SINGULARITY_FAIL, SINGULARITY_WARN
 
 if TYPE_CHECKING:
-    from mirrorkit.dynamics import ImpedanceParams
-    from mirrorkit.ik import IKParams
-    from mirrorkit.retarget import Calibration
-    from mirrorkit.upsampling import UpsampleParams
+    from mirrorkit.motion.ik import IKParams
+    from mirrorkit.motion.retarget import Calibration
+    from mirrorkit.robot.dynamics import ImpedanceParams
+    from mirrorkit.upsampling.upsampler import UpsampleParams
 
 T = TypeVar("T")
 
@@ -358,7 +358,7 @@ class RobotSpec:
         home: SRDF state name or one value per joint [rad].
         limits_profile: ``"urdf"`` or ``"franka"`` (default ``franka`` for the Panda).
         payload_mass_kg, payload_com_m, payload_inertia_kg_m2: What the tool carries, as libfranka's
-            ``setLoad`` takes it but in the tool frame (:class:`mirrorkit.payload.Payload`): mass
+            ``setLoad`` takes it but in the tool frame (:class:`mirrorkit.robot.payload.Payload`): mass
             [kg], centre of mass (3,) [m], inertia about it (9,), column-major [kg·m²]; no mass,
             no payload.
     """
@@ -469,11 +469,11 @@ def load_upsample(
         path: The TOML file, or None.
         overrides: ``{key: value}`` of ``[upsample]`` keys, the options the user gave (a None
             value counts as not given).
-        profile: A Cartesian profile (:data:`mirrorkit.limit_profiles.CARTESIAN_PROFILES`), or None.
+        profile: A Cartesian profile (:data:`mirrorkit.core.limit_profiles.CARTESIAN_PROFILES`), or None.
 
     Raises:
         ConfigError: as :func:`load_config`; an override out of :data:`KEYS`, an unknown profile,
-            or values :class:`~mirrorkit.upsampling.UpsampleParams` rejects.
+            or values :class:`~mirrorkit.upsampling.upsampler.UpsampleParams` rejects.
     """
     return _upsample_params(load_config(path), path, overrides or {}, profile)
 
@@ -481,7 +481,7 @@ def load_upsample(
 def _upsample_params(
     config: dict[str, dict[str, Any]], path: str | Path | None, overrides: Overrides, profile: str | None
 ) -> UpsampleParams:
-    from mirrorkit.upsampling import UpsampleParams
+    from mirrorkit.upsampling.upsampler import UpsampleParams
 
     if profile is not None and profile not in CARTESIAN_PROFILES:
         raise ConfigError(
@@ -514,8 +514,8 @@ def load_verify(
         ConfigError: as :func:`load_upsample`, for every table.
         ValueError: ``overrides`` names a table that is not in :data:`VERIFY_TABLES`.
     """
-    from mirrorkit.dynamics import ImpedanceParams
-    from mirrorkit.ik import IKParams
+    from mirrorkit.motion.ik import IKParams
+    from mirrorkit.robot.dynamics import ImpedanceParams
 
     given = dict(overrides or {})
     unknown = sorted(set(given) - set(VERIFY_TABLES))

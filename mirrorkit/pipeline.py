@@ -14,22 +14,23 @@ from typing import TYPE_CHECKING, Any, Generic, Protocol, TypeVar
 
 import numpy as np
 
-from mirrorkit import __version__, checks
-from mirrorkit.checks import Check
-from mirrorkit.clean import clean
+from mirrorkit import __version__
 from mirrorkit.config import VerifyConfig, jsonable
-from mirrorkit.errors import ConfigError
+from mirrorkit.core.errors import ConfigError
+from mirrorkit.core.stream import Finding, FloatArray, IntArray, LogContents, PoseStream, Selection
 from mirrorkit.io import read_log
-from mirrorkit.rate import RateEstimate, estimate_rate, require_capture_times, timing_findings
-from mirrorkit.stream import Finding, FloatArray, IntArray, LogContents, PoseStream, Selection
+from mirrorkit.prepare.clean import clean
+from mirrorkit.prepare.rate import RateEstimate, estimate_rate, require_capture_times, timing_findings
+from mirrorkit.verification import checks
+from mirrorkit.verification.checks import Check
 
 if TYPE_CHECKING:
-    from mirrorkit.dynamics import Rollout, RolloutState
-    from mirrorkit.ik import IKState, JointTrajectory
     from mirrorkit.io.outputs import TrajectoryLike
-    from mirrorkit.recording import RecordingInfo
-    from mirrorkit.robot import Robot
-    from mirrorkit.upsampling import UpsampleParams, UpsampleResult, UpsampleSummary
+    from mirrorkit.motion.ik import IKState, JointTrajectory
+    from mirrorkit.reporting.recording import RecordingInfo
+    from mirrorkit.robot.dynamics import Rollout, RolloutState
+    from mirrorkit.robot.model import Robot
+    from mirrorkit.upsampling.upsampler import UpsampleParams, UpsampleResult, UpsampleSummary
 
 
 #: :func:`verify_streamed` follows the command this many samples at a time (two pieces in flight:
@@ -169,7 +170,7 @@ def upsample_log(
     Args:
         progress: Told the stage and the fraction of this job done.
     """
-    from mirrorkit.upsampling import upsample
+    from mirrorkit.upsampling.upsampler import upsample
 
     report = progress or _no_progress
     report("read", 0.0)
@@ -199,14 +200,14 @@ def upsample_to_file(
         chunk_samples: Input samples up-sampled at a time (default: 20 s of the log); the output
             does not depend on it.
         keep_bytes: An output of at most this many bytes is computed once and kept in memory until
-            written (default :data:`mirrorkit.upsampling.STREAM_KEEP_BYTES`); a longer one is computed
-            again piece by piece. The output does not depend on it.
+            written (default :data:`mirrorkit.upsampling.upsampler.STREAM_KEEP_BYTES`); a longer one is
+            computed again piece by piece. The output does not depend on it.
 
     Raises:
         InputError: as :func:`inspect`. OutputError: as :func:`mirrorkit.io.outputs.open_trajectory`.
     """
     from mirrorkit.io.outputs import check_trajectory_output, open_trajectory
-    from mirrorkit.upsampling import STREAM_KEEP_BYTES, StreamedUpsample
+    from mirrorkit.upsampling.upsampler import STREAM_KEEP_BYTES, StreamedUpsample
 
     check_trajectory_output(output, force=force, inputs=(path,))
     report = progress or _no_progress
@@ -345,9 +346,10 @@ def load_arm(config: VerifyConfig) -> Robot:
     """The arm of the ``[robot]`` and ``[limits]`` tables: one that can follow a 6-D pose.
 
     Raises:
-        ModelError: as :func:`mirrorkit.robot.load_robot` and :func:`mirrorkit.robot.require_pose_arm`.
+        ModelError: as :func:`mirrorkit.robot.model.load_robot` and
+            :func:`mirrorkit.robot.model.require_pose_arm`.
     """
-    from mirrorkit.robot import load_robot, require_pose_arm
+    from mirrorkit.robot.model import load_robot, require_pose_arm
 
     robot = load_robot(
         config.robot.name,
@@ -372,8 +374,8 @@ def verify_inspection(
 ) -> VerifyRun:
     """:func:`verify` of a log already read and cleaned, on a loaded arm (the advice search runs
     it again and again with other settings)."""
-    from mirrorkit.upsampling import upsample
-    from mirrorkit.verdict import Verdict
+    from mirrorkit.upsampling.upsampler import upsample
+    from mirrorkit.verification.verdict import Verdict
 
     report = progress or _no_progress
     fitted = fit(inspection, robot, config)
@@ -474,8 +476,8 @@ def verify_inspection_streamed(
     """:func:`verify_streamed` of a log already read and cleaned, on a loaded arm (the advice
     search runs it again and again with other settings, in bounded memory); ``inspection`` is left
     as it is."""
-    from mirrorkit.upsampling import STREAM_MAX_TICKS, StreamedUpsample, Trajectory
-    from mirrorkit.verdict import Verdict
+    from mirrorkit.upsampling.upsampler import STREAM_MAX_TICKS, StreamedUpsample, Trajectory
+    from mirrorkit.verification.verdict import Verdict
 
     report = progress or _no_progress
     fitted = fit(inspection, robot, config)
@@ -624,17 +626,17 @@ def render_streamed(
 ) -> tuple[VerifySummary, RecordingInfo]:
     """:func:`verify_streamed` with the SLERP stage, every piece logged to a rerun recording written
     to ``output`` as it comes (the caller makes the file atomic): bounded memory whatever the log's
-    length, and the data of :func:`mirrorkit.recording.write_recording` of :func:`verify`'s run.
+    length, and the data of :func:`mirrorkit.reporting.recording.write_recording` of :func:`verify`'s run.
 
     Returns:
-        What :func:`verify_streamed` found, and what :func:`mirrorkit.recording.write_recording` says
-        of the file.
+        What :func:`verify_streamed` found, and what
+        :func:`mirrorkit.reporting.recording.write_recording` says of the file.
 
     Raises:
         ConfigError: ``rate_3d_hz`` out of range (before any work). ModelError, InputError,
-        OSError: as :func:`verify_streamed` and :func:`mirrorkit.recording.write_recording`.
+        OSError: as :func:`verify_streamed` and :func:`mirrorkit.reporting.recording.write_recording`.
     """
-    from mirrorkit.recording import RecordingWriter
+    from mirrorkit.reporting.recording import RecordingWriter
 
     with RecordingWriter(output, rate_3d_hz=rate_3d_hz) as recording:
         summary = verify_streamed(
@@ -671,9 +673,9 @@ class Fitted:
 
 def fit(inspection: Inspection, robot: Robot, config: VerifyConfig) -> Fitted:
     """Retarget a log to the arm (placing it first with ``place = "auto"``)."""
-    from mirrorkit.placement import place
-    from mirrorkit.retarget import retarget, velocities, vertical_axis_finding
-    from mirrorkit.upsampling import Trajectory, first_part
+    from mirrorkit.motion.placement import place
+    from mirrorkit.motion.retarget import retarget, velocities, vertical_axis_finding
+    from mirrorkit.upsampling.upsampler import Trajectory, first_part
 
     calibration = config.calibration
     hint = vertical_axis_finding(inspection.stream, calibration)
@@ -718,8 +720,8 @@ class JointMotion:
     """
 
     def __init__(self, robot: Robot, config: VerifyConfig, step_s: float) -> None:
-        from mirrorkit.dynamics import VelocityLag
-        from mirrorkit.ik import IKFindings
+        from mirrorkit.motion.ik import IKFindings
+        from mirrorkit.robot.dynamics import VelocityLag
 
         self.robot, self.config = robot, config
         self.findings = IKFindings(robot, config.ik)
@@ -736,7 +738,7 @@ class JointMotion:
 
     def solve(self, traj: TrajectoryLike) -> JointTrajectory:
         """The joint motion of the next piece of the command (the IK)."""
-        from mirrorkit.ik import solve_ik
+        from mirrorkit.motion.ik import solve_ik
 
         joints = solve_ik(
             self.robot,
@@ -755,7 +757,7 @@ class JointMotion:
     def simulate(self, joints: JointTrajectory) -> tuple[FloatArray, Rollout]:
         """The torques of the next piece of the joint motion (RNEA) and the simulated arm following
         it (pieces in order, as :meth:`solve` gave them)."""
-        from mirrorkit.dynamics import inverse_dynamics, rollout
+        from mirrorkit.robot.dynamics import inverse_dynamics, rollout
 
         tau = inverse_dynamics(self.robot, joints.q, joints.dq, joints.ddq)
         sim = rollout(

@@ -2,7 +2,7 @@
 against (to 1e-12) in ``tests/test_upsample.py`` — and the test logs the upsampler tests share.
 
 :func:`reference_upsample` goes one tick at a time, one input sample at a time, written for reading
-rather than speed. It shares only the frequency observer (:class:`mirrorkit.rate.FrequencyObserver`)
+rather than speed. It shares only the frequency observer (:class:`mirrorkit.prepare.rate.FrequencyObserver`)
 and the quaternion helpers with the real implementation; SLERP is written as the paper's eq. (3)
 with the sign rule (2), not as the exponential map the kernel uses, and the logarithm with atan2,
 not with the kernel's series.
@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mirrorkit import quat
-from mirrorkit.rate import FrequencyObserver
-from mirrorkit.stream import PoseStream, Source
-from mirrorkit.upsampling import Trajectory, UpsampleParams
+from mirrorkit.core import quat
+from mirrorkit.core.stream import PoseStream, Source
+from mirrorkit.prepare.rate import FrequencyObserver
+from mirrorkit.upsampling.upsampler import Trajectory, UpsampleParams
 
 IGNORED, TARGET, REJECTED, JUMP = 0, 1, 2, 3
 GUARD_COUNT_REL = 1e-6
@@ -372,7 +372,7 @@ def random_log(
 
 
 def assert_guarantees(traj: Trajectory, params: UpsampleParams, *, rel: float = 1e-6) -> None:
-    """Assert what :mod:`mirrorkit.upsampling` promises of every output (docs/algorithm.md).
+    """Assert what :mod:`mirrorkit.upsampling.upsampler` promises of every output (docs/algorithm.md).
 
     The exact grid; unit quaternions (1e-12) in one hemisphere from sample to sample; the reported
     velocities are the finite differences of the poses; and for the limited methods |ω| ≤ ω_max and

@@ -19,7 +19,7 @@ import writers_vicon
 from mirrorkit.advice import _sig2, with_options
 from mirrorkit.cli.main import cli
 from mirrorkit.io.outputs import write_trajectory
-from mirrorkit.robot import load_robot
+from mirrorkit.robot.model import load_robot
 
 PYOMECA_MARKERS = "Daphnee:STYLr,Daphnee:INDEX,Daphnee:LATH"
 
@@ -178,11 +178,11 @@ def test_the_up_axis_is_suggested_from_the_reader_or_the_positions() -> None:
     from mirrorkit import pipeline
     from mirrorkit.advice import _suggested_up
     from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig
-    from mirrorkit.dynamics import ImpedanceParams
-    from mirrorkit.ik import IKParams
-    from mirrorkit.retarget import Calibration
-    from mirrorkit.stream import Selection
-    from mirrorkit.upsampling import UpsampleParams
+    from mirrorkit.core.stream import Selection
+    from mirrorkit.motion.ik import IKParams
+    from mirrorkit.motion.retarget import Calibration
+    from mirrorkit.robot.dynamics import ImpedanceParams
+    from mirrorkit.upsampling.upsampler import UpsampleParams
 
     def config(up: str) -> VerifyConfig:
         return VerifyConfig(
@@ -266,7 +266,7 @@ def test_a_near_singular_home_is_advised_the_well_conditioned_one(tmp_path: Path
 
 
 def test_the_markdown_offers_config_lines_only_for_a_placement_that_passes() -> None:
-    from mirrorkit.report import advice_markdown
+    from mirrorkit.reporting.report import advice_markdown
 
     lines = ["[retarget]", "q_base_tracker = [0.0, 0.0, 0.9, 0.4]", "anchor_offset_m = [0.1, 0.1, 0.0]"]
     fails = {

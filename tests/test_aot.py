@@ -1,4 +1,4 @@
-"""The kernels built ahead of time (``mirrorkit/_aot.py``), the up-sampler's and the CSV
+"""The kernels built ahead of time (``mirrorkit/kernels/aot.py``), the up-sampler's and the CSV
 formatter's: the same bits as the jitted kernels, loaded without numba, found only for their own
 sources, and guarded against wrong types.
 
@@ -24,12 +24,13 @@ from hypothesis import strategies as st
 from reference_upsample import random_log
 from test_upsample_properties import params_strategy
 
-from mirrorkit import _aot, pipeline
-from mirrorkit import _upsample_kernel as jit
-from mirrorkit import upsampling as U
-from mirrorkit.io import _csv_kernel as csv_jit
+from mirrorkit import pipeline
+from mirrorkit.core.stream import PoseStream, Selection
 from mirrorkit.io import csv_format
-from mirrorkit.stream import PoseStream, Selection
+from mirrorkit.kernels import aot as _aot
+from mirrorkit.kernels import csv_rows as csv_jit
+from mirrorkit.kernels import upsample as jit
+from mirrorkit.upsampling import upsampler as U
 
 FIELDS = ("t_ns", "p", "q", "v", "w", "p_slerp", "q_slerp")
 
@@ -356,12 +357,16 @@ def test_a_damaged_build_is_not_loaded_and_the_jitted_kernel_serves(
     assert done.returncode == 0, done.stderr
     assert out.read_bytes() == jitted.read_bytes()
     monkeypatch.delenv("MIRRORKIT_AOT")
-    if how == "no recorded hash":  # `python -m mirrorkit._aot` builds it again, and it is loaded
+    if how == "no recorded hash":  # `python -m mirrorkit.kernels.aot` builds it again, and it is loaded
         scratch = tmp_path / "tmp"  # and leaves nothing in the temporary folder (temp.c, temp.o before)
         scratch.mkdir()
         env = {**os.environ, "TMPDIR": str(scratch)}
         subprocess.run(
-            [sys.executable, "-m", "mirrorkit._aot"], check=True, timeout=600, env=env, capture_output=True
+            [sys.executable, "-m", "mirrorkit.kernels.aot"],
+            check=True,
+            timeout=600,
+            env=env,
+            capture_output=True,
         )
         assert _aot.verified(_aot.UPSAMPLE) is True and _aot.load() is not None
         assert list(scratch.iterdir()) == []

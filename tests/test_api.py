@@ -100,7 +100,12 @@ def test_every_public_name_exists_and_none_shadows_another() -> None:
     # A stage module named like a public function would replace it on the package when imported.
     import importlib
 
-    for module in ("mirrorkit.pipeline", "mirrorkit.recording", "mirrorkit.upsampling", "mirrorkit.batch"):
+    for module in (
+        "mirrorkit.pipeline",
+        "mirrorkit.reporting.recording",
+        "mirrorkit.upsampling.upsampler",
+        "mirrorkit.batch.runner",
+    ):
         importlib.import_module(module)
     for name in ("inspect", "upsample", "verify", "render", "load_config"):
         assert callable(getattr(mirrorkit, name)) and not isinstance(

@@ -14,8 +14,9 @@ import pytest
 from click.testing import CliRunner
 from conftest import FIXTURES, REALDATA
 
-from mirrorkit import batch, plots
+from mirrorkit.batch import runner as batch
 from mirrorkit.cli.main import cli
+from mirrorkit.reporting import plots
 
 DEMO = str(FIXTURES / "demo.toml")
 SVG = "{http://www.w3.org/2000/svg}"

@@ -19,7 +19,7 @@ from conftest import FIXTURES, ROOT
 from test_batch_signals import MIRRORKIT, _rows, logs  # noqa: F401 - logs: the fixture
 from test_cli import assert_one_line_error, run
 
-from mirrorkit import batch
+from mirrorkit.batch import runner as batch
 
 distributed = pytest.importorskip(
     "distributed", reason="the cluster extra (dask[distributed]) is not installed"

@@ -19,7 +19,7 @@ import pytest
 from click.testing import CliRunner
 from conftest import FIXTURES
 
-from mirrorkit import batch
+from mirrorkit.batch import runner as batch
 from mirrorkit.cli import many
 from mirrorkit.cli.main import cli
 

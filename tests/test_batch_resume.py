@@ -66,7 +66,7 @@ def test_a_summary_placed_by_another_batch_meanwhile_is_not_replaced(
     other's summary without --force (the check before the work cannot see the race)."""
     from click.testing import CliRunner
 
-    from mirrorkit import batch
+    from mirrorkit.batch import runner as batch
     from mirrorkit.cli.main import cli
 
     out = tmp_path / "out"
@@ -93,7 +93,7 @@ def test_a_row_that_cannot_be_written_is_that_logs_error_and_the_batch_goes_on(
     from click.testing import CliRunner
 
     from mirrorkit.cli.main import cli
-    from mirrorkit.errors import OutputError
+    from mirrorkit.core.errors import OutputError
     from mirrorkit.io import outputs
 
     real = outputs.write_text

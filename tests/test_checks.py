@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from mirrorkit import checks
+from mirrorkit.verification import checks
 
 T = np.arange(5, dtype=np.int64) * 1_000_000
 
@@ -118,7 +118,7 @@ def test_bound_agrees_with_the_obvious_count(values: np.ndarray, limit: float) -
 
 
 def test_the_markdown_margin_of_a_passing_check_at_its_limit_is_zero() -> None:
-    from mirrorkit.report import margin_text
+    from mirrorkit.reporting.report import margin_text
 
     held = checks.bound("joint_velocity", "rad/s", T, [1.0, 2.0 * (1 + 5e-10), 0.0, 0.0, 0.0], 2.0)
     assert held.passed and margin_text(held.to_json()) == "0.0 %"

@@ -7,10 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mirrorkit import quat
-from mirrorkit.clean import clean
-from mirrorkit.errors import InputError
-from mirrorkit.stream import PoseStream, Source
+from mirrorkit.core import quat
+from mirrorkit.core.errors import InputError
+from mirrorkit.core.stream import PoseStream, Source
+from mirrorkit.prepare.clean import clean
 
 SRC = Source(path="hand.csv", format="test", name="Hand")
 

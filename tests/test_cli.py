@@ -115,7 +115,7 @@ def test_unknown_error_is_exit_4_without_traceback(monkeypatch: pytest.MonkeyPat
 def test_a_broken_contract_inside_the_pipeline_is_exit_4(monkeypatch: pytest.MonkeyPatch) -> None:
     # Wrong shapes handed to a stage are a bug of its caller: ValueError, so exit 4 (not 3, which
     # would blame the input).
-    from mirrorkit import dynamics
+    from mirrorkit.robot.model import dynamics
 
     real = dynamics.inverse_dynamics
 
@@ -249,7 +249,7 @@ def test_progress_bar_only_after_a_while_and_only_when_enabled(monkeypatch: pyte
 def test_info_text_reads_right_without_a_rate_and_with_one_stretch() -> None:
     from mirrorkit import pipeline
     from mirrorkit.cli.text import format_info
-    from mirrorkit.stream import Selection
+    from mirrorkit.core.stream import Selection
 
     info = pipeline.inspect(FIXTURES / "hand_nexus.csv", Selection(subject="Hand")).to_json()
     info.update(rate_hz=None, held_samples=1, holds=[{"start_s": 1.0, "end_s": 2.0, "samples": 1}])

@@ -13,12 +13,12 @@ import pytest
 from conftest import FIXTURES
 
 from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig, load_upsample, load_verify
-from mirrorkit.dynamics import ImpedanceParams
-from mirrorkit.errors import ConfigError
-from mirrorkit.ik import IKParams
-from mirrorkit.limit_profiles import FRANKA_CARTESIAN_LIMITS
-from mirrorkit.retarget import Calibration
-from mirrorkit.upsampling import UpsampleParams
+from mirrorkit.core.errors import ConfigError
+from mirrorkit.core.limit_profiles import FRANKA_CARTESIAN_LIMITS
+from mirrorkit.motion.ik import IKParams
+from mirrorkit.motion.retarget import Calibration
+from mirrorkit.robot.dynamics import ImpedanceParams
+from mirrorkit.upsampling.upsampler import UpsampleParams
 
 LAYERS = ("profile", "file", "option")
 

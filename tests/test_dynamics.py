@@ -7,17 +7,17 @@ import pinocchio as pin
 import pytest
 from test_ik import PERIOD_NS, smooth_joint_trajectory
 
-from mirrorkit import _dynamics_kernel
-from mirrorkit.dynamics import (
+from mirrorkit.core.errors import ConfigError
+from mirrorkit.kernels import dynamics as _dynamics_kernel
+from mirrorkit.motion.ik import solve_ik
+from mirrorkit.robot.dynamics import (
     ImpedanceParams,
     VelocityLag,
     _lag_s,
     inverse_dynamics,
     rollout,
 )
-from mirrorkit.errors import ConfigError
-from mirrorkit.ik import solve_ik
-from mirrorkit.robot import Robot, forward_kinematics, load_robot
+from mirrorkit.robot.model import Robot, forward_kinematics, load_robot
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""The error hierarchy (mirrorkit.errors): structured places, limit errors with their data, and the
+"""The error hierarchy (mirrorkit.core.errors): structured places, limit errors with their data, and the
 one-line message built from them."""
 
 from __future__ import annotations
@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mirrorkit.errors import ConfigError, InputError, ModelError, NotWithinLimits, Place
+from mirrorkit.core.errors import ConfigError, InputError, ModelError, NotWithinLimits, Place
+from mirrorkit.core.stream import PoseStream, Source
 from mirrorkit.io import read_log
-from mirrorkit.stream import PoseStream, Source
-from mirrorkit.upsampling import UpsampleParams, Upsampler
+from mirrorkit.upsampling.upsampler import UpsampleParams, Upsampler
 
 
 @pytest.mark.parametrize(

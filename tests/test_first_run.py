@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 from conftest import FIXTURES
 
-from mirrorkit import _jit_cache
 from mirrorkit.cli import progress
+from mirrorkit.kernels import jit_cache as _jit_cache
 
 NOTICE = "first run here: compiling the numba kernels once"
 
@@ -30,9 +30,9 @@ def test_an_empty_cache_is_cold_and_a_compiled_kernel_is_then_cached(tmp_path: P
     child = (
         "import json, numpy as np\n"
         "from mirrorkit import _jit_cache, _envelope_kernel as k\n"
-        "before = _jit_cache.is_cached('mirrorkit._envelope_kernel', 'envelope_indices')\n"
+        "before = _jit_cache.is_cached('mirrorkit.kernels.envelope', 'envelope_indices')\n"
         "k.envelope_indices(np.zeros((4, 2)), 2)\n"
-        "after = _jit_cache.is_cached('mirrorkit._envelope_kernel', 'envelope_indices')\n"
+        "after = _jit_cache.is_cached('mirrorkit.kernels.envelope', 'envelope_indices')\n"
         "print(json.dumps([before, after]))\n"
     )
     run = [sys.executable, "-c", child]
@@ -52,7 +52,7 @@ def test_a_garbage_index_counts_as_cold(tmp_path: Path) -> None:
         "from mirrorkit import _jit_cache, _envelope_kernel as k\n"
         "index = k.envelope_indices._cache._cache_file._index_path\n"
         "open(index, 'wb').write(b'not a pickle')\n"
-        "print(_jit_cache.is_cached('mirrorkit._envelope_kernel', 'envelope_indices'))\n"
+        "print(_jit_cache.is_cached('mirrorkit.kernels.envelope', 'envelope_indices'))\n"
     )
     done = subprocess.run(
         [sys.executable, "-c", child],
@@ -125,9 +125,9 @@ def test_the_bar_keeps_moving_while_kernels_compile_and_stops_saying_so_after(
     monkeypatch.setattr(progress, "SHOW_AFTER_S", 0.0)
     monkeypatch.setattr(progress, "TICK_S", 0.05)
     compiled_at = time.monotonic() + 0.6
-    monkeypatch.setattr(_jit_cache, "cold", lambda kernels: ["mirrorkit._ik_kernel"])
+    monkeypatch.setattr(_jit_cache, "cold", lambda kernels: ["mirrorkit.kernels.ik"])
     monkeypatch.setattr(_jit_cache, "is_cached", lambda m, f: time.monotonic() > compiled_at)
-    with progress.progress_bar(False, [("mirrorkit._ik_kernel", "solve_trajectory")]) as bar:
+    with progress.progress_bar(False, [("mirrorkit.kernels.ik", "solve_trajectory")]) as bar:
         bar("ik", 0.32)  # then nothing reports progress while the kernel compiles
         time.sleep(0.4)
         during = terminal.getvalue()
@@ -146,6 +146,6 @@ def test_a_warm_cache_prints_nothing(monkeypatch: pytest.MonkeyPatch) -> None:
     terminal = _Terminal()
     monkeypatch.setattr(sys, "stderr", terminal)
     monkeypatch.setattr(_jit_cache, "cold", lambda kernels: [])
-    with progress.progress_bar(True, [("mirrorkit._ik_kernel", "solve_trajectory")]):
+    with progress.progress_bar(True, [("mirrorkit.kernels.ik", "solve_trajectory")]):
         pass
     assert terminal.getvalue() == ""

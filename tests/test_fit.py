@@ -13,12 +13,12 @@ import pytest
 from click.testing import CliRunner
 from conftest import FIXTURES, ROOT
 
-from mirrorkit import quat
 from mirrorkit.cli.main import cli
-from mirrorkit.placement import place
-from mirrorkit.retarget import Calibration
-from mirrorkit.robot import load_robot
-from mirrorkit.stream import PoseStream, Source
+from mirrorkit.core import quat
+from mirrorkit.core.stream import PoseStream, Source
+from mirrorkit.motion.placement import place
+from mirrorkit.motion.retarget import Calibration
+from mirrorkit.robot.model import load_robot
 
 sys.path.insert(0, str(ROOT / "fixtures"))
 import writers_optitrack

@@ -21,8 +21,8 @@ from click.testing import CliRunner
 from conftest import FIXTURES
 
 from mirrorkit.cli.main import cli
+from mirrorkit.core.stream import Selection
 from mirrorkit.io import read_log
-from mirrorkit.stream import Selection
 
 sys.path.insert(0, str(FIXTURES))
 import generate

@@ -29,9 +29,9 @@ from hostile import (
     tracker_rows,
 )
 
-from mirrorkit.errors import OutputError
+from mirrorkit.core.errors import OutputError
 from mirrorkit.io.outputs import Outputs
-from mirrorkit.robot import example_robot_data_file
+from mirrorkit.robot.model import example_robot_data_file
 
 NEXUS = FIXTURES / "hand_nexus.csv"
 MIRRORKIT = (sys.executable, "-c", "from mirrorkit.cli.main import main; main()")
@@ -473,7 +473,7 @@ def test_a_signal_during_writing_leaves_nothing_and_exits_128_plus_signum(
 
 def test_verify_limits_interrupted_at_its_last_output_writes_none(tmp_path: Path) -> None:
     log = tracker_csv(tmp_path / "t.csv")
-    script = signal_script("mirrorkit.report:report_markdown", "SIGTERM")
+    script = signal_script("mirrorkit.reporting.report:report_markdown", "SIGTERM")
     outs = ["--report", "r.json", "--markdown", "r.md", "--joints-out", "j.csv"]
     done = subprocess.run(
         [sys.executable, "-c", script, "verify-limits", str(log), *outs, "-q"],
@@ -491,7 +491,7 @@ def test_render_interrupted_midway_leaves_no_partial_recording(tmp_path: Path, t
     """A stop signal once the first bytes of the recording are in its temporary file, or all of
     them: exit 143, nothing left."""
     log = tracker_csv(tmp_path / "t.csv")
-    script = signal_script(f"mirrorkit.recording:{target}", "SIGTERM")
+    script = signal_script(f"mirrorkit.reporting.recording:{target}", "SIGTERM")
     done = subprocess.run(
         [sys.executable, "-c", script, "render", str(log), "-o", "x.rrd", "-q"],
         capture_output=True,
@@ -810,11 +810,11 @@ def test_numbers_still_parse_in_every_ascii_form(tmp_path: Path) -> None:
 
 def test_every_key_has_a_range_and_docs_cli_lists_it() -> None:
     from mirrorkit.config import KEYS, CheckParams, RobotSpec
-    from mirrorkit.dynamics import ImpedanceParams
-    from mirrorkit.ik import IKParams
-    from mirrorkit.retarget import Calibration
-    from mirrorkit.robot import LIMIT_KEYS
-    from mirrorkit.upsampling import UpsampleParams
+    from mirrorkit.motion.ik import IKParams
+    from mirrorkit.motion.retarget import Calibration
+    from mirrorkit.robot.dynamics import ImpedanceParams
+    from mirrorkit.robot.model import LIMIT_KEYS
+    from mirrorkit.upsampling.upsampler import UpsampleParams
 
     fields = {
         "upsample": UpsampleParams,

@@ -20,7 +20,7 @@ import pytest
 from conftest import FIXTURES
 from hostile import McapPlan, mcap_file, mirrorkit, npz_member, ros1_bomb, ros1_nsec
 
-from mirrorkit.errors import InputError
+from mirrorkit.core.errors import InputError
 from mirrorkit.io import bounds
 
 MIB = 1 << 20

@@ -11,11 +11,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mirrorkit import _kinematics_kernel
-from mirrorkit._joint_limits_kernel import BY_POSITION
-from mirrorkit.errors import ConfigError, InputError, NotWithinLimits
-from mirrorkit.ik import IKParams, JointTrajectory, solve_ik
-from mirrorkit.robot import Robot, forward_kinematics, load_robot
+from mirrorkit.core.errors import ConfigError, InputError, NotWithinLimits
+from mirrorkit.kernels import kinematics as _kinematics_kernel
+from mirrorkit.kernels.joint_limits import BY_POSITION
+from mirrorkit.motion.ik import IKParams, JointTrajectory, solve_ik
+from mirrorkit.robot.model import Robot, forward_kinematics, load_robot
 
 PERIOD_NS = 1_000_000
 
@@ -341,7 +341,7 @@ def test_random_targets_never_break_a_joint_limit(
 def test_solve_poses_reaches_each_pose_on_its_own(panda: Robot) -> None:
     """Poses far apart, each the FK of a random configuration: every one is reached, the first the
     same as solve_ik's static solve of a first sample, and an unreachable one is reported as such."""
-    from mirrorkit.ik import solve_poses
+    from mirrorkit.motion.ik import solve_poses
 
     rng = np.random.default_rng(7)
     lim = panda.limits

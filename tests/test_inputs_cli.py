@@ -359,7 +359,7 @@ def test_hints_of_info_and_upsample_name_only_options_they_take(tmp_path: Path) 
 def test_an_error_line_names_at_most_twenty_streams_and_points_to_info(tmp_path: Path) -> None:
     """A file of 346 streams and a selection that names none: the line names the first 20 and
     says how many more `mirrorkit info` lists, instead of 17 KB of names; the error keeps all."""
-    from mirrorkit.errors import SelectionError
+    from mirrorkit.core.errors import SelectionError
     from mirrorkit.io import selection
 
     names = [f"/body_{k:03d}/pose" for k in range(346)]

@@ -16,10 +16,10 @@ from conftest import FIXTURES, assert_stream, random_poses, realdata
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mirrorkit.errors import InputError, MirrorkitError, SelectionError
+from mirrorkit.core.errors import InputError, MirrorkitError, SelectionError
+from mirrorkit.core.stream import Selection
 from mirrorkit.io import mcap as mcap_reader
 from mirrorkit.io import read_log, rosmsg
-from mirrorkit.stream import Selection
 
 sys.path.insert(0, str(FIXTURES))
 import writers_ros

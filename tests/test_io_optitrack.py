@@ -12,9 +12,9 @@ import pytest
 from conftest import FIXTURES
 from scipy.spatial.transform import Rotation
 
-from mirrorkit.errors import InputError, SelectionError
+from mirrorkit.core.errors import InputError, SelectionError
+from mirrorkit.core.stream import LogContents, Selection
 from mirrorkit.io import detect_format, read_log
-from mirrorkit.stream import LogContents, Selection
 
 sys.path.insert(0, str(FIXTURES))
 import writers_optitrack

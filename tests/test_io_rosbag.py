@@ -16,9 +16,9 @@ from conftest import FIXTURES, assert_stream, random_poses, realdata
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mirrorkit.errors import ConfigError, InputError, MirrorkitError, SelectionError
+from mirrorkit.core.errors import ConfigError, InputError, MirrorkitError, SelectionError
+from mirrorkit.core.stream import Selection
 from mirrorkit.io import read_log, rosbag, rosmsg
-from mirrorkit.stream import Selection
 
 sys.path.insert(0, str(FIXTURES))
 import writers_ros

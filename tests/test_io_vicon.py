@@ -14,10 +14,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from mirrorkit.errors import InputError, SelectionError
+from mirrorkit.core.errors import InputError, SelectionError
+from mirrorkit.core.stream import LogContents, Selection
 from mirrorkit.io import read_log
 from mirrorkit.io.vicon import helical_to_quat
-from mirrorkit.stream import LogContents, Selection
 
 sys.path.insert(0, str(FIXTURES))
 from writers_vicon import (
@@ -206,7 +206,7 @@ def test_helical_flip_near_180_degrees_is_the_same_rotation(tmp_path: Path) -> N
     path = write_nexus_segments_csv(tmp_path / "flip.csv", None, np.zeros((4, 3)), q_true, None)
     q = read_log(path).stream.q
     assert _same_rotation(q, q_true, atol=1e-12)
-    assert np.dot(q[1], q[2]) < -0.99  # hemisphere jump left for mirrorkit.clean
+    assert np.dot(q[1], q[2]) < -0.99  # hemisphere jump left for mirrorkit.prepare.clean
 
 
 # --- blocks and selection --------------------------------------------------------------------------

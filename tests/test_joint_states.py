@@ -13,7 +13,7 @@ from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
 from mirrorkit.cli.main import cli
-from mirrorkit.errors import OutputError
+from mirrorkit.core.errors import OutputError
 from mirrorkit.io.joint_states import TOPIC, joint_state_cdr, write_joint_states
 from mirrorkit.io.outputs import write_trajectory
 

@@ -14,8 +14,8 @@ import pytest
 from click.testing import CliRunner
 from conftest import FIXTURES, realdata
 
+from mirrorkit.batch.manifest import COLUMNS, read_manifest
 from mirrorkit.cli.main import cli
-from mirrorkit.manifest import COLUMNS, read_manifest
 
 XHTML = "{http://www.w3.org/1999/xhtml}"
 SVG = "{http://www.w3.org/2000/svg}"

@@ -22,8 +22,8 @@ from conftest import FIXTURES, ROOT
 # of the joint limits and one of the up-sampler are called, and where their caches are and whether
 # they were loaded from there is printed.
 CHILD = """
-import json, mirrorkit, mirrorkit.dynamics
-from mirrorkit import _joint_limits_kernel as jl, _upsample_kernel as uk
+import json, mirrorkit, mirrorkit.robot.dynamics
+from mirrorkit.kernels import joint_limits as jl, upsample as uk
 jl.reach(2.0, 10.0, 5000.0, 1e-3)
 uk._axis_angle(1.0, 0.0, 0.0, 0.0)
 stats = [jl.reach.stats, uk._axis_angle.stats]
@@ -124,9 +124,9 @@ def test_a_damaged_cache_entry_is_compiled_again_with_one_line(tmp_path: Path) -
     fresh = tmp_path / "fresh"
     env = _environment(tmp_path, NUMBA_CACHE_DIR=str(fresh))
     assert _run(env, tmp_path)["misses"] == 2
-    (index,) = fresh.rglob("_joint_limits_kernel.reach-*.nbi")
+    (index,) = fresh.rglob("joint_limits.reach-*.nbi")
     index.write_bytes(index.read_bytes()[:20])
-    (data,) = fresh.rglob("_upsample_kernel._axis_angle-*.nbc")
+    (data,) = fresh.rglob("upsample._axis_angle-*.nbc")
     data.write_bytes(b"garbage\n")
     done = subprocess.run(
         [sys.executable, "-c", CHILD], env=env, cwd=tmp_path, capture_output=True, text=True, timeout=300
@@ -134,8 +134,8 @@ def test_a_damaged_cache_entry_is_compiled_again_with_one_line(tmp_path: Path) -
     assert done.returncode == 0, done.stderr
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 2 and "Traceback" not in done.stderr, done.stderr
-    assert "mirrorkit: note: numba's cache of mirrorkit._joint_limits_kernel.reach is damaged" in lines[0]
-    assert "mirrorkit._upsample_kernel._axis_angle is damaged (" in lines[1]
+    assert "mirrorkit: note: numba's cache of mirrorkit.kernels.joint_limits.reach is damaged" in lines[0]
+    assert "mirrorkit.kernels.upsample._axis_angle is damaged (" in lines[1]
     assert json.loads(done.stdout.strip().splitlines()[-1])["misses"] == 2
     again = _run(env, tmp_path)
     assert again["hits"] == 2 and again["misses"] == 0

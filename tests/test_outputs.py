@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from mirrorkit.errors import OutputError, UsageError
+from mirrorkit.core.errors import OutputError, UsageError
 from mirrorkit.io.outputs import CSV_HEADER, MCAP_TOPIC, atomic_output, write_trajectory
 from mirrorkit.io.trajectory_csv import read_table
 

@@ -1,6 +1,6 @@
 """The payload at the tool: the dynamics, the simulated arm and the checks carry it, recomputed on
 a Pinocchio model with the body appended (``appendBodyToJoint``) and by hand (a point mass held
-against gravity), independently of :func:`mirrorkit.payload.attach`."""
+against gravity), independently of :func:`mirrorkit.robot.payload.attach`."""
 
 from __future__ import annotations
 
@@ -11,12 +11,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from mirrorkit import _dynamics_kernel
 from mirrorkit.config import RobotSpec, load_verify
-from mirrorkit.dynamics import inverse_dynamics, rollout
-from mirrorkit.errors import ConfigError
-from mirrorkit.payload import Payload
-from mirrorkit.robot import Robot, load_robot
+from mirrorkit.core.errors import ConfigError
+from mirrorkit.kernels import dynamics as _dynamics_kernel
+from mirrorkit.robot.dynamics import inverse_dynamics, rollout
+from mirrorkit.robot.model import Robot, load_robot
+from mirrorkit.robot.payload import Payload
 
 FIXTURES = Path(__file__).resolve().parent.parent / "fixtures"
 

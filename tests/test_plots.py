@@ -18,10 +18,11 @@ import pytest
 from click.testing import CliRunner
 from conftest import FIXTURES
 
-from mirrorkit import plots, quat
 from mirrorkit.cli.main import cli
+from mirrorkit.core import quat
 from mirrorkit.io.outputs import write_trajectory
-from mirrorkit.robot import load_robot
+from mirrorkit.reporting import plots
+from mirrorkit.robot.model import load_robot
 
 SVG = "{http://www.w3.org/2000/svg}"
 XHTML = "{http://www.w3.org/1999/xhtml}"
@@ -350,8 +351,8 @@ def test_summary_grid_reads_in_the_reports_convention_with_units_a_key_and_text_
     text under 10 px."""
     import copy
 
-    from mirrorkit import batch
-    from mirrorkit.report import report_markdown
+    from mirrorkit.batch import runner as batch
+    from mirrorkit.reporting.report import report_markdown
 
     reports = [json.loads(p.read_text()) for p in sorted((FIXTURES / "golden").glob("*.report.json"))][:3]
     reports.append(_report(failing))
@@ -400,7 +401,7 @@ def test_summary_grid_reads_in_the_reports_convention_with_units_a_key_and_text_
 
 
 def test_html_of_the_markdown_mirrorkit_writes() -> None:
-    from mirrorkit.markdown_html import markdown_html
+    from mirrorkit.reporting.markdown_html import markdown_html
 
     text = "\n".join(
         [
@@ -479,7 +480,7 @@ def test_strip_labels_cover_neither_each_other_nor_another_bar(seed: int) -> Non
 def test_the_strip_has_a_bar_at_the_worst_violation_however_short() -> None:
     """A torque rate beyond its limit in twelve long stretches and, worst of all, one sample of
     1 ms: only the longest ten stretches are drawn, and the one of the worst sample as well."""
-    from mirrorkit import checks
+    from mirrorkit.verification import checks
 
     robot = load_robot("panda")
     lim = robot.limits

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from mirrorkit import quat
+from mirrorkit.core import quat
 
 RNG = np.random.default_rng(7)
 

@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mirrorkit.rate import (
+from mirrorkit.core.stream import PoseStream, Source
+from mirrorkit.prepare.rate import (
     FrequencyObserver,
     changed_mask,
     estimate_rate,
@@ -16,7 +17,6 @@ from mirrorkit.rate import (
     rate_finding,
     timing_findings,
 )
-from mirrorkit.stream import PoseStream, Source
 
 SRC = Source(path="x", format="test", name="s")
 

@@ -15,13 +15,15 @@ import pyarrow as pa
 import pytest
 from conftest import FIXTURES
 
-from mirrorkit import pipeline, quat
+from mirrorkit import pipeline
 from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig
-from mirrorkit.dynamics import ImpedanceParams
-from mirrorkit.errors import ConfigError, ModelError, OutputError
-from mirrorkit.ik import IKParams
+from mirrorkit.core import quat
+from mirrorkit.core.errors import ConfigError, ModelError, OutputError
+from mirrorkit.core.stream import Selection
 from mirrorkit.io.outputs import write_trajectory
-from mirrorkit.recording import (
+from mirrorkit.motion.ik import IKParams
+from mirrorkit.motion.retarget import Calibration
+from mirrorkit.reporting.recording import (
     DEFAULT_RATE_3D_HZ,
     RecordingInfo,
     recording_id,
@@ -29,10 +31,9 @@ from mirrorkit.recording import (
     resolved_urdf,
     thin,
 )
-from mirrorkit.retarget import Calibration
-from mirrorkit.robot import forward_kinematics
-from mirrorkit.stream import Selection
-from mirrorkit.upsampling import UpsampleParams
+from mirrorkit.robot.dynamics import ImpedanceParams
+from mirrorkit.robot.model import forward_kinematics
+from mirrorkit.upsampling.upsampler import UpsampleParams
 
 RERUN = Path(sys.executable).parent / "rerun"
 LOG = FIXTURES / "hand_nexus.csv"
@@ -528,17 +529,17 @@ def test_the_bytes_reach_the_file_as_the_pieces_come(
 ) -> None:
     """The file grows piece by piece (rerun holds no whole recording), and is one RRD stream that
     rerun's CLI finds sound and equal to the whole run's recording, chunk for chunk."""
-    import mirrorkit.recording
+    import mirrorkit.reporting.recording
 
     sizes: list[int] = []
-    add = mirrorkit.recording.RecordingWriter.add
+    add = mirrorkit.reporting.recording.RecordingWriter.add
 
-    def measured(self: mirrorkit.recording.RecordingWriter, *args: Any) -> None:
+    def measured(self: mirrorkit.reporting.recording.RecordingWriter, *args: Any) -> None:
         add(self, *args)
         self._rec.flush()
         sizes.append(self.path.stat().st_size)
 
-    monkeypatch.setattr(mirrorkit.recording.RecordingWriter, "add", measured)
+    monkeypatch.setattr(mirrorkit.reporting.recording.RecordingWriter, "add", measured)
     out = tmp_path / "streamed.rrd"
     _, stats = pipeline.render_streamed(LOG, Selection(subject="Hand"), _config(), out)
     assert len(sizes) >= 2 and sizes == sorted(sizes) and sizes[0] < sizes[-1]
@@ -586,7 +587,7 @@ def test_render_of_many_logs_writes_one_recording_each(tmp_path: Path) -> None:
 
 
 def test_importing_the_module_does_not_import_rerun() -> None:
-    code = "import sys, mirrorkit.recording; print('rerun' in sys.modules)"
+    code = "import sys, mirrorkit.reporting.recording; print('rerun' in sys.modules)"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "False"
 

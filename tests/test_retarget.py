@@ -6,17 +6,23 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from mirrorkit import quat
-from mirrorkit.errors import ConfigError, InputError
-from mirrorkit.retarget import Calibration, first_valid_pose, retarget, retarget_arrays, vertical_axis_finding
-from mirrorkit.stream import PoseStream, Source
+from mirrorkit.core import quat
+from mirrorkit.core.errors import ConfigError, InputError
+from mirrorkit.core.stream import PoseStream, Source
+from mirrorkit.motion.retarget import (
+    Calibration,
+    first_valid_pose,
+    retarget,
+    retarget_arrays,
+    vertical_axis_finding,
+)
 
 HOME_P = np.array([0.3, 0.0, 0.5])
 HOME_Q = quat.from_xyzw(Rotation.from_euler("x", 180, degrees=True).as_quat())  # tool pointing down
 
 
 def _matrix(q_wxyz: np.ndarray) -> np.ndarray:
-    """Rotation matrices (scipy, independent of mirrorkit.quat)."""
+    """Rotation matrices (scipy, independent of mirrorkit.core.quat)."""
     return Rotation.from_quat(quat.to_xyzw(q_wxyz)).as_matrix()
 
 
@@ -362,7 +368,7 @@ CALIBRATIONS = [
 def test_a_stream_mapped_in_blocks_is_the_stream_mapped_whole(
     monkeypatch: pytest.MonkeyPatch, n: int, calibration: Calibration
 ) -> None:
-    import mirrorkit.retarget as retarget_module
+    import mirrorkit.motion.retarget as retarget_module
 
     rng = np.random.default_rng(n)
     p = rng.normal(0.0, 0.3, (n, 3))

@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from mirrorkit.errors import InputError
-from mirrorkit.rigid import RigidFitError, fit_rigid_body, kabsch, matrix_to_quat, reference_shape
+from mirrorkit.core.errors import InputError
+from mirrorkit.prepare.rigid import RigidFitError, fit_rigid_body, kabsch, matrix_to_quat, reference_shape
 
 
 def _motion(seed: int, n: int, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

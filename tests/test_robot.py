@@ -10,10 +10,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from mirrorkit import robot as robot_module
-from mirrorkit.errors import ConfigError, ModelError, NotWithinLimits
-from mirrorkit.limit_profiles import FRANKA_JOINT_LIMITS
-from mirrorkit.robot import (
+from mirrorkit.core.errors import ConfigError, ModelError, NotWithinLimits
+from mirrorkit.core.limit_profiles import FRANKA_JOINT_LIMITS
+from mirrorkit.robot import model as robot_module
+from mirrorkit.robot.model import (
     URDF_DEFAULT_DDDQ_MAX,
     URDF_DEFAULT_DDQ_MAX,
     forward_kinematics,

@@ -13,8 +13,8 @@ import pytest
 from conftest import FIXTURES
 from test_cli import assert_one_line_error, run
 
-from mirrorkit.errors import ModelError
-from mirrorkit.robot import example_robot_data_file, load_robot
+from mirrorkit.core.errors import ModelError
+from mirrorkit.robot.model import example_robot_data_file, load_robot
 
 PANDA = example_robot_data_file("robots/panda_description/urdf/panda.urdf")
 PANDA_SRDF = example_robot_data_file("robots/panda_description/srdf/panda.srdf")

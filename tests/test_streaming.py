@@ -10,10 +10,10 @@ import pytest
 from conftest import FIXTURES
 
 from mirrorkit import pipeline
-from mirrorkit.errors import UsageError
+from mirrorkit.core.errors import UsageError
+from mirrorkit.core.stream import PoseStream, Selection, Source
 from mirrorkit.io.outputs import write_trajectory
-from mirrorkit.stream import PoseStream, Selection, Source
-from mirrorkit.upsampling import StreamedUpsample, Trajectory, UpsampleParams, upsample
+from mirrorkit.upsampling.upsampler import StreamedUpsample, Trajectory, UpsampleParams, upsample
 
 LOG = FIXTURES / "hand_nexus.csv"
 SELECT = Selection(subject="Hand")

@@ -13,12 +13,12 @@ from conftest import FIXTURES
 
 from mirrorkit import pipeline
 from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig, build, load_config
-from mirrorkit.dynamics import ImpedanceParams
-from mirrorkit.ik import IKParams
+from mirrorkit.core.stream import Selection
 from mirrorkit.io.joints_out import open_joints
-from mirrorkit.retarget import Calibration
-from mirrorkit.stream import Selection
-from mirrorkit.upsampling import UpsampleParams
+from mirrorkit.motion.ik import IKParams
+from mirrorkit.motion.retarget import Calibration
+from mirrorkit.robot.dynamics import ImpedanceParams
+from mirrorkit.upsampling.upsampler import UpsampleParams
 
 LOG = FIXTURES / "hand_nexus.csv"
 SELECT = Selection(subject="Hand")
@@ -38,7 +38,7 @@ def _config(scale: float) -> VerifyConfig:
 
 
 def _whole(log: Path, select: Selection | None, config: VerifyConfig, joints: Path) -> str:
-    from mirrorkit.report import build_report, report_json
+    from mirrorkit.reporting.report import build_report, report_json
 
     run = pipeline.verify(log, select, config)
     with open_joints(joints, run.robot.joint_names) as out:
@@ -49,7 +49,7 @@ def _whole(log: Path, select: Selection | None, config: VerifyConfig, joints: Pa
 def _streamed(
     log: Path, select: Selection | None, config: VerifyConfig, joints: Path, chunk: int | None
 ) -> str:
-    from mirrorkit.report import build_report, report_json
+    from mirrorkit.reporting.report import build_report, report_json
 
     names = pipeline.load_arm(config).joint_names
     with open_joints(joints, names) as out:

@@ -16,9 +16,9 @@ import scipy.optimize
 from click.testing import CliRunner
 from conftest import FIXTURES
 
-from mirrorkit import _ik_kernel
 from mirrorkit.cli.main import cli
-from mirrorkit.robot import Robot, load_robot
+from mirrorkit.kernels import ik as _ik_kernel
+from mirrorkit.robot.model import Robot, load_robot
 
 
 @pytest.fixture(scope="module")
@@ -179,7 +179,7 @@ def test_with_a_payload_the_motion_keeps_the_torque_limits(tmp_path: Path) -> No
     appended (independently of the payload code)."""
     from test_payload import _appended
 
-    from mirrorkit.payload import Payload
+    from mirrorkit.robot.payload import Payload
 
     config = tmp_path / "c.toml"
     config.write_text(TORQUES_ON)

@@ -28,13 +28,13 @@ from reference_upsample import (
 from scipy.signal import find_peaks
 from scipy.spatial.transform import Rotation, Slerp
 
-from mirrorkit import quat
-from mirrorkit import upsampling as up
-from mirrorkit.clean import clean
-from mirrorkit.errors import ConfigError, InputError
+from mirrorkit.core import quat
+from mirrorkit.core.errors import ConfigError, InputError
+from mirrorkit.core.stream import PoseStream, Selection
 from mirrorkit.io import read_log
-from mirrorkit.stream import PoseStream, Selection
-from mirrorkit.upsampling import Trajectory, UpsampleParams, Upsampler, upsample
+from mirrorkit.prepare.clean import clean
+from mirrorkit.upsampling import upsampler as up
+from mirrorkit.upsampling.upsampler import Trajectory, UpsampleParams, Upsampler, upsample
 
 FIELDS = ("t_ns", "p", "q", "v", "w", "p_slerp", "q_slerp")
 
@@ -475,7 +475,7 @@ def test_import_does_not_load_numba_until_first_use() -> None:
     """With the jitted kernel (``MIRRORKIT_AOT=0``), numba loads with the first Upsampler; the
     kernel built ahead of time needs no numba at all (tests/test_aot.py)."""
     code = (
-        "import sys, mirrorkit.upsampling as u; assert 'numba' not in sys.modules; "
+        "import sys, mirrorkit.upsampling.upsampler as u; assert 'numba' not in sys.modules; "
         "u.Upsampler(); assert 'numba' in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True, env={**os.environ, "MIRRORKIT_AOT": "0"})

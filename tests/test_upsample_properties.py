@@ -12,9 +12,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from reference_upsample import SOURCE, assert_guarantees, random_log
 
-from mirrorkit import quat
-from mirrorkit.stream import PoseStream
-from mirrorkit.upsampling import MAX_TAIL_S, Trajectory, UpsampleParams, Upsampler
+from mirrorkit.core import quat
+from mirrorkit.core.stream import PoseStream
+from mirrorkit.upsampling.upsampler import MAX_TAIL_S, Trajectory, UpsampleParams, Upsampler
 
 FIELDS = ("p", "q", "v", "w", "p_slerp", "q_slerp")
 SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -13,10 +13,10 @@ import pytest
 from click.testing import CliRunner
 from conftest import FIXTURES
 
-from mirrorkit import quat
 from mirrorkit.cli.main import cli
+from mirrorkit.core import quat
 from mirrorkit.io.outputs import write_trajectory
-from mirrorkit.robot import load_robot
+from mirrorkit.robot.model import load_robot
 
 DT = 1e-3
 
@@ -287,7 +287,8 @@ def test_stamps_a_few_milliseconds_apart_fail_input_coverage(tmp_path: Path) -> 
 def test_an_exact_singularity_reads_as_words_not_inf() -> None:
     """The condition number at an exact singularity is infinite: the report and the batch summary
     say so in words instead of printing ``inf`` or ``inf× the limit``."""
-    from mirrorkit import batch, report
+    from mirrorkit.batch import runner as batch
+    from mirrorkit.reporting import report
 
     check = {
         "id": "singularity",
@@ -314,7 +315,7 @@ def test_limits_the_motion_holds_say_where_the_arm_ran_at_them(tmp_path: Path, p
     """joint_position/velocity/acceleration/jerk are held by construction: the report says so, with
     the share of the duration and the stretches where the arm ran at the limit (the joints file
     shows it there), not a margin of 0.1 %; the batch's worst margins leave them out."""
-    from mirrorkit.batch import row_from_report
+    from mirrorkit.batch.runner import row_from_report
 
     code, _ = _run(
         str(FIXTURES / "hand_nexus.csv"),

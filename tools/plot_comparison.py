@@ -1,5 +1,5 @@
 """Make the figures of docs/algorithm.md from the up-sampler itself, with matplotlib (the ``plots``
-extra) in mirrorkit's figure style (``mirrorkit.plots``: Agg, deterministic SVG).
+extra) in mirrorkit's figure style (``mirrorkit.reporting.plots``: Agg, deterministic SVG).
 
 - ``docs/figures/comparison.svg`` — the paper's comparison (its Figs. 3–5) on a 25 Hz test signal,
   one row per method: ``filter`` (stage 2 on the raw signal), ``slerp`` (stage 1 only) and
@@ -27,9 +27,9 @@ sys.path.insert(0, str(ROOT / "fixtures"))
 from motion import reach_and_grasp  # noqa: E402  (fixtures/motion.py)
 from reference_upsample import SOURCE, paper_signal  # noqa: E402  (tests/reference_upsample.py)
 
-from mirrorkit.plots import figure_style, svg_text  # noqa: E402
-from mirrorkit.stream import PoseStream  # noqa: E402
-from mirrorkit.upsampling import UpsampleParams, upsample  # noqa: E402
+from mirrorkit.core.stream import PoseStream  # noqa: E402
+from mirrorkit.reporting.plots import figure_style, svg_text  # noqa: E402
+from mirrorkit.upsampling.upsampler import UpsampleParams, upsample  # noqa: E402
 
 FIGURES = ROOT / "docs" / "figures"
 NATURAL_FREQUENCIES = (5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 60.0, 80.0)

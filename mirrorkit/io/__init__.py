@@ -9,9 +9,9 @@ import stat
 from pathlib import Path
 from typing import Any
 
-from mirrorkit.errors import InputError
+from mirrorkit.core.errors import InputError
+from mirrorkit.core.stream import LogContents, Selection
 from mirrorkit.io.csvtext import sniff_delimiter
-from mirrorkit.stream import LogContents, Selection
 
 _HEAD_BYTES = 4096
 

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from mirrorkit.errors import InputError
+from mirrorkit.core.errors import InputError
 
 #: The most a single chunk or NPZ member may inflate to [bytes] (writers cut chunks of ~1 MiB).
 MAX_CHUNK_BYTES = 256 << 20

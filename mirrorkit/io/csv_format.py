@@ -16,8 +16,8 @@ steps per chunk of rows:
 3. a second kernel renders the digits in ``%g``'s layout: fixed notation for −4 ≤ e < 12, else
    ``d.ddde±XX``; trailing zeros and a bare point removed; ``-0``, ``nan``, ``inf`` as Python.
 
-The kernels of steps 1 and 3 are in :mod:`mirrorkit.io._csv_kernel` (numba), or, built ahead of time
-at set-up, loaded without numba (:mod:`mirrorkit._aot`).
+The kernels of steps 1 and 3 are in :mod:`mirrorkit.kernels.csv_rows` (numba), or, built ahead of time
+at set-up, loaded without numba (:mod:`mirrorkit.kernels.aot`).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from typing import Any, BinaryIO
 import numpy as np
 import numpy.typing as npt
 
-from mirrorkit.io._csv_layout import DIGITS, MAX_INT_BYTES, MAX_VALUE_BYTES, OK, POW_RANGE, PYTHON
+from mirrorkit.kernels.csv_layout import DIGITS, MAX_INT_BYTES, MAX_VALUE_BYTES, OK, POW_RANGE, PYTHON
 
 #: Rows formatted per kernel call by :func:`csv_rows` (bounds the transient buffers).
 ROWS_PER_BLOCK = 65536
@@ -53,13 +53,13 @@ _POW_HI, _POW_LO = _pow10_table()
 @cache
 def _kernel() -> Any:
     """The compiled steps: their ahead-of-time build for the current sources if there is one
-    (loaded without numba, :mod:`mirrorkit._aot`), else the numba module (the same bytes)."""
-    from mirrorkit import _aot
+    (loaded without numba, :mod:`mirrorkit.kernels.aot`), else the numba module (the same bytes)."""
+    from mirrorkit.kernels import aot as _aot
 
     built = _aot.load_csv()
     if built is not None:
         return built
-    from mirrorkit.io import _csv_kernel
+    from mirrorkit.kernels import csv_rows as _csv_kernel
 
     return _csv_kernel
 

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mirrorkit.errors import InputError, Place
-from mirrorkit.stream import Finding, FloatArray
+from mirrorkit.core.errors import InputError, Place
+from mirrorkit.core.stream import Finding, FloatArray
 
 #: How many non-blank lines the delimiter is judged on.
 PROBE_LINES = 8

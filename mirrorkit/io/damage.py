@@ -3,7 +3,7 @@
 A truncated or corrupt bag or MCAP file does not always raise the library's own error: a length
 read past the end raises ``struct.error`` or ``EOFError``, a corrupt compressed chunk lz4's
 ``RuntimeError``, an offset beyond int64 ``OverflowError``. Each reader catches :data:`DAMAGE` plus
-its library's own errors and turns them into one :class:`~mirrorkit.errors.InputError` line with
+its library's own errors and turns them into one :class:`~mirrorkit.core.errors.InputError` line with
 :func:`error` (or :func:`message`).
 """
 
@@ -13,7 +13,7 @@ import re
 import struct
 from pathlib import Path
 
-from mirrorkit.errors import InputError, Place
+from mirrorkit.core.errors import InputError, Place
 
 #: What every binary reader treats as a damaged file (besides its library's own errors).
 DAMAGE: tuple[type[BaseException], ...] = (

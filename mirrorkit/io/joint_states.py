@@ -19,7 +19,7 @@ from typing import BinaryIO
 import numpy as np
 import numpy.typing as npt
 
-from mirrorkit.errors import OutputError
+from mirrorkit.core.errors import OutputError
 from mirrorkit.io.mcap_write import HEADER_DEFINITIONS
 from mirrorkit.io.outputs import atomic_output
 

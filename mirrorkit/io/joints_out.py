@@ -18,7 +18,7 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
-from mirrorkit.errors import OutputError
+from mirrorkit.core.errors import OutputError
 from mirrorkit.io.outputs import Outputs, atomic_output
 
 SUFFIXES = (".csv", ".mcap")

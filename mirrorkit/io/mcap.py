@@ -36,9 +36,9 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.summary import Summary
 from mcap_ros2._vendor.rosidl_adapter.parser import InvalidSpecification
 
-from mirrorkit.errors import InputError
+from mirrorkit.core.errors import InputError
+from mirrorkit.core.stream import T_NS_LIMIT, IntArray, LogContents, Selection
 from mirrorkit.io import bounds, damage, rosmsg
-from mirrorkit.stream import T_NS_LIMIT, IntArray, LogContents, Selection
 
 FOXGLOVE_KINDS = {
     "foxglove.PoseInFrame": "pose",
@@ -532,7 +532,7 @@ def _whole(value: Any, name: str, low: int, high: int) -> int:
 
 
 def _stamp(value: Any) -> int:
-    """A Foxglove ``Time`` {sec, nsec} [ns], within ±:data:`mirrorkit.stream.T_NS_LIMIT`."""
+    """A Foxglove ``Time`` {sec, nsec} [ns], within ±:data:`mirrorkit.core.stream.T_NS_LIMIT`."""
     if not isinstance(value, dict):
         raise ValueError(f"timestamp must be an object {{sec, nsec}}, got {value!r}"[:120])
     limit_s = T_NS_LIMIT // 1_000_000_000

@@ -44,7 +44,7 @@ def check_ros_time(t_ns: npt.NDArray[np.int64]) -> None:
     """
     bad = np.flatnonzero((t_ns < 0) | (t_ns >= ROS_TIME_LIMIT_NS))
     if bad.size:
-        from mirrorkit.errors import OutputError
+        from mirrorkit.core.errors import OutputError
 
         raise OutputError(
             f"an MCAP file of ROS 2 messages holds times from 0 to 2^31 s, and sample {int(bad[0])} is at "

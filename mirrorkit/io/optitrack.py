@@ -21,7 +21,7 @@ Columns are found by type, name, kind and label, never by position. What the fil
   order (``XYZ``: R = Rx·Ry·Rz, the angle of each axis in its own column) and reported as a finding,
   as Motive does not state the convention in the file.
 - ``Marker``, ``Rigid Body Marker`` and ``Bone Marker``: positions, ``optitrack/marker``; three or
-  more with ``--markers A,B,C`` are fitted as a rigid body (:func:`mirrorkit.rigid.fit_rigid_body`),
+  more with ``--markers A,B,C`` are fitted as a rigid body (:func:`mirrorkit.prepare.rigid.fit_rigid_body`),
   as for a VICON Nexus export.
 - Lengths in the unit of the settings (``Meters``, ``Centimeters``, ``Millimeters``; metres, with a
   finding, when the file does not say).
@@ -42,12 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mirrorkit.errors import InputError, Place, SelectionError
-from mirrorkit.io.csvtext import CHUNK_CELLS, Cursor, Mark, TextFile, parse_numbers
-from mirrorkit.io.selection import capped, choose, part_matcher, split_name
-from mirrorkit.io.vicon import _show, helical_to_quat
-from mirrorkit.rigid import RigidFitError, fit_findings, fit_rigid_body
-from mirrorkit.stream import (
+from mirrorkit.core.errors import InputError, Place, SelectionError
+from mirrorkit.core.stream import (
     BoolArray,
     Finding,
     FloatArray,
@@ -58,6 +54,10 @@ from mirrorkit.stream import (
     Source,
     StreamInfo,
 )
+from mirrorkit.io.csvtext import CHUNK_CELLS, Cursor, Mark, TextFile, parse_numbers
+from mirrorkit.io.selection import capped, choose, part_matcher, split_name
+from mirrorkit.io.vicon import _show, helical_to_quat
+from mirrorkit.prepare.rigid import RigidFitError, fit_findings, fit_rigid_body
 
 FORMAT = "optitrack-motive-csv"
 
@@ -433,7 +433,7 @@ def _pose(f: _File, asset: _Asset, table: FloatArray) -> tuple[FloatArray, Float
 def _euler_to_quat(angles: FloatArray, order: str) -> FloatArray:
     """Intrinsic rotations about the axes of ``order`` (angles from the X, Y, Z columns [rad]) to
     quaternions (w, x, y, z): q = q_a ⊗ q_b ⊗ q_c for order ``abc``."""
-    from mirrorkit import quat
+    from mirrorkit.core import quat
 
     axes = {"X": 0, "Y": 1, "Z": 2}
     q = np.tile([1.0, 0.0, 0.0, 0.0], (angles.shape[0], 1))

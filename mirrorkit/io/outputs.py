@@ -22,8 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mirrorkit import signals
-from mirrorkit.errors import OutputError, UsageError
+from mirrorkit.core import signals
+from mirrorkit.core.errors import OutputError, UsageError
 from mirrorkit.io.trajectory_writers import (
     CSV_HEADER,
     MCAP_FRAME,

@@ -34,9 +34,9 @@ from rosbags.rosbag2 import ReaderError as ReaderError2
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 
-from mirrorkit.errors import InputError
+from mirrorkit.core.errors import InputError
+from mirrorkit.core.stream import IntArray, LogContents, Selection
 from mirrorkit.io import bounds, damage, rosmsg
-from mirrorkit.stream import IntArray, LogContents, Selection
 
 _ROS1_MAGIC = b"#ROSBAG V"
 _ROS1_LINE = b"#ROSBAG V2.0\n"

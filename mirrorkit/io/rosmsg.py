@@ -28,9 +28,8 @@ from typing import Any, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from mirrorkit.errors import ConfigError, InputError, SelectionError
-from mirrorkit.io.selection import choose
-from mirrorkit.stream import (
+from mirrorkit.core.errors import ConfigError, InputError, SelectionError
+from mirrorkit.core.stream import (
     BoolArray,
     Finding,
     FloatArray,
@@ -43,6 +42,7 @@ from mirrorkit.stream import (
     describe_stamp,
     first_out_of_range,
 )
+from mirrorkit.io.selection import choose
 
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 POSE_WITH_COVARIANCE_STAMPED = "geometry_msgs/msg/PoseWithCovarianceStamped"

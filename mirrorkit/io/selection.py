@@ -6,7 +6,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TypeVar
 
-from mirrorkit.errors import SelectionError
+from mirrorkit.core.errors import SelectionError
 
 T = TypeVar("T")
 

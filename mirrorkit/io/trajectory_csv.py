@@ -2,7 +2,7 @@
 
 Such a file is already a 1 kHz command: ``verify-limits`` and ``render`` take it as it is, without
 up-sampling again. Its timing reads right: a stretch at rest (the first samples, the settled tail)
-repeats one pose and is *held*, not a gap (:mod:`mirrorkit.rate`).
+repeats one pose and is *held*, not a gap (:mod:`mirrorkit.prepare.rate`).
 """
 
 from __future__ import annotations
@@ -19,11 +19,11 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mirrorkit.errors import InputError, Place
+from mirrorkit.core.errors import InputError, Place
+from mirrorkit.core.stream import T_NS_LIMIT, LogContents, PoseStream, Selection, Source, StreamInfo
 from mirrorkit.io import bounds
 from mirrorkit.io.csvtext import comma_separated
 from mirrorkit.io.outputs import CSV_HEADER
-from mirrorkit.stream import T_NS_LIMIT, LogContents, PoseStream, Selection, Source, StreamInfo
 
 FORMAT = "mirrorkit-csv"
 FORMAT_NPZ = "mirrorkit-npz"
@@ -232,7 +232,7 @@ def _check_members(path: Path, hint: str) -> None:
 
 
 def _stamps(path: Path, lines: list[str]) -> npt.NDArray[np.int64]:
-    """The t_ns column: ASCII integers within ±:data:`mirrorkit.stream.T_NS_LIMIT`.
+    """The t_ns column: ASCII integers within ±:data:`mirrorkit.core.stream.T_NS_LIMIT`.
 
     Raises:
         InputError: naming the first line whose stamp is not such an integer.

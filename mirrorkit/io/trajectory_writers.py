@@ -55,7 +55,10 @@ float64 w
 
 
 class TrajectoryLike(Protocol):
-    """What the writers need of an up-sampled trajectory (see :class:`mirrorkit.upsampling.Trajectory`)."""
+    """What the writers need of an up-sampled trajectory.
+
+    See :class:`mirrorkit.upsampling.upsampler.Trajectory`.
+    """
 
     @property
     def t_ns(self) -> npt.NDArray[np.int64]: ...

@@ -26,7 +26,7 @@ What each block yields:
 - ``Segments`` (Nexus): one pose stream per group, ``vicon/segment``: RX, RY, RZ are the helical
   (rotation) vector, TX, TY, TZ the translation. The helical vector is converted exactly; near 180°
   it jumps to the opposite axis, which is the same rotation (q or −q): hemisphere continuity is
-  repaired by :mod:`mirrorkit.clean`, not here.
+  repaired by :mod:`mirrorkit.prepare.clean`, not here.
 - ``Joints`` (Nexus): a group with RX..RZ and TX..TZ is a pose stream, ``vicon/joint`` (relative to
   its parent segment); a group with angles only is listed as ``vicon/joint-angles`` so the user sees
   it, but it cannot be selected: joint angles are not a pose.
@@ -38,7 +38,7 @@ What each block yields:
   for a lost object and is invalid.
 - ``Trajectories``: one ``vicon/marker`` entry per marker (X, Y, Z). With ``Selection.markers``
   (three or more, with or without the ``Subject:`` prefix) a rigid body is fitted per frame by
-  :func:`mirrorkit.rigid.fit_rigid_body`: body frame from the reference shape of the markers over
+  :func:`mirrorkit.prepare.rigid.fit_rigid_body`: body frame from the reference shape of the markers over
   the frames where all are visible, origin at their centroid; a frame with at least three visible
   markers is fitted with those it shows, a frame with fewer (or whose visible markers are
   collinear) is invalid. ``Selection.subject`` settles a short marker name that several subjects
@@ -49,7 +49,7 @@ What each block yields:
 Time. ``t_ns = round((frame - 1) / rate · 1e9)`` in exact integer arithmetic (the rate is read as a
 fraction), so a file whose frames start at 1000 keeps its offset. Where sub frames are non-zero,
 the block's rate is the sub-frame rate (as Nexus writes Devices): ``ticks = (frame - 1) · n_sub +
-sub``. Frames are kept in file order, backwards or not; :mod:`mirrorkit.clean` sorts them.
+sub``. Frames are kept in file order, backwards or not; :mod:`mirrorkit.prepare.clean` sorts them.
 
 Values. Positions in metres, quaternions (w, x, y, z) as the file holds them (unnormalised). An
 empty, NaN or infinite cell makes that sample invalid, and p, q of every invalid sample are zeros.
@@ -67,13 +67,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mirrorkit import quat
-from mirrorkit.clean import MAX_PLAUSIBLE_M
-from mirrorkit.errors import InputError, SelectionError
-from mirrorkit.io.csvtext import CHUNK_CELLS, Cursor, Mark, TextFile
-from mirrorkit.io.selection import capped, choose, part_matcher, split_name
-from mirrorkit.rigid import RigidFitError, fit_findings, fit_rigid_body
-from mirrorkit.stream import (
+from mirrorkit.core import quat
+from mirrorkit.core.errors import InputError, SelectionError
+from mirrorkit.core.stream import (
     T_NS_LIMIT,
     BoolArray,
     Finding,
@@ -86,6 +82,10 @@ from mirrorkit.stream import (
     StreamInfo,
     first_out_of_range,
 )
+from mirrorkit.io.csvtext import CHUNK_CELLS, Cursor, Mark, TextFile
+from mirrorkit.io.selection import capped, choose, part_matcher, split_name
+from mirrorkit.prepare.clean import MAX_PLAUSIBLE_M
+from mirrorkit.prepare.rigid import RigidFitError, fit_findings, fit_rigid_body
 
 FORMAT_NEXUS = "vicon-nexus-csv"
 FORMAT_TRACKER = "vicon-tracker-csv"
@@ -771,7 +771,7 @@ def _assumed_mm(f: _File, stream: _Stream) -> None:
 
 def helical_to_quat(r: FloatArray) -> FloatArray:
     """Helical (rotation) vectors to quaternions (w, x, y, z): the exponential map,
-    :func:`mirrorkit.quat.from_rotvec`.
+    :func:`mirrorkit.core.quat.from_rotvec`.
 
     Args:
         r: Shape (N, 3) [rad].

@@ -16,8 +16,8 @@ import numpy as np
 
 def main(src: str, dst: str) -> None:
     import mirrorkit
-    from mirrorkit.ik import solve_ik
-    from mirrorkit.robot import load_robot
+    from mirrorkit.motion.ik import solve_ik
+    from mirrorkit.robot.model import load_robot
 
     data = np.load(src)
     repeat = int(data["repeat"])

@@ -34,7 +34,7 @@ class Limits:
 
     @classmethod
     def of(cls, limits: object) -> Limits:
-        """From an object with those attributes (``mirrorkit.robot.JointLimits``, or a report's)."""
+        """From an object with those attributes (``mirrorkit.robot.model.JointLimits``, or a report's)."""
         get = limits.get if isinstance(limits, dict) else lambda k: getattr(limits, k)  # type: ignore[attr-defined]
         return cls(
             *(

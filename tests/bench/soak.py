@@ -47,14 +47,14 @@ def run_parallel(worker: Callable[[range], Any], count: int, chunk: int) -> Iter
 
 
 # ------------------------------------------------------------------------------------------------
-# Joint motion: random 1 kHz tool targets through mirrorkit.ik.solve_ik
+# Joint motion: random 1 kHz tool targets through mirrorkit.motion.ik.solve_ik
 
 _ROBOTS: dict[str, Any] = {}
 
 
 def robot(name: str) -> Any:
     """The built-in robot with its default profile (Panda: franka; xarm7, ur5: urdf), cached."""
-    from mirrorkit.robot import load_robot
+    from mirrorkit.robot.model import load_robot
 
     if name not in _ROBOTS:
         _ROBOTS[name] = load_robot(name)
@@ -98,9 +98,9 @@ def _smooth(
 
 def joint_case(seed: int) -> tuple[JointCase, dict[str, Any]]:
     """The case of ``seed`` and the arguments of its ``solve_ik`` call."""
-    from mirrorkit import quat
-    from mirrorkit.ik import IKParams
-    from mirrorkit.robot import forward_kinematics
+    from mirrorkit.core import quat
+    from mirrorkit.motion.ik import IKParams
+    from mirrorkit.robot.model import forward_kinematics
 
     rng = np.random.default_rng([20261214, seed])
     name = JOINT_ROBOTS[seed % len(JOINT_ROBOTS)]
@@ -233,8 +233,8 @@ class JointSoakResult:
 def _timed_solve(arm: Any, case: JointCase, kwargs: dict[str, Any], out: Any) -> Any:
     """``solve_ik`` of a case, its CPU time added to ``out.ik_seconds``; None (the error in
     ``out.errors``) when it raises a mirrorkit error."""
-    from mirrorkit.errors import MirrorkitError
-    from mirrorkit.ik import solve_ik
+    from mirrorkit.core.errors import MirrorkitError
+    from mirrorkit.motion.ik import solve_ik
 
     began = time.process_time()
     try:
@@ -291,7 +291,7 @@ def joint_worker(seeds: Iterable[int]) -> JointSoakResult:
 
 
 def upsample_params(rng: np.random.Generator) -> Any:
-    from mirrorkit.upsampling import UpsampleParams
+    from mirrorkit.upsampling.upsampler import UpsampleParams
 
     a = float(rng.choice([5.0, 20.0, 50.0]))
     accel = rng.random() < 0.4
@@ -331,7 +331,7 @@ def upsample_worker(seeds: Iterable[int]) -> UpsampleSoakResult:
     """Up-sample the random logs of ``seeds`` and assert the guarantee of each."""
     from reference_upsample import assert_guarantees, random_log
 
-    from mirrorkit.upsampling import Trajectory, Upsampler
+    from mirrorkit.upsampling.upsampler import Trajectory, Upsampler
 
     out = UpsampleSoakResult()
     for seed in seeds:

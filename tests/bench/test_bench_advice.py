@@ -19,11 +19,11 @@ from test_bench_pipeline import _long_log, _wall
 from mirrorkit import pipeline
 from mirrorkit.advice import advise
 from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig
-from mirrorkit.dynamics import ImpedanceParams
-from mirrorkit.ik import IKParams
-from mirrorkit.retarget import Calibration
-from mirrorkit.stream import Selection
-from mirrorkit.upsampling import UpsampleParams
+from mirrorkit.core.stream import Selection
+from mirrorkit.motion.ik import IKParams
+from mirrorkit.motion.retarget import Calibration
+from mirrorkit.robot.dynamics import ImpedanceParams
+from mirrorkit.upsampling.upsampler import UpsampleParams
 
 MIRRORKIT = str(Path(sys.executable).parent / "mirrorkit")
 REALDATA = Path(__file__).resolve().parents[3] / "shared" / "realdata"

@@ -11,9 +11,9 @@ import pytest
 from benchutil import best_of, report
 from test_ik import smooth_targets
 
-from mirrorkit.dynamics import inverse_dynamics, rollout
-from mirrorkit.ik import solve_ik
-from mirrorkit.robot import Robot, load_robot
+from mirrorkit.motion.ik import solve_ik
+from mirrorkit.robot.dynamics import inverse_dynamics, rollout
+from mirrorkit.robot.model import Robot, load_robot
 
 SECONDS = 60.0
 PINK_SECONDS = 5.0
@@ -83,7 +83,7 @@ def test_ik_side_by_side_with_pink(panda: Robot) -> None:
     ours = solve_ik(panda, t, p, w)
     pink_q: list[np.ndarray] = []
     pink_us = best_of(lambda: pink_q.append(_pink_ik(panda, p, w, 1e-3)), repeat=1) / m * 1e6
-    from mirrorkit.robot import forward_kinematics
+    from mirrorkit.robot.model import forward_kinematics
 
     reached, _ = forward_kinematics(panda, pink_q[0])
     pink_mm = np.linalg.norm(reached - p, axis=1) * 1e3

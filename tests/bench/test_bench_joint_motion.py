@@ -1,6 +1,6 @@
 """The choice of joint motion, side by side with the others on the same logs (issue 8, item 1).
 
-- **new**: ``mirrorkit.ik.solve_ik``, the damped least-squares IK whose per-joint box is the viable
+- **new**: ``mirrorkit.motion.ik.solve_ik``, the damped least-squares IK whose per-joint box is the viable
   interval of the next acceleration (position, velocity, acceleration, jerk; docs/algorithm.md).
 - **previous**: the IK of ``benchutil.BASELINE_COMMIT`` (bb541e7: steps clamped at q̇_max·Δt, a
   position box), run from its own tree in a subprocess (``baseline_ik.py``).
@@ -16,8 +16,8 @@ of the pyomeca capture (default settings, and ``--mirror --scale 0.3``) and of t
 robots). For each: samples beyond a position, velocity, acceleration or jerk limit by the independent
 recomputation (``joint_check``), the largest |τ|/τ_max by Pinocchio's RNEA of the motion, the largest
 residual (FK of the motion against the command), the largest tracking error of the simulated
-torque-controlled arm (``mirrorkit.dynamics.rollout``) against the motion, and the CPU time per sample of
-a warm solve (best of 3 on the real logs; ruckig: its own loop, and with the IK it tracks; CPU time
+torque-controlled arm (``mirrorkit.robot.dynamics.rollout``) against the motion, and the CPU time per
+sample of a warm solve (best of 3 on the real logs; ruckig: its own loop, and with the IK it tracks; CPU time
 because other jobs share this machine).
 
 Run: ``.venv/bin/python -m pytest -q -s tests/bench/test_bench_joint_motion.py`` (needs the ``bench``
@@ -40,17 +40,17 @@ from benchutil import ROOT, baseline_env, baseline_tree, report
 from joint_check import KINDS, Limits, backward_differences, check
 from soak import joint_case, robot
 
-from mirrorkit import quat
-from mirrorkit.dynamics import inverse_dynamics, rollout
-from mirrorkit.ik import solve_ik
-from mirrorkit.robot import Robot, forward_kinematics
+from mirrorkit.core import quat
+from mirrorkit.motion.ik import solve_ik
+from mirrorkit.robot.dynamics import inverse_dynamics, rollout
+from mirrorkit.robot.model import Robot, forward_kinematics
 
 ruckig = pytest.importorskip("ruckig", reason="install the bench extra: pip install -e '.[bench]'")
 
 REALDATA = ROOT.parent / "shared" / "realdata"
 MARKERS = ("Daphnee:STYLr", "Daphnee:INDEX", "Daphnee:LATH")
 SOAK_CASES = 60  # seeds 0..59: 20 per robot
-DESIGN = 1.0 - 1e-3  # mirrorkit._joint_limits_kernel.DESIGN_FACTOR, for Ruckig's limits
+DESIGN = 1.0 - 1e-3  # mirrorkit.kernels.joint_limits.DESIGN_FACTOR, for Ruckig's limits
 METHODS = ("new", "previous", "ruckig")
 
 
@@ -134,7 +134,7 @@ def _verify_command(
 
 
 def _commands() -> list[Command]:
-    from mirrorkit.stream import Selection
+    from mirrorkit.core.stream import Selection
 
     out = []
     pyomeca = REALDATA / "pyomeca_markers.csv"
@@ -239,7 +239,7 @@ def figures(c: Command, q: np.ndarray, seconds: float, impedance: Any) -> Figure
 
 
 def test_joint_motion_side_by_side(tmp_path: Path) -> None:
-    from mirrorkit.dynamics import ImpedanceParams
+    from mirrorkit.robot.dynamics import ImpedanceParams
 
     commands = _commands()
     previous = _previous(commands, repeat=3, tmp=tmp_path)

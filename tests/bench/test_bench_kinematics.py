@@ -3,11 +3,11 @@ Python loop over the same 1 kHz trajectory, beside mirrorkit's compiled loops (�
 
 - FK + Jacobian: ``pinocchio.computeFrameJacobian`` (``LOCAL_WORLD_ALIGNED``, which runs the joints'
   forward kinematics) and ``updateFramePlacement`` (the tool pose) per sample, against
-  :func:`mirrorkit._kinematics_kernel.fk_batch` (the same tool pose and 6×n Jacobian per sample, in
-  one compiled loop; :func:`mirrorkit._ik_kernel.solve_trajectory` calls the same ``fk_jacobian``
+  :func:`mirrorkit.kernels.kinematics.fk_batch` (the same tool pose and 6×n Jacobian per sample, in
+  one compiled loop; :func:`mirrorkit.kernels.ik.solve_trajectory` calls the same ``fk_jacobian``
   two to three times per sample).
 - ABA + g(q): ``pinocchio.aba`` and ``computeGeneralizedGravity`` per integration step, against
-  :func:`mirrorkit._dynamics_kernel.rollout` per step, which does more: each step the joint
+  :func:`mirrorkit.kernels.dynamics.rollout` per step, which does more: each step the joint
   transforms, one ABA, one g(q) and the impedance torque, and each sample two more g(q) (at the
   command and at the state) — all in one compiled loop. The Python side leaves out the controller
   and the integration, so the ratio understates the kernel's lead.
@@ -23,9 +23,10 @@ import pytest
 from benchutil import best_of, report
 from test_ik import smooth_joint_trajectory
 
-from mirrorkit import _dynamics_kernel, _kinematics_kernel
-from mirrorkit.dynamics import ImpedanceParams, _gains, _substeps, inverse_dynamics
-from mirrorkit.robot import Robot, load_robot
+from mirrorkit.kernels import dynamics as _dynamics_kernel
+from mirrorkit.kernels import kinematics as _kinematics_kernel
+from mirrorkit.robot.dynamics import ImpedanceParams, _gains, _substeps, inverse_dynamics
+from mirrorkit.robot.model import Robot, load_robot
 
 SECONDS = 10.0
 

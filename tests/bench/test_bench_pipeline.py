@@ -65,11 +65,11 @@ def test_verify_limits_one_minute(logs: dict[str, Path]) -> None:
 
     from mirrorkit import pipeline
     from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig, build, load_config
-    from mirrorkit.dynamics import ImpedanceParams
-    from mirrorkit.ik import IKParams
-    from mirrorkit.retarget import Calibration
-    from mirrorkit.stream import Selection
-    from mirrorkit.upsampling import UpsampleParams
+    from mirrorkit.core.stream import Selection
+    from mirrorkit.motion.ik import IKParams
+    from mirrorkit.motion.retarget import Calibration
+    from mirrorkit.robot.dynamics import ImpedanceParams
+    from mirrorkit.upsampling.upsampler import UpsampleParams
 
     config_path = Path(__file__).resolve().parents[2] / "fixtures" / "demo.toml"
     cfg = load_config(config_path)

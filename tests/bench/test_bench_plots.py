@@ -16,14 +16,15 @@ import pytest
 from benchutil import best_of, report
 from test_bench_pipeline import MIRRORKIT, _long_log, _wall
 
-from mirrorkit import pipeline, plots
+from mirrorkit import pipeline
 from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig, build, load_config
-from mirrorkit.dynamics import ImpedanceParams
-from mirrorkit.ik import IKParams
-from mirrorkit.report import build_report
-from mirrorkit.retarget import Calibration
-from mirrorkit.stream import Selection
-from mirrorkit.upsampling import UpsampleParams
+from mirrorkit.core.stream import Selection
+from mirrorkit.motion.ik import IKParams
+from mirrorkit.motion.retarget import Calibration
+from mirrorkit.reporting import plots
+from mirrorkit.reporting.report import build_report
+from mirrorkit.robot.dynamics import ImpedanceParams
+from mirrorkit.upsampling.upsampler import UpsampleParams
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from benchutil import best_of, report
 
+from mirrorkit.core.stream import Selection
 from mirrorkit.io import read_log
-from mirrorkit.stream import Selection
 
 N = 200_000
 

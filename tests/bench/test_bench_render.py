@@ -17,12 +17,12 @@ from writers_vicon import write_nexus_segments_csv
 
 from mirrorkit import pipeline
 from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig
-from mirrorkit.dynamics import ImpedanceParams
-from mirrorkit.ik import IKParams
-from mirrorkit.recording import DEFAULT_RATE_3D_HZ, render_recording
-from mirrorkit.retarget import Calibration
-from mirrorkit.stream import Selection
-from mirrorkit.upsampling import UpsampleParams
+from mirrorkit.core.stream import Selection
+from mirrorkit.motion.ik import IKParams
+from mirrorkit.motion.retarget import Calibration
+from mirrorkit.reporting.recording import DEFAULT_RATE_3D_HZ, render_recording
+from mirrorkit.robot.dynamics import ImpedanceParams
+from mirrorkit.upsampling.upsampler import UpsampleParams
 
 SECONDS = 60.0
 PERIOD_S = 9.0  # the fixtures' reach, grasp and return, repeated: it starts and ends at rest

@@ -84,7 +84,7 @@ def test_verify_limits_twenty_minutes_with_torques(tmp_path: Path) -> None:
 
 
 def _audit(joints: Path) -> tuple[float, float]:
-    from mirrorkit.robot import load_robot
+    from mirrorkit.robot.model import load_robot
 
     robot = load_robot("panda")
     rows = np.loadtxt(joints, delimiter=",", skiprows=1)
@@ -156,8 +156,8 @@ def test_side_by_side_on_pyomeca_and_the_demo(tmp_path: Path) -> None:
 
 def test_projection_against_daqp() -> None:
     daqp = pytest.importorskip("daqp", reason="daqp is a bench extra (pip install -e '.[bench]')")
-    from mirrorkit import _ik_kernel
-    from mirrorkit.robot import load_robot
+    from mirrorkit.kernels import ik as _ik_kernel
+    from mirrorkit.robot.model import load_robot
 
     robot = load_robot("panda")
     data, n = robot.new_data(), robot.nq

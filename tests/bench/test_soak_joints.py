@@ -1,5 +1,5 @@
 """Soak of the executable joint motion (issue 8): random 1 kHz tool targets through
-``mirrorkit.ik.solve_ik`` and zero joint-limit violations by the independent recomputation
+``mirrorkit.motion.ik.solve_ik`` and zero joint-limit violations by the independent recomputation
 (``joint_check``), then the ``--joints-out`` files of whole ``verify-limits`` runs.
 
 The targets (``soak.joint_case``): gentle, fast, unreachable and limit-grazing motions, random jumps,

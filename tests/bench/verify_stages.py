@@ -23,12 +23,12 @@ def main(log: str, config_path: str) -> None:
     began = clock()
     from mirrorkit import pipeline
     from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig, build, load_config
-    from mirrorkit.dynamics import ImpedanceParams
-    from mirrorkit.ik import IKParams
-    from mirrorkit.report import build_report, report_json
-    from mirrorkit.retarget import Calibration
-    from mirrorkit.stream import Selection
-    from mirrorkit.upsampling import UpsampleParams
+    from mirrorkit.core.stream import Selection
+    from mirrorkit.motion.ik import IKParams
+    from mirrorkit.motion.retarget import Calibration
+    from mirrorkit.reporting.report import build_report, report_json
+    from mirrorkit.robot.dynamics import ImpedanceParams
+    from mirrorkit.upsampling.upsampler import UpsampleParams
 
     cfg = load_config(config_path)
     config = VerifyConfig(

@@ -1,0 +1,68 @@
+"""Stop signals as an exception, so that an interrupted run cleans up and exits ``128 + signum``.
+
+:func:`stop_on_signals` turns SIGINT, SIGTERM and SIGHUP into :class:`~mirrorkit.core.errors.Interrupted`;
+every ``finally`` on the way out runs (:class:`mirrorkit.io.outputs.Outputs` removes its temporary
+files). :func:`held` delays them over a short critical section (putting a run's outputs in place), so
+that the outputs appear together or not at all. Light: imports nothing heavy (the CLI uses it).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from collections.abc import Iterator
+from typing import Any
+
+from mirrorkit.core.errors import Interrupted
+
+#: The signals :func:`stop_on_signals` turns into :class:`~mirrorkit.core.errors.Interrupted`.
+STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
+
+_holding = 0  # critical sections open
+_pending: list[int] = []
+
+
+def _on_signal(signum: int, frame: object) -> None:
+    if _holding:
+        _pending.append(signum)
+        return
+    raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def stop_on_signals() -> Iterator[None]:
+    """Within the block, SIGINT, SIGTERM and SIGHUP raise :class:`~mirrorkit.core.errors.Interrupted`.
+
+    Signals that are ignored when the block starts (``nohup``) stay ignored. Outside the main
+    thread this does nothing (Python runs signal handlers in the main thread only).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous: dict[int, Any] = {}
+    for name in STOP_SIGNALS:
+        signum = getattr(signal, name, None)
+        if signum is not None and signal.getsignal(signum) is not signal.SIG_IGN:
+            previous[signum] = signal.signal(signum, _on_signal)
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, signal.SIG_DFL if handler is None else handler)
+
+
+@contextlib.contextmanager
+def held() -> Iterator[None]:
+    """A critical section: a stop signal that arrives inside it is raised when it ends (if it ends
+    without an exception; otherwise that exception goes on)."""
+    global _holding
+    _holding += 1
+    try:
+        yield
+    finally:
+        _holding -= 1
+    if not _holding and _pending:
+        signum = _pending[0]
+        _pending.clear()
+        raise Interrupted(signum)

@@ -1,0 +1,169 @@
+"""Every check of ``verify-limits`` over the command and the joint motion, fed piece by piece.
+
+:class:`Verdict` takes consecutive pieces of the command, of its joint motion (the IK), of the
+motion's torques and of the simulated arm, and gives the checks in the report's order
+(docs/cli.md#checks-verify-limits). Each check is an accumulator of :mod:`mirrorkit.verification.checks`, the
+failing intervals and the demand those of :mod:`mirrorkit.verification.attribution`: whatever the pieces, the
+checks are the same bits, so a log of any length is checked in bounded memory.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from mirrorkit.core.limit_profiles import FRANKA_CARTESIAN_LIMITS
+from mirrorkit.kernels import joint_limits as _jl
+from mirrorkit.verification import attribution, checks
+from mirrorkit.verification.checks import Check
+
+if TYPE_CHECKING:
+    from mirrorkit.config import VerifyConfig
+    from mirrorkit.core.stream import FloatArray
+    from mirrorkit.io.outputs import TrajectoryLike
+    from mirrorkit.motion.ik import JointTrajectory
+    from mirrorkit.robot.dynamics import Rollout
+    from mirrorkit.robot.model import Robot
+
+
+#: The checks of the limits the joint motion enforces on every sample, and the IK's ``bound_by``
+#: code of each (docs/algorithm.md §7): they cannot fail, and say where the arm ran at the limit.
+HELD_BY_MOTION = {
+    "joint_position": _jl.BY_POSITION,
+    "joint_velocity": _jl.BY_VELOCITY,
+    "joint_acceleration": _jl.BY_ACCELERATION,
+    "joint_jerk": _jl.BY_JERK,
+}
+#: And those it enforces with ``[ik] torque_limits`` (the torque rate where the profile has one).
+HELD_WITH_TORQUES = {"joint_torque": _jl.BY_TORQUE, "torque_rate": _jl.BY_TORQUE_RATE}
+
+
+class Verdict:
+    """The checks of one command and its joint motion (see the module docstring).
+
+    Args:
+        robot: The arm (its limits and joint names).
+        config: The parameters in force (the up-sampler's limits and the check thresholds).
+    """
+
+    def __init__(self, robot: Robot, config: VerifyConfig) -> None:
+        self.robot = robot
+        lim = robot.limits
+        names = robot.joint_names
+        up = config.upsample
+        cart = FRANKA_CARTESIAN_LIMITS if lim.profile.startswith("franka") else {}
+        alpha_max = up.alpha_max_rad_s2 if up.alpha_max_rad_s2 is not None else cart.get("alpha_max_rad_s2")
+        a_max = up.a_max_m_s2 if up.a_max_m_s2 is not None else cart.get("a_max_m_s2")
+        c = self.thresholds = config.checks
+        self.shoulder, self.radius = robot.reach_sphere()
+        self.t0_ns: int | None = None
+        self.omega = checks.Bound("cartesian_angular_velocity", "rad/s", up.omega_max_rad_s)
+        self.speed = checks.Bound("cartesian_linear_velocity", "m/s", up.v_max_m_s)
+        self.alpha = checks.Bound("cartesian_angular_acceleration", "rad/s^2", alpha_max)
+        self.accel = checks.Bound("cartesian_linear_acceleration", "m/s^2", a_max)
+        self.position = checks.JointRange(lim.q_min, lim.q_max, c.joint_margin_rad, names)
+        self.velocity = checks.Bound("joint_velocity", "rad/s", lim.dq_max, names)
+        self.acceleration = checks.Bound("joint_acceleration", "rad/s^2", lim.ddq_max, names)
+        self.jerk = checks.Bound("joint_jerk", "rad/s^3", lim.dddq_max, names)
+        self.torque = checks.Bound("joint_torque", "N*m", lim.tau_max, names)
+        self.torque_rate = checks.Bound("torque_rate", "N*m/s", lim.dtau_max, names)
+        self.residual = checks.PoseError("ik_residual", c.ik_residual_mm, c.ik_residual_deg)
+        self.singular = checks.singularity_check(c.singularity_warn, c.singularity_fail)
+        self.tracking = checks.PoseError("tracking_error", c.tracking_error_mm, c.tracking_error_deg)
+        self.residual_intervals = attribution.FailingIntervals(names)
+        self.tracking_intervals = attribution.FailingIntervals(names, tracking=True)
+        self.demand = attribution.Demand(
+            lim.dq_max, lim.ddq_max if lim.ddq_max is not None else np.full(robot.nq, np.inf), names
+        )
+        self._d_w, self._d_v, self._d_tau = checks.Derivative(), checks.Derivative(), checks.Derivative()
+        # Where the joint motion ran at the limits it enforces (the IK's bound_by codes).
+        held = dict(HELD_BY_MOTION)
+        if config.ik.torque_limits:
+            held["joint_torque"] = HELD_WITH_TORQUES["joint_torque"]
+            if lim.dtau_max is not None:
+                held["torque_rate"] = HELD_WITH_TORQUES["torque_rate"]
+        self.held = held
+        self.at_limit = {code: checks.AtLimit(names) for code in held.values()}
+
+    def add(self, traj: TrajectoryLike, joints: JointTrajectory, tau: FloatArray, sim: Rollout) -> None:
+        """The next piece: the command, its joint motion, the motion's torques and the simulated arm,
+        all on the same samples."""
+        t = traj.t_ns
+        if t.size == 0:
+            return
+        if self.t0_ns is None:
+            self.t0_ns = int(t[0])
+        lim = self.robot.limits
+        c = self.thresholds
+        self.omega.add(t, np.linalg.norm(traj.w, axis=1))
+        self.speed.add(t, np.linalg.norm(traj.v, axis=1))
+        self.alpha.add(t, np.linalg.norm(self._d_w(t, traj.w), axis=1))
+        self.accel.add(t, np.linalg.norm(self._d_v(t, traj.v), axis=1))
+        self.position.add(t, joints.q)
+        self.velocity.add(t, joints.dq)
+        self.acceleration.add(t, joints.ddq)
+        self.jerk.add(t, joints.dddq)
+        self.torque.add(t, tau)
+        self.torque_rate.add(t, self._d_tau(t, tau))
+        for code, at_limit in self.at_limit.items():
+            at_limit.add(t, joints.bound_by == code)
+        self.residual.add(t, joints.residual_mm, joints.residual_deg)
+        self.singular.add(t, joints.condition_number)
+        self.tracking.add(t, sim.tracking_error_mm, sim.tracking_error_deg)
+        singular = joints.condition_number > c.singularity_fail
+        evidence = attribution.Evidence(
+            t_ns=t,
+            bound_by=joints.bound_by,
+            beyond_reach=np.linalg.norm(traj.p - self.shoulder, axis=1) > self.radius,
+            singular=singular,
+            torque_saturated=np.abs(sim.tau) >= lim.tau_max * (1.0 - 1e-9),
+        )
+        self.residual_intervals.add(
+            self.residual.beyond(joints.residual_mm, joints.residual_deg), joints.residual_mm, evidence
+        )
+        self.tracking_intervals.add(
+            self.tracking.beyond(sim.tracking_error_mm, sim.tracking_error_deg),
+            sim.tracking_error_mm,
+            evidence,
+        )
+        self.demand.add(t, joints.dq_demand, joints.ddq_demand, ~singular & ~evidence.beyond_reach)
+
+    def checks(self, lag_s: float) -> tuple[Check, ...]:
+        """The checks of everything added, in the report's order (``input_coverage`` aside);
+        ``lag_s`` is the simulated arm's lag behind the joint motion [s]."""
+        t0 = self.t0_ns if self.t0_ns is not None else 0
+        demand = self.demand.result(t0)
+
+        def held(check: Check) -> Check:
+            if check.id not in self.held:
+                return check
+            return checks.held_by_motion(check, self.at_limit[self.held[check.id]], t0)
+
+        def with_intervals(check: Check, found: attribution.FailingIntervals) -> Check:
+            if check.passed:
+                return check
+            return dataclasses.replace(
+                check, details={**(check.details or {}), "intervals": found.result(t0)}
+            )
+
+        return (
+            self.omega.result(),
+            self.speed.result(),
+            self.alpha.result(),
+            self.accel.result(),
+            held(self.position.result()),
+            held(self.velocity.result({"demand": [{"joint": d["joint"], **d["velocity"]} for d in demand]})),
+            held(
+                self.acceleration.result(
+                    {"demand": [{"joint": d["joint"], **d["acceleration"]} for d in demand]}
+                )
+            ),
+            held(self.jerk.result()),
+            held(self.torque.result()),
+            held(self.torque_rate.result()),
+            with_intervals(self.residual.result(), self.residual_intervals),
+            checks.singularity_result(self.singular),
+            with_intervals(self.tracking.result(lag_s=lag_s), self.tracking_intervals),
+        )
