@@ -72,13 +72,15 @@ demo: $(STAMP) $(WARM) $(AOT)
 	    --force --markdown out/demo/advice.md || test $$? -eq 1
 	$(BIN)/mirrorkit verify-limits $(DEMO_LOG) $(DEMO_SELECT) --config $(DEMO_CONFIG) $(DEMO_ADVISED)
 
-# Each linter runs whatever another reported, and `make test` runs the tests whatever lint said: one
+# ruff, then mypy, then the layer contract of .importlinter (import-linter: the stages import only
+# the stages below them, docs/architecture.md). Each linter runs whatever another reported, and `make test` runs the tests whatever lint said: one
 # message never hides the state of the rest. Each fails at its end if anything failed.
 lint: $(STAMP) $(WARM) $(AOT)
 	@failed=0; \
-	$(BIN)/ruff check mirrorkit cli tests fixtures tools || failed=1; \
-	$(BIN)/ruff format --check mirrorkit cli tests fixtures tools || failed=1; \
-	$(BIN)/mypy mirrorkit cli || failed=1; \
+	$(BIN)/ruff check mirrorkit tests fixtures tools || failed=1; \
+	$(BIN)/ruff format --check mirrorkit tests fixtures tools || failed=1; \
+	$(BIN)/mypy mirrorkit || failed=1; \
+	$(BIN)/lint-imports --no-cache || failed=1; \
 	exit $$failed
 
 test: $(STAMP) $(WARM) $(AOT)

@@ -18,15 +18,15 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from mirrorkit.core.version import VERSION as __version__
 
 if TYPE_CHECKING:
     from mirrorkit.api import Result, inspect, load_config, render, upsample, verify
     from mirrorkit.config import VerifyConfig
     from mirrorkit.core.errors import ConfigError, InputError, MirrorkitError, ModelError, OutputError
     from mirrorkit.core.stream import Finding, Selection
-    from mirrorkit.pipeline import Inspection
     from mirrorkit.reporting.recording import RecordingInfo
+    from mirrorkit.results import Inspection
     from mirrorkit.upsampling.upsampler import UpsampleResult
     from mirrorkit.verification.checks import Check
 

@@ -54,14 +54,8 @@ from mirrorkit.config import VerifyConfig
 from mirrorkit.core import quat
 from mirrorkit.core.errors import ConfigError
 from mirrorkit.motion.retarget import vertical_axis_finding
-from mirrorkit.pipeline import (
-    UPSAMPLED_FORMATS,
-    Inspection,
-    Progress,
-    VerifyRun,
-    VerifySummary,
-    verify_inspection_streamed,
-)
+from mirrorkit.pipeline import UPSAMPLED_FORMATS, Progress, verify_inspection_streamed
+from mirrorkit.results import Advice, Inspection, Suggestion, VerifyRun, VerifySummary
 from mirrorkit.verification.attribution import describe
 
 if TYPE_CHECKING:
@@ -82,68 +76,6 @@ TIME_SCALE_MAX = 10.0
 #: Bisection stops when hi/lo (scale, slow-down) or hi − lo (rotation scale) is at most this.
 RATIO_TOLERANCE = 1.15
 ROTATION_TOLERANCE = 0.05
-
-
-@dataclass(frozen=True)
-class Suggestion:
-    """One searched setting.
-
-    Attributes:
-        option: The option searched, e.g. ``"--scale"``.
-        passed: A value was found that passes at full rate.
-        options: The options to add to the command (``[]`` when nothing passed).
-        command: The complete command line that passes, or None.
-        message: One sentence: what passes, or why nothing in the range does.
-        config_lines: Config lines that do the same (``--place auto``: the chosen transform).
-    """
-
-    option: str
-    passed: bool
-    options: tuple[str, ...]
-    command: str | None
-    message: str
-    config_lines: tuple[str, ...] = ()
-
-    def to_json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {
-            "option": self.option,
-            "passed": self.passed,
-            "options": list(self.options),
-            "command": self.command,
-            "message": self.message,
-        }
-        if self.config_lines:
-            out["config"] = list(self.config_lines)
-        return out
-
-
-@dataclass(frozen=True)
-class Advice:
-    """The outcome of :func:`advise`.
-
-    Attributes:
-        suggestions: One per searched setting, in the order of the module docstring's table.
-        previews: Runs made at the preview rate.
-        full_runs: Runs made at the full rate.
-        preview_rate_hz: The preview rate [Hz].
-    """
-
-    suggestions: tuple[Suggestion, ...]
-    previews: int
-    full_runs: int
-    preview_rate_hz: int
-
-    @property
-    def passing(self) -> tuple[Suggestion, ...]:
-        return tuple(s for s in self.suggestions if s.passed)
-
-    def to_json(self) -> dict[str, Any]:
-        return {
-            "suggestions": [s.to_json() for s in self.suggestions],
-            "previews": self.previews,
-            "full_runs": self.full_runs,
-            "preview_rate_hz": self.preview_rate_hz,
-        }
 
 
 def with_options(argv: Sequence[str], options: Sequence[str]) -> list[str]:

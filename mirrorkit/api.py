@@ -24,8 +24,8 @@ from mirrorkit.core.stream import Selection
 if TYPE_CHECKING:
     from mirrorkit.config import VerifyConfig
     from mirrorkit.core.stream import Finding
-    from mirrorkit.pipeline import Inspection, VerifyRun
     from mirrorkit.reporting.recording import RecordingInfo
+    from mirrorkit.results import Inspection, VerifyRun
     from mirrorkit.upsampling.upsampler import UpsampleResult
     from mirrorkit.verification.checks import Check
 
@@ -71,7 +71,7 @@ def inspect(path: str | Path, selection: Selection | None = None) -> Inspection:
 
 
 def _inspection(log: Inspection | str | Path, selection: Selection | None) -> Inspection:
-    from mirrorkit.pipeline import Inspection
+    from mirrorkit.results import Inspection
 
     if isinstance(log, Inspection):
         if selection is not None:

@@ -31,10 +31,15 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import numpy as np
 
 from mirrorkit.core.errors import ConfigError
-from mirrorkit.core.limit_profiles import CARTESIAN_PROFILES, JOINT_PROFILES
+from mirrorkit.core.limit_profiles import (
+    CARTESIAN_PROFILES,
+    JOINT_PROFILES,
+    LIMIT_RANGES,
+    SINGULARITY_FAIL,
+    SINGULARITY_WARN,
+)
 from mirrorkit.motion import retarget
 from mirrorkit.robot.payload import Payload
-from mirrorkit.verification.checks import SINGULARITY_FAIL, SINGULARITY_WARN
 
 if TYPE_CHECKING:
     from mirrorkit.motion.ik import IKParams
@@ -158,13 +163,7 @@ KEYS: dict[str, dict[str, Key]] = {
         "payload_inertia_kg_m2": Key("numbers", -1e3, 1e3, "kg*m^2", optional=True, length=9),
     },
     "limits": {
-        "q_min": Key("number|numbers", -1e3, 1e3, "rad or m"),
-        "q_max": Key("number|numbers", -1e3, 1e3, "rad or m"),
-        "dq_max": Key("number|numbers", _POS, 1e4, "rad/s"),
-        "ddq_max": Key("number|numbers", _POS, 1e6, "rad/s^2"),
-        "dddq_max": Key("number|numbers", _POS, 1e9, "rad/s^3"),
-        "tau_max": Key("number|numbers", _POS, 1e6, "N*m"),
-        "dtau_max": Key("number|numbers", _POS, 1e9, "N*m/s"),
+        key: Key("number|numbers", low, high, unit) for key, (low, high, unit) in LIMIT_RANGES.items()
     },
     "ik": {
         "iterations": Key("integer", 1, 50),

@@ -185,7 +185,7 @@ def test_the_fingerprint_follows_the_sources(
 ) -> None:
     for name in spec.sources:
         (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
-        (tmp_path / name).write_bytes((ROOT / "mirrorkit" / name).read_bytes())
+        (tmp_path / name).write_bytes((ROOT / "mirrorkit" / "kernels" / name).read_bytes())
     monkeypatch.setattr(_aot, "_PACKAGE", tmp_path)
     same = _aot.fingerprint(spec)
     for name in spec.sources:

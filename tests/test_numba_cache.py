@@ -65,7 +65,6 @@ def _read_only_install(tmp_path: Path) -> Path:
     site = tmp_path / "site"
     skip = shutil.ignore_patterns("__pycache__")
     shutil.copytree(ROOT / "mirrorkit", site / "mirrorkit", ignore=skip)
-    shutil.copytree(ROOT / "cli", site / "mirrorkit" / "cli", ignore=skip)
     for folder in [site / "mirrorkit", *(p for p in (site / "mirrorkit").rglob("*") if p.is_dir())]:
         (folder / "__pycache__").write_text("")
     for path in [*site.rglob("*"), site]:

@@ -40,3 +40,22 @@ JOINT_PROFILES = ("urdf", "franka")
 
 #: The up-sampler's Cartesian profiles (``--limits NAME``): ``[upsample]`` values under their keys.
 CARTESIAN_PROFILES: dict[str, dict[str, float]] = {"franka": FRANKA_CARTESIAN_LIMITS}
+
+
+#: What a joint limit of ``[limits]`` (and of a URDF) can be: (low, high, unit) per key. Wide ranges
+#: (they catch nonsense: NaN, a negative limit, a unit slip by 10⁶; a velocity limit of 1e300 is no
+#: limit, and the brake's arithmetic would not end), not tuning advice. The config checks its
+#: ``[limits]`` keys against them, the robot its URDF's limits.
+LIMIT_RANGES: dict[str, tuple[float, float, str]] = {
+    "q_min": (-1e3, 1e3, "rad or m"),
+    "q_max": (-1e3, 1e3, "rad or m"),
+    "dq_max": (1e-6, 1e4, "rad/s"),
+    "ddq_max": (1e-6, 1e6, "rad/s^2"),
+    "dddq_max": (1e-6, 1e9, "rad/s^3"),
+    "tau_max": (1e-6, 1e6, "N*m"),
+    "dtau_max": (1e-6, 1e9, "N*m/s"),
+}
+
+#: MoveIt Servo's defaults for the Jacobian's condition number: warn, fail.
+SINGULARITY_WARN = 17.0
+SINGULARITY_FAIL = 30.0

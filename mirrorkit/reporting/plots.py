@@ -33,7 +33,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure as MplFigure
 
-    from mirrorkit.pipeline import VerifyRun
+    from mirrorkit.results import VerifyRun
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -60,7 +60,7 @@ from mirrorkit.io.outputs import atomic_output
 if TYPE_CHECKING:
     from mirrorkit.config import VerifyConfig
     from mirrorkit.io.outputs import TrajectoryLike
-    from mirrorkit.pipeline import Fitted, Inspection, VerifyRun
+    from mirrorkit.results import Fitted, Inspection, VerifyRun
     from mirrorkit.robot.model import Robot
     from mirrorkit.verification.checks import Check
 

@@ -19,8 +19,7 @@ from mirrorkit.verification import attribution
 from mirrorkit.verification.checks import round_for_report
 
 if TYPE_CHECKING:
-    from mirrorkit.advice import Advice
-    from mirrorkit.pipeline import VerifyRun, VerifySummary
+    from mirrorkit.results import Advice, VerifyRun, VerifySummary
 
 SCHEMA = "mirrorkit.report/1"
 

@@ -21,9 +21,8 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from mirrorkit.config import KEYS
 from mirrorkit.core.errors import ConfigError, ModelError, NotWithinLimits
-from mirrorkit.core.limit_profiles import FRANKA_JOINT_LIMITS, JOINT_PROFILES
+from mirrorkit.core.limit_profiles import FRANKA_JOINT_LIMITS, JOINT_PROFILES, LIMIT_RANGES
 from mirrorkit.core.native_stderr import native_stderr
 from mirrorkit.kernels import kinematics as _kinematics_kernel
 from mirrorkit.kernels.kinematics import KinematicChain
@@ -793,13 +792,13 @@ def _urdf_limits(model: Any, urdf_path: Path, overrides: Mapping[str, Any]) -> J
         positive = key in ("dq_max", "tau_max")
         # What the config accepts for the limit is what an arm can have: a velocity limit of 1e300
         # is no limit (and the brake's arithmetic would not end), as a missing one is.
-        ceiling = KEYS["limits"][key].high
+        _, ceiling, unit = LIMIT_RANGES[key]
         bad = np.flatnonzero(
             ~np.isfinite(value) | ((value <= 0.0) if positive else False) | (np.abs(value) > ceiling)
         )
         if bad.size and key not in overrides:
             joint = model.names[int(bad[0]) + 1]
-            bound = f" (at most {ceiling:g} {KEYS['limits'][key].unit})" if np.isfinite(value[bad[0]]) else ""
+            bound = f" (at most {ceiling:g} {unit})" if np.isfinite(value[bad[0]]) else ""
             raise ModelError(
                 f"joint {joint!r} has no usable {attribute[key]} limit ({value[bad[0]]:g}){bound}",
                 path=urdf_path,

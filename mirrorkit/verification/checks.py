@@ -21,15 +21,13 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from mirrorkit.core.limit_profiles import SINGULARITY_FAIL, SINGULARITY_WARN
 from mirrorkit.prepare.rate import CLOCK_ADVICE
 
 FloatArray = npt.NDArray[np.float64]
 
 #: Relative slack for floating-point round-off when comparing with a limit.
 REL_TOL = 1e-9
-#: MoveIt Servo's defaults for the Jacobian's condition number: warn, fail.
-SINGULARITY_WARN = 17.0
-SINGULARITY_FAIL = 30.0
 #: ``input_coverage`` fails below this share of the log's duration [%].
 COVERAGE_MIN_PERCENT = 90.0
 #: A gap of up to this many typical sample intervals (at least ``COVERAGE_HOLD_MIN_S``) between

@@ -35,17 +35,22 @@ def baseline_tree(commit: str = BASELINE_COMMIT) -> Path:
     """The library and CLI of ``commit``, extracted once (``git archive``) to ``out/baseline-<commit>``.
 
     Run it with ``PYTHONPATH=<that folder>`` (see :func:`baseline_env`): ``import mirrorkit`` then finds
-    its ``mirrorkit/``, and a symlink ``mirrorkit/cli → ../cli`` gives ``mirrorkit.cli`` as setup.cfg's
-    ``package_dir`` does. Its numba kernels are cached in its own ``__pycache__`` folders.
+    its ``mirrorkit/`` (for a commit before issue 20, a symlink ``mirrorkit/cli → ../cli`` gives
+    ``mirrorkit.cli`` as setup.cfg's ``package_dir`` did then). Its numba kernels are cached in its
+    own ``__pycache__`` folders.
     """
     tree = ROOT / "out" / f"baseline-{commit}"
     if not (tree / "mirrorkit" / "cli").exists():
         tree.mkdir(parents=True, exist_ok=True)
+        # Before issue 20 the front end was a top-level cli/ folder; since, it is mirrorkit/cli/.
+        top_cli = subprocess.run(["git", "-C", str(ROOT), "cat-file", "-e", f"{commit}:cli"]).returncode == 0
+        paths = ["mirrorkit", "cli"] if top_cli else ["mirrorkit"]
         archive = subprocess.run(
-            ["git", "-C", str(ROOT), "archive", commit, "mirrorkit", "cli"], check=True, capture_output=True
+            ["git", "-C", str(ROOT), "archive", commit, *paths], check=True, capture_output=True
         ).stdout
         subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
-        (tree / "mirrorkit" / "cli").symlink_to(Path("..") / "cli")
+        if top_cli:
+            (tree / "mirrorkit" / "cli").symlink_to(Path("..") / "cli")
     return tree
 
 

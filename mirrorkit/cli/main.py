@@ -27,7 +27,7 @@ from .progress import progress_bar
 
 if TYPE_CHECKING:
     from mirrorkit.config import VerifyConfig
-    from mirrorkit.pipeline import UpsampleRun
+    from mirrorkit.results import UpsampleRun
     from mirrorkit.upsampling.upsampler import UpsampleParams, UpsampleStats, UpsampleSummary
 
 F = TypeVar("F", bound=Callable[..., Any])
