@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from mirrorkit.core.stream import Finding, Selection
     from mirrorkit.reporting.recording import RecordingInfo
     from mirrorkit.results import Inspection
-    from mirrorkit.upsampling.upsampler import UpsampleResult
+    from mirrorkit.upsampling.trajectory import UpsampleResult
     from mirrorkit.verification.checks import Check
 
 #: Each public name and the module that defines it.

@@ -26,7 +26,7 @@ if TYPE_CHECKING:
     from mirrorkit.core.stream import Finding
     from mirrorkit.reporting.recording import RecordingInfo
     from mirrorkit.results import Inspection, VerifyRun
-    from mirrorkit.upsampling.upsampler import UpsampleResult
+    from mirrorkit.upsampling.trajectory import UpsampleResult
     from mirrorkit.verification.checks import Check
 
 

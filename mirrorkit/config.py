@@ -7,7 +7,7 @@ gave.
 
 The file has one table per stage, whose keys are the fields of that stage's parameter dataclass::
 
-    [upsample]            # mirrorkit.upsampling.upsampler.UpsampleParams
+    [upsample]            # mirrorkit.upsampling.params.UpsampleParams
     omega_max_rad_s = 2.0
     v_max_m_s = 1.0
 
@@ -45,7 +45,7 @@ if TYPE_CHECKING:
     from mirrorkit.motion.ik import IKParams
     from mirrorkit.motion.retarget import Calibration
     from mirrorkit.robot.dynamics import ImpedanceParams
-    from mirrorkit.upsampling.upsampler import UpsampleParams
+    from mirrorkit.upsampling.params import UpsampleParams
 
 T = TypeVar("T")
 
@@ -472,7 +472,7 @@ def load_upsample(
 
     Raises:
         ConfigError: as :func:`load_config`; an override out of :data:`KEYS`, an unknown profile,
-            or values :class:`~mirrorkit.upsampling.upsampler.UpsampleParams` rejects.
+            or values :class:`~mirrorkit.upsampling.params.UpsampleParams` rejects.
     """
     return _upsample_params(load_config(path), path, overrides or {}, profile)
 
@@ -480,7 +480,7 @@ def load_upsample(
 def _upsample_params(
     config: dict[str, dict[str, Any]], path: str | Path | None, overrides: Overrides, profile: str | None
 ) -> UpsampleParams:
-    from mirrorkit.upsampling.upsampler import UpsampleParams
+    from mirrorkit.upsampling.params import UpsampleParams
 
     if profile is not None and profile not in CARTESIAN_PROFILES:
         raise ConfigError(

@@ -37,7 +37,8 @@ if TYPE_CHECKING:
     from mirrorkit.reporting.recording import RecordingInfo
     from mirrorkit.robot.dynamics import Rollout, RolloutState
     from mirrorkit.robot.model import Robot
-    from mirrorkit.upsampling.upsampler import UpsampleParams, UpsampleResult, UpsampleSummary
+    from mirrorkit.upsampling.params import UpsampleParams
+    from mirrorkit.upsampling.trajectory import UpsampleResult, UpsampleSummary
 
 
 #: :func:`verify_streamed` follows the command this many samples at a time (two pieces in flight:
@@ -118,14 +119,14 @@ def upsample_to_file(
         chunk_samples: Input samples up-sampled at a time (default: 20 s of the log); the output
             does not depend on it.
         keep_bytes: An output of at most this many bytes is computed once and kept in memory until
-            written (default :data:`mirrorkit.upsampling.upsampler.STREAM_KEEP_BYTES`); a longer one is
+            written (default :data:`mirrorkit.upsampling.streamed.STREAM_KEEP_BYTES`); a longer one is
             computed again piece by piece. The output does not depend on it.
 
     Raises:
         InputError: as :func:`inspect`. OutputError: as :func:`mirrorkit.io.outputs.open_trajectory`.
     """
     from mirrorkit.io.outputs import check_trajectory_output, open_trajectory
-    from mirrorkit.upsampling.upsampler import STREAM_KEEP_BYTES, StreamedUpsample
+    from mirrorkit.upsampling.streamed import STREAM_KEEP_BYTES, StreamedUpsample
 
     check_trajectory_output(output, force=force, inputs=(path,))
     report = progress or _no_progress
@@ -302,7 +303,8 @@ def verify_inspection_streamed(
     """:func:`verify_streamed` of a log already read and cleaned, on a loaded arm (the advice
     search runs it again and again with other settings, in bounded memory); ``inspection`` is left
     as it is."""
-    from mirrorkit.upsampling.upsampler import STREAM_MAX_TICKS, StreamedUpsample, Trajectory
+    from mirrorkit.upsampling.streamed import STREAM_MAX_TICKS, StreamedUpsample
+    from mirrorkit.upsampling.trajectory import Trajectory
     from mirrorkit.verification.verdict import Verdict
 
     report = progress or _no_progress
@@ -481,7 +483,8 @@ def fit(inspection: Inspection, robot: Robot, config: VerifyConfig) -> Fitted:
     """Retarget a log to the arm (placing it first with ``place = "auto"``)."""
     from mirrorkit.motion.placement import place
     from mirrorkit.motion.retarget import retarget, velocities, vertical_axis_finding
-    from mirrorkit.upsampling.upsampler import Trajectory, first_part
+    from mirrorkit.upsampling.trajectory import Trajectory
+    from mirrorkit.upsampling.upsampler import first_part
 
     calibration = config.calibration
     hint = vertical_axis_finding(inspection.stream, calibration)

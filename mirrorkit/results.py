@@ -23,7 +23,8 @@ if TYPE_CHECKING:
     from mirrorkit.motion.ik import JointTrajectory
     from mirrorkit.robot.dynamics import Rollout
     from mirrorkit.robot.model import Robot
-    from mirrorkit.upsampling.upsampler import UpsampleParams, UpsampleResult, UpsampleSummary
+    from mirrorkit.upsampling.params import UpsampleParams
+    from mirrorkit.upsampling.trajectory import UpsampleResult, UpsampleSummary
 
 
 @dataclass(frozen=True)

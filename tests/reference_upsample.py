@@ -18,7 +18,8 @@ import numpy as np
 from mirrorkit.core import quat
 from mirrorkit.core.stream import PoseStream, Source
 from mirrorkit.prepare.rate import FrequencyObserver
-from mirrorkit.upsampling.upsampler import Trajectory, UpsampleParams
+from mirrorkit.upsampling.params import UpsampleParams
+from mirrorkit.upsampling.trajectory import Trajectory
 
 IGNORED, TARGET, REJECTED, JUMP = 0, 1, 2, 3
 GUARD_COUNT_REL = 1e-6

@@ -182,7 +182,7 @@ def test_the_up_axis_is_suggested_from_the_reader_or_the_positions() -> None:
     from mirrorkit.motion.ik import IKParams
     from mirrorkit.motion.retarget import Calibration
     from mirrorkit.robot.dynamics import ImpedanceParams
-    from mirrorkit.upsampling.upsampler import UpsampleParams
+    from mirrorkit.upsampling.params import UpsampleParams
 
     def config(up: str) -> VerifyConfig:
         return VerifyConfig(

@@ -18,7 +18,7 @@ from mirrorkit.core.limit_profiles import FRANKA_CARTESIAN_LIMITS
 from mirrorkit.motion.ik import IKParams
 from mirrorkit.motion.retarget import Calibration
 from mirrorkit.robot.dynamics import ImpedanceParams
-from mirrorkit.upsampling.upsampler import UpsampleParams
+from mirrorkit.upsampling.params import UpsampleParams
 
 LAYERS = ("profile", "file", "option")
 

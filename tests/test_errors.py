@@ -11,7 +11,8 @@ import pytest
 from mirrorkit.core.errors import ConfigError, InputError, ModelError, NotWithinLimits, Place
 from mirrorkit.core.stream import PoseStream, Source
 from mirrorkit.io import read_log
-from mirrorkit.upsampling.upsampler import UpsampleParams, Upsampler
+from mirrorkit.upsampling.params import UpsampleParams
+from mirrorkit.upsampling.upsampler import Upsampler
 
 
 @pytest.mark.parametrize(

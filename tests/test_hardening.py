@@ -814,7 +814,7 @@ def test_every_key_has_a_range_and_docs_cli_lists_it() -> None:
     from mirrorkit.motion.retarget import Calibration
     from mirrorkit.robot.dynamics import ImpedanceParams
     from mirrorkit.robot.model import LIMIT_KEYS
-    from mirrorkit.upsampling.upsampler import UpsampleParams
+    from mirrorkit.upsampling.params import UpsampleParams
 
     fields = {
         "upsample": UpsampleParams,

@@ -33,7 +33,7 @@ from mirrorkit.reporting.recording import (
 )
 from mirrorkit.robot.dynamics import ImpedanceParams
 from mirrorkit.robot.model import forward_kinematics
-from mirrorkit.upsampling.upsampler import UpsampleParams
+from mirrorkit.upsampling.params import UpsampleParams
 
 RERUN = Path(sys.executable).parent / "rerun"
 LOG = FIXTURES / "hand_nexus.csv"

@@ -13,7 +13,10 @@ from mirrorkit import pipeline
 from mirrorkit.core.errors import UsageError
 from mirrorkit.core.stream import PoseStream, Selection, Source
 from mirrorkit.io.outputs import write_trajectory
-from mirrorkit.upsampling.upsampler import StreamedUpsample, Trajectory, UpsampleParams, upsample
+from mirrorkit.upsampling.params import UpsampleParams
+from mirrorkit.upsampling.streamed import StreamedUpsample
+from mirrorkit.upsampling.trajectory import Trajectory
+from mirrorkit.upsampling.upsampler import upsample
 
 LOG = FIXTURES / "hand_nexus.csv"
 SELECT = Selection(subject="Hand")

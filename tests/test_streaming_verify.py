@@ -18,7 +18,7 @@ from mirrorkit.io.joints_out import open_joints
 from mirrorkit.motion.ik import IKParams
 from mirrorkit.motion.retarget import Calibration
 from mirrorkit.robot.dynamics import ImpedanceParams
-from mirrorkit.upsampling.upsampler import UpsampleParams
+from mirrorkit.upsampling.params import UpsampleParams
 
 LOG = FIXTURES / "hand_nexus.csv"
 SELECT = Selection(subject="Hand")

@@ -33,8 +33,11 @@ from mirrorkit.core.errors import ConfigError, InputError
 from mirrorkit.core.stream import PoseStream, Selection
 from mirrorkit.io import read_log
 from mirrorkit.prepare.clean import clean
+from mirrorkit.upsampling import delay, statistics, trajectory
 from mirrorkit.upsampling import upsampler as up
-from mirrorkit.upsampling.upsampler import Trajectory, UpsampleParams, Upsampler, upsample
+from mirrorkit.upsampling.params import UpsampleParams
+from mirrorkit.upsampling.trajectory import Trajectory
+from mirrorkit.upsampling.upsampler import Upsampler, upsample
 
 FIELDS = ("t_ns", "p", "q", "v", "w", "p_slerp", "q_slerp")
 
@@ -495,7 +498,7 @@ def test_among_is_isin_for_increasing_times() -> None:
     for n in (0, 1, 2, 50, 5000):
         t = np.cumsum(rng.integers(1, 9, n)).astype(np.int64)
         for times in (t[rng.random(n) < 0.6], rng.integers(-5, 9 * n + 5, n), t[:0], t[-1:] + 1 if n else t):
-            assert np.array_equal(up._among(t, times), np.isin(t, times))
+            assert np.array_equal(trajectory.among(t, times), np.isin(t, times))
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -505,7 +508,7 @@ def test_delay_search_takes_the_whole_input_s_numbers_without_copying_it(seed: i
     obvious whole-array computation, bit for bit (the reference up to the sign of a quaternion,
     which the costs square away). Logs longer than a block, with sign flips and invalid samples."""
     rng = np.random.default_rng(seed)
-    n = int(rng.integers(3, 3 * up._SPEED_BLOCK))
+    n = int(rng.integers(3, 3 * statistics.SPEED_BLOCK))
     t = np.cumsum(rng.integers(5_000_000, 15_000_000, n))
     p = np.cumsum(rng.normal(0.0, 0.003, (n, 3)), axis=0)
     q = quat.normalize(np.cumsum(rng.normal(0.0, 0.05, (n, 4)), axis=0) + np.array([1.0, 0.0, 0.0, 0.0]))
@@ -514,7 +517,7 @@ def test_delay_search_takes_the_whole_input_s_numbers_without_copying_it(seed: i
     samples, period = 15 * n, 1_000_000
     t0 = int(s.t_ns[np.flatnonzero(s.valid)[0]])
     targets = None if seed % 2 else s.t_ns[s.valid][:: 1 + seed]
-    search = up._DelaySearch.plan(s, targets, t0, period, samples)
+    search = delay.DelaySearch.plan(s, targets, t0, period, samples)
     assert search is not None
     use = s.valid if targets is None else s.valid & np.isin(s.t_ns, targets)
     t_in, p_in = s.t_ns[use], s.p[use]
@@ -533,7 +536,7 @@ def test_delay_search_takes_the_whole_input_s_numbers_without_copying_it(seed: i
 
 def test_a_delay_at_the_end_of_the_search_is_a_lower_bound_with_its_reason() -> None:
     res = upsample(_line(1.5, 10.0), UpsampleParams())
-    assert res.stats.delay_s == pytest.approx(up.DELAY_SEARCH_S)
+    assert res.stats.delay_s == pytest.approx(delay.DELAY_SEARCH_S)
     assert res.stats.delay_at_limit is True
     assert res.stats.input_above_v_max == pytest.approx(1.0)
     assert res.stats.input_median_v_m_s == pytest.approx(1.5)

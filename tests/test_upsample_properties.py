@@ -14,7 +14,9 @@ from reference_upsample import SOURCE, assert_guarantees, random_log
 
 from mirrorkit.core import quat
 from mirrorkit.core.stream import PoseStream
-from mirrorkit.upsampling.upsampler import MAX_TAIL_S, Trajectory, UpsampleParams, Upsampler
+from mirrorkit.upsampling.params import MAX_TAIL_S, UpsampleParams
+from mirrorkit.upsampling.trajectory import Trajectory
+from mirrorkit.upsampling.upsampler import Upsampler
 
 FIELDS = ("p", "q", "v", "w", "p_slerp", "q_slerp")
 SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -29,7 +29,8 @@ from reference_upsample import SOURCE, paper_signal  # noqa: E402  (tests/refere
 
 from mirrorkit.core.stream import PoseStream  # noqa: E402
 from mirrorkit.reporting.plots import figure_style, svg_text  # noqa: E402
-from mirrorkit.upsampling.upsampler import UpsampleParams, upsample  # noqa: E402
+from mirrorkit.upsampling.params import UpsampleParams  # noqa: E402
+from mirrorkit.upsampling.upsampler import upsample  # noqa: E402
 
 FIGURES = ROOT / "docs" / "figures"
 NATURAL_FREQUENCIES = (5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 60.0, 80.0)

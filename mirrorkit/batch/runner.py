@@ -76,7 +76,7 @@ class Job:
         log: The log file or ROS 2 bag folder.
         key: The base name of its outputs.
         selection: Which stream.
-        params: :class:`mirrorkit.upsampling.upsampler.UpsampleParams` (upsample), a
+        params: :class:`mirrorkit.upsampling.params.UpsampleParams` (upsample), a
             :class:`mirrorkit.config.VerifyConfig` (verify-limits, render) or None (info).
         outputs: Output role → file: ``output`` (upsample, render), ``report``, ``markdown``,
             ``joints`` (verify-limits), ``info`` (info), ``row`` (the summary row of this log).

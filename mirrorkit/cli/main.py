@@ -28,7 +28,8 @@ from .progress import progress_bar
 if TYPE_CHECKING:
     from mirrorkit.config import VerifyConfig
     from mirrorkit.results import UpsampleRun
-    from mirrorkit.upsampling.upsampler import UpsampleParams, UpsampleStats, UpsampleSummary
+    from mirrorkit.upsampling.params import UpsampleParams
+    from mirrorkit.upsampling.trajectory import UpsampleStats, UpsampleSummary
 
 F = TypeVar("F", bound=Callable[..., Any])
 

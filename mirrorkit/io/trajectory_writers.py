@@ -57,7 +57,7 @@ float64 w
 class TrajectoryLike(Protocol):
     """What the writers need of an up-sampled trajectory.
 
-    See :class:`mirrorkit.upsampling.upsampler.Trajectory`.
+    See :class:`mirrorkit.upsampling.trajectory.Trajectory`.
     """
 
     @property

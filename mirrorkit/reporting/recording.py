@@ -630,7 +630,7 @@ class _JointsLike(Protocol):
 
 @dataclass(frozen=True)
 class _Command:
-    """A piece of a command (a slice of :class:`mirrorkit.upsampling.upsampler.Trajectory`)."""
+    """A piece of a command (a slice of :class:`mirrorkit.upsampling.trajectory.Trajectory`)."""
 
     t_ns: IntArray
     p: FloatArray

@@ -291,7 +291,7 @@ def joint_worker(seeds: Iterable[int]) -> JointSoakResult:
 
 
 def upsample_params(rng: np.random.Generator) -> Any:
-    from mirrorkit.upsampling.upsampler import UpsampleParams
+    from mirrorkit.upsampling.params import UpsampleParams
 
     a = float(rng.choice([5.0, 20.0, 50.0]))
     accel = rng.random() < 0.4
@@ -331,7 +331,8 @@ def upsample_worker(seeds: Iterable[int]) -> UpsampleSoakResult:
     """Up-sample the random logs of ``seeds`` and assert the guarantee of each."""
     from reference_upsample import assert_guarantees, random_log
 
-    from mirrorkit.upsampling.upsampler import Trajectory, Upsampler
+    from mirrorkit.upsampling.trajectory import Trajectory
+    from mirrorkit.upsampling.upsampler import Upsampler
 
     out = UpsampleSoakResult()
     for seed in seeds:

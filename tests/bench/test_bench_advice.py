@@ -23,7 +23,7 @@ from mirrorkit.core.stream import Selection
 from mirrorkit.motion.ik import IKParams
 from mirrorkit.motion.retarget import Calibration
 from mirrorkit.robot.dynamics import ImpedanceParams
-from mirrorkit.upsampling.upsampler import UpsampleParams
+from mirrorkit.upsampling.params import UpsampleParams
 
 MIRRORKIT = str(Path(sys.executable).parent / "mirrorkit")
 REALDATA = Path(__file__).resolve().parents[3] / "shared" / "realdata"

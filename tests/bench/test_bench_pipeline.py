@@ -69,7 +69,7 @@ def test_verify_limits_one_minute(logs: dict[str, Path]) -> None:
     from mirrorkit.motion.ik import IKParams
     from mirrorkit.motion.retarget import Calibration
     from mirrorkit.robot.dynamics import ImpedanceParams
-    from mirrorkit.upsampling.upsampler import UpsampleParams
+    from mirrorkit.upsampling.params import UpsampleParams
 
     config_path = Path(__file__).resolve().parents[2] / "fixtures" / "demo.toml"
     cfg = load_config(config_path)

@@ -24,7 +24,7 @@ from mirrorkit.motion.retarget import Calibration
 from mirrorkit.reporting import plots
 from mirrorkit.reporting.report import build_report
 from mirrorkit.robot.dynamics import ImpedanceParams
-from mirrorkit.upsampling.upsampler import UpsampleParams
+from mirrorkit.upsampling.params import UpsampleParams
 
 ROOT = Path(__file__).resolve().parents[2]
 

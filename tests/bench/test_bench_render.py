@@ -22,7 +22,7 @@ from mirrorkit.motion.ik import IKParams
 from mirrorkit.motion.retarget import Calibration
 from mirrorkit.reporting.recording import DEFAULT_RATE_3D_HZ, render_recording
 from mirrorkit.robot.dynamics import ImpedanceParams
-from mirrorkit.upsampling.upsampler import UpsampleParams
+from mirrorkit.upsampling.params import UpsampleParams
 
 SECONDS = 60.0
 PERIOD_S = 9.0  # the fixtures' reach, grasp and return, repeated: it starts and ends at rest

@@ -10,7 +10,8 @@ from reference_upsample import paper_signal
 from scipy.spatial.transform import Rotation, Slerp
 
 from mirrorkit.core import quat
-from mirrorkit.upsampling.upsampler import UpsampleParams, Upsampler, upsample
+from mirrorkit.upsampling.params import UpsampleParams
+from mirrorkit.upsampling.upsampler import Upsampler, upsample
 
 SECONDS = 600.0  # ten minutes of a 30 Hz hand: 600,000 output poses
 CHUNK = 30  # input samples per feed (1 s): output buffers stay small and warm, as in streaming

@@ -28,7 +28,7 @@ def main(log: str, config_path: str) -> None:
     from mirrorkit.motion.retarget import Calibration
     from mirrorkit.reporting.report import build_report, report_json
     from mirrorkit.robot.dynamics import ImpedanceParams
-    from mirrorkit.upsampling.upsampler import UpsampleParams
+    from mirrorkit.upsampling.params import UpsampleParams
 
     cfg = load_config(config_path)
     config = VerifyConfig(
