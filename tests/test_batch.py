@@ -14,7 +14,7 @@ import pytest
 from click.testing import CliRunner
 from conftest import FIXTURES, REALDATA
 
-from mirrorkit.batch import runner as batch
+from mirrorkit import batch
 from mirrorkit.cli.main import cli
 from mirrorkit.reporting import plots
 
@@ -292,7 +292,7 @@ def test_a_dask_cluster_gives_the_summary_of_a_local_batch(
 
 def test_an_unreachable_scheduler_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
     pytest.importorskip("distributed", reason="the cluster extra (dask[distributed]) is not installed")
-    monkeypatch.setattr(batch, "SCHEDULER_TIMEOUT_S", 1.0)
+    monkeypatch.setattr(batch.cluster, "SCHEDULER_TIMEOUT_S", 1.0)
     code, _, err = run("info", str(FIXTURES / "hand_tracker.csv"), "--scheduler", "tcp://127.0.0.1:9")
     assert code == 3 and "cannot reach the Dask scheduler at tcp://127.0.0.1:9" in err
     assert len(err.strip().splitlines()) == 1

@@ -19,7 +19,7 @@ from conftest import FIXTURES, ROOT
 from test_batch_signals import MIRRORKIT, _rows, logs  # noqa: F401 - logs: the fixture
 from test_cli import assert_one_line_error, run
 
-from mirrorkit.batch import runner as batch
+from mirrorkit import batch
 
 distributed = pytest.importorskip(
     "distributed", reason="the cluster extra (dask[distributed]) is not installed"
@@ -98,7 +98,7 @@ def server(request: pytest.FixtureRequest) -> Iterator[str]:
 def test_what_is_not_a_dask_scheduler_is_refused_in_bounded_time(
     server: str, why: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(batch, "SCHEDULER_TIMEOUT_S", 2.0)
+    monkeypatch.setattr(batch.cluster, "SCHEDULER_TIMEOUT_S", 2.0)
     began = time.monotonic()
     code, _, err = run("info", str(FIXTURES / "hand_tracker.csv"), "--scheduler", server)
     assert time.monotonic() - began < 8.0

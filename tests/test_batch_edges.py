@@ -19,7 +19,7 @@ import pytest
 from click.testing import CliRunner
 from conftest import FIXTURES
 
-from mirrorkit.batch import runner as batch
+from mirrorkit import batch
 from mirrorkit.cli import many
 from mirrorkit.cli.main import cli
 
@@ -85,10 +85,12 @@ def test_a_long_key_is_cut_with_a_hash_of_the_whole_and_every_log_gets_its_outpu
 
 def test_a_key_cut_between_the_bytes_of_a_character_stays_text() -> None:
     key = "é" * 150  # 300 bytes of UTF-8
-    cut = batch._bounded(key)
+    cut = batch.discovery._bounded(key)
     assert len(cut.encode()) <= batch.KEY_MAX_BYTES and cut.startswith("é" * 94)
-    assert cut.encode().decode() == cut and batch._bounded(key) == cut  # whole characters, deterministic
-    assert batch._bounded("short") == "short"
+    assert (
+        cut.encode().decode() == cut and batch.discovery._bounded(key) == cut
+    )  # whole characters, deterministic
+    assert batch.discovery._bounded("short") == "short"
 
 
 # ---------------------------------------------------------------------------------------------

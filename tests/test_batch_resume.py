@@ -66,7 +66,7 @@ def test_a_summary_placed_by_another_batch_meanwhile_is_not_replaced(
     other's summary without --force (the check before the work cannot see the race)."""
     from click.testing import CliRunner
 
-    from mirrorkit.batch import runner as batch
+    from mirrorkit import batch
     from mirrorkit.cli.main import cli
 
     out = tmp_path / "out"

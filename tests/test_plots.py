@@ -351,7 +351,7 @@ def test_summary_grid_reads_in_the_reports_convention_with_units_a_key_and_text_
     text under 10 px."""
     import copy
 
-    from mirrorkit.batch import runner as batch
+    from mirrorkit import batch
     from mirrorkit.reporting.report import report_markdown
 
     reports = [json.loads(p.read_text()) for p in sorted((FIXTURES / "golden").glob("*.report.json"))][:3]

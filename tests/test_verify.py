@@ -287,7 +287,7 @@ def test_stamps_a_few_milliseconds_apart_fail_input_coverage(tmp_path: Path) -> 
 def test_an_exact_singularity_reads_as_words_not_inf() -> None:
     """The condition number at an exact singularity is infinite: the report and the batch summary
     say so in words instead of printing ``inf`` or ``inf× the limit``."""
-    from mirrorkit.batch import runner as batch
+    from mirrorkit import batch
     from mirrorkit.reporting import report
 
     check = {
@@ -300,22 +300,22 @@ def test_an_exact_singularity_reads_as_words_not_inf() -> None:
     }
     assert report._fmt(check["value"]) == "∞ (singular)"
     assert report.margin_text(check) == "beyond any limit (rank lost)"
-    assert "inf" not in batch._margin_text(check)
-    assert "exact singularity" in batch._margin_text(check)
+    assert "inf" not in batch.jobs._margin_text(check)
+    assert "exact singularity" in batch.jobs._margin_text(check)
     finite = dict(check, value=250.0)
     assert report.margin_text(finite) == "2.5× the limit"
-    assert batch._margin_text(finite) == "singularity 2.5× the limit 100"  # as the report says it
+    assert batch.jobs._margin_text(finite) == "singularity 2.5× the limit 100"  # as the report says it
     # Within the limit, the margin as the report's margin column says it: the share of the limit left.
     within = dict(check, value=97.0, unit="N*m")
     assert report.margin_text(within) == "3.0 %"
-    assert batch._margin_text(within) == "singularity margin 3.0 % (limit 100 N·m)"
+    assert batch.jobs._margin_text(within) == "singularity margin 3.0 % (limit 100 N·m)"
 
 
 def test_limits_the_motion_holds_say_where_the_arm_ran_at_them(tmp_path: Path, panda) -> None:  # type: ignore[no-untyped-def]
     """joint_position/velocity/acceleration/jerk are held by construction: the report says so, with
     the share of the duration and the stretches where the arm ran at the limit (the joints file
     shows it there), not a margin of 0.1 %; the batch's worst margins leave them out."""
-    from mirrorkit.batch.runner import row_from_report
+    from mirrorkit.batch import row_from_report
 
     code, _ = _run(
         str(FIXTURES / "hand_nexus.csv"),

@@ -555,7 +555,7 @@ def verify_limits(
     `mirrorkit upsample` (taken as the command as it is). Several logs (or folders of logs) give a
     summary, and with --out-dir DIR/<log>.report.json and .report.md for each.
     """
-    from mirrorkit.batch.runner import verify_to_files
+    from mirrorkit.batch import verify_to_files
     from mirrorkit.reporting import plots
     from mirrorkit.reporting.report import summary_text
 

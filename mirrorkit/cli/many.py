@@ -262,7 +262,7 @@ def run(
             without ``out_dir``: there is no report to hold it).
         html, figures: verify-limits: write ``DIR/<key>.report.html``, ``DIR/<key>.figures/``.
     """
-    from mirrorkit.batch import runner as batch
+    from mirrorkit import batch
     from mirrorkit.batch.manifest import SETTING_COLUMNS, read_manifest
 
     if skip_existing and out_dir is None:
