@@ -3,8 +3,6 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.stamp-install
-# The kernels of `upsample` built ahead of time (mirrorkit/_aot.py), again whenever their sources change.
-AOT    := $(VENV)/.stamp-aot
 DEMO_LOG := fixtures/hand_nexus.csv
 
 # The exact versions `make` installs (runtime, extras, dev tools, pip and the build tools): refreshed
@@ -27,14 +25,8 @@ $(STAMP): setup.cfg pyproject.toml $(LOCK)
 WARM    := $(VENV)/.stamp-warm
 KERNELS := $(wildcard mirrorkit/_*_kernel.py mirrorkit/io/_*_kernel.py) mirrorkit/_numba_cache.py
 $(WARM): $(STAMP) $(KERNELS)
-	$(BIN)/mirrorkit warmup --no-aot
+	$(BIN)/mirrorkit warmup
 	touch $(WARM)
-
-$(AOT): $(STAMP) $(WARM) mirrorkit/_upsample_kernel.py mirrorkit/_upsample_layout.py mirrorkit/io/_csv_kernel.py \
-        mirrorkit/io/_csv_layout.py
-	$(BIN)/python -m mirrorkit._aot
-	touch $(AOT)
-$(AOT): mirrorkit/_aot.py  # a build is loaded only with the hash _aot.py records (issue 24)
 
 # Every installed distribution at its locked version (the set-up runs it; `make lock-check` again).
 lock-check: $(STAMP)
@@ -60,7 +52,7 @@ DEMO_TOO_MUCH := --scale 1
 DEMO_ADVISED := --scale 0.47
 README_FIGURE := joint_velocity.svg
 
-demo: $(STAMP) $(WARM) $(AOT)
+demo: $(STAMP) $(WARM)
 	mkdir -p out/demo
 	$(BIN)/mirrorkit info $(DEMO_LOG) $(DEMO_SELECT)
 	$(BIN)/mirrorkit upsample $(DEMO_LOG) $(DEMO_SELECT) --config $(DEMO_CONFIG) -o out/demo/hand_1khz.csv --force
@@ -74,25 +66,25 @@ demo: $(STAMP) $(WARM) $(AOT)
 
 # Each linter runs whatever another reported, and `make test` runs the tests whatever lint said: one
 # message never hides the state of the rest. Each fails at its end if anything failed.
-lint: $(STAMP) $(WARM) $(AOT)
+lint: $(STAMP) $(WARM)
 	@failed=0; \
 	$(BIN)/ruff check mirrorkit cli tests fixtures tools || failed=1; \
 	$(BIN)/ruff format --check mirrorkit cli tests fixtures tools || failed=1; \
 	$(BIN)/mypy mirrorkit cli || failed=1; \
 	exit $$failed
 
-test: $(STAMP) $(WARM) $(AOT)
+test: $(STAMP) $(WARM)
 	@lint=0; $(MAKE) --no-print-directory lint || lint=1; \
 	$(BIN)/python -m pytest -q tests --ignore=tests/bench; tests=$$?; \
 	if [ $$lint -ne 0 ]; then echo "make test: lint failed (its messages are above the tests)" >&2; fi; \
 	if [ $$tests -ne 0 ]; then echo "make test: the tests failed (exit $$tests)" >&2; fi; \
 	[ $$lint -eq 0 ] && [ $$tests -eq 0 ]
 
-# The numba kernels compiled into their cache, and the ahead-of-time ones built (`mirrorkit warmup`).
+# The numba kernels compiled into their cache (`mirrorkit warmup`).
 warmup: $(STAMP)
 	$(BIN)/mirrorkit warmup
 
-bench: $(STAMP) $(WARM) $(AOT)
+bench: $(STAMP) $(WARM)
 	mkdir -p out
 	$(PIP) --no-build-isolation -e '.[dev,plots,cluster,bench]'
 	$(BIN)/python -m pytest -q -s tests/bench 2>&1 | tee out/bench.txt
@@ -130,4 +122,4 @@ golden: $(STAMP)
 	$(BIN)/python -m pytest -q tests/test_golden.py --update-golden
 
 clean:
-	rm -rf $(VENV) out build *.egg-info .pytest_cache .mypy_cache .ruff_cache mirrorkit/_aot
+	rm -rf $(VENV) out build *.egg-info .pytest_cache .mypy_cache .ruff_cache

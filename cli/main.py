@@ -731,9 +731,7 @@ VERIFY_OUTPUT_OPTIONS = (
 
 
 @cli.command()
-@click.option(
-    "--no-aot", is_flag=True, help="Only numba's cache; skip the ahead-of-time build of upsample's kernels."
-)
+@click.option("--no-aot", is_flag=True, hidden=True)  # deprecated: there is no ahead-of-time build any more
 @handle_errors
 def warmup(no_aot: bool) -> None:
     """Compile the numba kernels once, so that no later command waits for them.
@@ -747,7 +745,13 @@ def warmup(no_aot: bool) -> None:
     """
     from .warmup import main as compile_kernels
 
-    compile_kernels(aot=not no_aot)
+    if no_aot:
+        click.echo(
+            "mirrorkit: warning: --no-aot is deprecated and does nothing (there is no ahead-of-time build "
+            "any more: warmup fills numba's cache only); it goes in the next release",
+            err=True,
+        )
+    compile_kernels()
 
 
 def _command_line(ctx: click.Context, drop: tuple[str, ...]) -> list[str]:

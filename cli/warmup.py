@@ -9,9 +9,8 @@ the argument types the commands use: ``upsample`` to CSV, NPZ and MCAP, and ``ve
 the joints CSV and ``--place auto`` (its preview solves its poses in a kernel of its own). The cache
 lands where numba keeps it: beside the modules, in ``NUMBA_CACHE_DIR`` if set, or in numba's
 user-wide cache (``$XDG_CACHE_HOME/numba``, ``~/.cache/numba`` by default) when the package folder
-is read-only (docs/performance.md). Last (unless ``aot`` is off), the up-sampler's and the CSV
-formatter's kernels are built ahead of time (:mod:`mirrorkit._aot`): ``upsample`` then loads them
-without numba. With matplotlib installed (the ``plots`` extra) the figures' kernel is compiled too.
+is read-only (docs/performance.md). With matplotlib installed (the ``plots`` extra) the figures'
+kernel is compiled too.
 """
 
 from __future__ import annotations
@@ -43,8 +42,8 @@ def write_log(path: Path) -> None:
     write_trajectory(path, SimpleNamespace(t_ns=stamps, p=p, q=q, v=zeros, w=zeros), {})
 
 
-def main(aot: bool = True) -> None:
-    """Compile every kernel the commands run (and, with ``aot``, build the ahead-of-time ones)."""
+def main() -> None:
+    """Compile every kernel the commands run into numba's cache."""
     import importlib.util
 
     from mirrorkit import _jit_cache
@@ -88,12 +87,8 @@ def main(aot: bool = True) -> None:
             except SystemExit as exc:  # verify-limits exits 1 when a check fails: fine here
                 if exc.code not in (0, 1, None):
                     raise
-    if aot:
-        from mirrorkit import _aot
-
-        _aot.main()  # the kernels of upsample, ahead of time too (they load without numba)
     print(f"mirrorkit: compiled kernels ready in {time.perf_counter() - began:.1f} s", file=sys.stderr)
 
 
 if __name__ == "__main__":
-    main(aot="--no-aot" not in sys.argv[1:])
+    main()

@@ -22,8 +22,7 @@ VERIFY = (
     ("mirrorkit._dynamics_kernel", "rollout"),
     ("mirrorkit._upsample_kernel", "advance"),
 )
-#: The up-sampler's and the CSV formatter's, for ``upsample`` when their ahead-of-time builds are
-#: not there (mirrorkit._aot).
+#: The up-sampler's and the CSV formatter's, for ``upsample``.
 UPSAMPLE = (
     ("mirrorkit._upsample_kernel", "advance"),
     ("mirrorkit.io._csv_kernel", "render"),
@@ -86,22 +85,10 @@ def notice(modules: list[str]) -> str:
 
 
 def for_verify() -> tuple[tuple[str, str], ...]:
-    """The kernels ``verify-limits`` and ``render`` run; the up-sampler's only where its ahead-of-time
-    build is not there."""
-    from mirrorkit import _aot
-
-    if _aot.load() is not None:
-        return tuple(k for k in VERIFY if k[0] != "mirrorkit._upsample_kernel")
+    """The kernels ``verify-limits`` and ``render`` run."""
     return VERIFY
 
 
 def for_upsample(csv: bool) -> tuple[tuple[str, str], ...]:
-    """The kernels ``upsample`` runs that have no ahead-of-time build here (``csv``: to a CSV file)."""
-    from mirrorkit import _aot
-
-    kernels = []
-    if _aot.load() is None:
-        kernels.append(UPSAMPLE[0])
-    if csv and _aot.load_csv() is None:
-        kernels.append(UPSAMPLE[1])
-    return tuple(kernels)
+    """The kernels ``upsample`` runs (``csv``: to a CSV file)."""
+    return UPSAMPLE if csv else UPSAMPLE[:1]

@@ -1,9 +1,8 @@
 """The data layout of the up-sampler's kernel (:mod:`mirrorkit._upsample_kernel`): its parameter
 and state records, its input and output rows, and its codes.
 
-Apart from the kernel so that the ahead-of-time build of the kernel (:mod:`mirrorkit._aot`) can be
-used without importing numba: this module needs numpy only. The kernel's fingerprint covers this
-file as well as the kernel's.
+Numpy only, apart from the jitted code (the kernel re-exports it); it was split out for an
+ahead-of-time build that no longer exists, and may go back into the kernel when the modules move.
 """
 
 from __future__ import annotations

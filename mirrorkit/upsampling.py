@@ -335,14 +335,8 @@ class UpsampleResult(UpsampleSummary):
 
 @cache
 def _kernel() -> Any:
-    """The kernel: its ahead-of-time build for the current sources if there is one (loaded without
-    numba, :mod:`mirrorkit._aot`), else the numba module, compiled (or loaded from numba's cache) on
-    first use. Both give the same bits."""
-    from mirrorkit import _aot
-
-    built = _aot.load()
-    if built is not None:
-        return built
+    """The kernel's numba module, imported on first use (its functions are compiled, or loaded from
+    numba's cache, on their first call)."""
     from mirrorkit import _upsample_kernel as kernel
 
     return kernel

@@ -72,9 +72,9 @@ def test_the_set_up_warm_up_leaves_no_kernel_of_a_command_cold() -> None:
 
 
 def test_the_first_run_says_it_compiles_and_the_second_is_silent(tmp_path: Path) -> None:
-    """``upsample`` to NPZ without the ahead-of-time build compiles the up-sampler's kernel only
-    (the smallest command that compiles), from an empty cache, then loads it."""
-    env = _environment(tmp_path / "cache", MIRRORKIT_AOT="0")
+    """``upsample`` to NPZ compiles the up-sampler's kernel only (the smallest command that
+    compiles), from an empty cache, then loads it."""
+    env = _environment(tmp_path / "cache")
     log = FIXTURES / "hand_nexus.csv"
 
     def run(name: str) -> subprocess.CompletedProcess[str]:

@@ -8,7 +8,6 @@ Random-input properties (sign flips, time shifts, the bound over many logs) are 
 from __future__ import annotations
 
 import math
-import os
 import subprocess
 import sys
 
@@ -472,13 +471,12 @@ def test_trajectory_checks_shapes_and_concatenates() -> None:
 
 
 def test_import_does_not_load_numba_until_first_use() -> None:
-    """With the jitted kernel (``MIRRORKIT_AOT=0``), numba loads with the first Upsampler; the
-    kernel built ahead of time needs no numba at all (tests/test_aot.py)."""
+    """Importing the up-sampler loads no numba; the first Upsampler does (its kernel)."""
     code = (
         "import sys, mirrorkit.upsampling as u; assert 'numba' not in sys.modules; "
         "u.Upsampler(); assert 'numba' in sys.modules"
     )
-    subprocess.run([sys.executable, "-c", code], check=True, env={**os.environ, "MIRRORKIT_AOT": "0"})
+    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 # --- What the input asks of the limits (issue 12) -----------------------------------------------

@@ -1,8 +1,7 @@
 """The compiled steps of :mod:`mirrorkit.io.csv_format` (numba): the digits and exponent of every
 value (step 1) and the rows in ``%g``'s layout (step 3); see that module for the method.
 
-Imported on first use, or replaced by its ahead-of-time build (:mod:`mirrorkit._aot`), which gives
-the same bytes.
+Imported on first use.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The constants of the CSV formatter's kernel (:mod:`mirrorkit.io._csv_kernel`), numpy only, so that
-the kernel's ahead-of-time build (:mod:`mirrorkit._aot`) is used without importing numba; the
-kernel's fingerprint covers this file as well as the kernel's.
+:mod:`mirrorkit.io.csv_format` reads them without importing numba (its Python step, the table of
+powers, needs them before the kernel loads).
 """
 
 from __future__ import annotations

@@ -16,8 +16,7 @@ steps per chunk of rows:
 3. a second kernel renders the digits in ``%g``'s layout: fixed notation for −4 ≤ e < 12, else
    ``d.ddde±XX``; trailing zeros and a bare point removed; ``-0``, ``nan``, ``inf`` as Python.
 
-The kernels of steps 1 and 3 are in :mod:`mirrorkit.io._csv_kernel` (numba), or, built ahead of time
-at set-up, loaded without numba (:mod:`mirrorkit._aot`).
+The kernels of steps 1 and 3 are in :mod:`mirrorkit.io._csv_kernel` (numba).
 """
 
 from __future__ import annotations
@@ -52,13 +51,7 @@ _POW_HI, _POW_LO = _pow10_table()
 
 @cache
 def _kernel() -> Any:
-    """The compiled steps: their ahead-of-time build for the current sources if there is one
-    (loaded without numba, :mod:`mirrorkit._aot`), else the numba module (the same bytes)."""
-    from mirrorkit import _aot
-
-    built = _aot.load_csv()
-    if built is not None:
-        return built
+    """The compiled steps' numba module, imported on first use."""
     from mirrorkit.io import _csv_kernel
 
     return _csv_kernel
