@@ -322,12 +322,15 @@ def report_markdown(report: dict[str, Any], figures: Sequence[tuple[str, str]] =
 
 
 def _figures_markdown(figures: Sequence[tuple[str, str]]) -> list[str]:
-    """The figures, each under its caption (docs/report.md explains them)."""
+    """The figures, each under its caption (docs/report.md explains them); a path as a URL (a log
+    named ``my log.csv`` has its figures in ``my%20log.figures/``)."""
+    from urllib.parse import quote
+
     if not figures:
         return []
     lines = ["", "## Figures", "", "Shaded: the intervals in which a check fails (docs/report.md)."]
     for caption, path in figures:
-        lines += ["", f"### {caption}", "", f"![{caption}]({path})"]
+        lines += ["", f"### {caption}", "", f"![{caption}]({quote(path)})"]
     return lines
 
 

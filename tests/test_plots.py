@@ -428,14 +428,35 @@ def test_html_of_the_markdown_mirrorkit_writes() -> None:
     svg = '<?xml version="1.0"?>\n<svg xmlns="http://www.w3.org/2000/svg"><text>hi</text></svg>\n'
     page = ET.fromstring(markdown_html(text, "t", {"fig.svg": svg}))
     body = next(page.iter(f"{XHTML}body"))
-    assert [e.tag.removeprefix(XHTML) for e in body] == ["h1", "p", "table", "h2", "ul", "pre", "figure"]
+    assert [e.tag.removeprefix(XHTML) for e in body] == ["h1", "p", "table", "h2", "ul", "figure"]
     p = body[1]
     assert "".join(p.itertext()) == "Input a.csv is bad & <odd>."
     assert [e.tag.removeprefix(XHTML) for e in p] == ["code", "strong"]
     cells = [["".join(td.itertext()) for td in tr] for tr in body[2].iter(f"{XHTML}tr")]
     assert cells == [["check", "result"], ["ik_residual", "FAIL"], ["a | b", "pass"]]
-    assert "".join(body[5].itertext()) == "mirrorkit verify-limits a.csv --scale 0.47"
-    assert [e.tag for e in body[6]] == [f"{SVG}svg"]
+    (item,) = body[4]  # the command line's code block belongs to its list item
+    assert "".join(item.find(f"{XHTML}pre").itertext()) == "mirrorkit verify-limits a.csv --scale 0.47\n"
+    assert [e.tag for e in body[5]] == [f"{SVG}svg"]
+    img = ET.fromstring(markdown_html("![a figure](fig.svg)\n", "t"))
+    assert [e.attrib for e in img.iter(f"{XHTML}img")] == [{"src": "fig.svg", "alt": "a figure"}]
+
+
+def test_html_of_markdown_reads_as_commonmark() -> None:
+    """The page shows the Markdown as any CommonMark viewer shows the ``.md`` file: emphasis,
+    backslash escapes, entities, a paragraph's lines joined; a figure's path with a space, as a URL
+    (as the report writes it), is the file given."""
+    from mirrorkit.markdown_html import markdown_html
+
+    text = "A *new* log\nnamed `x_1.csv` \\*not emphasis\\* &amp; \\<b>.\n\n![fig](my%20fig.svg)\n"
+    svg = '<svg xmlns="http://www.w3.org/2000/svg"><text>hi</text></svg>'
+    page = ET.fromstring(markdown_html(text, "t", {"my fig.svg": svg}))
+    p = next(page.iter(f"{XHTML}p"))
+    assert "".join(p.itertext()) == "A new log\nnamed x_1.csv *not emphasis* & <b>."
+    assert [e.tag.removeprefix(XHTML) for e in p] == ["em", "code"]
+    assert [e.tag for e in next(page.iter(f"{XHTML}figure"))] == [f"{SVG}svg"]
+    from mirrorkit.report import _figures_markdown
+
+    assert _figures_markdown([("A", "my log.figures/a.svg")])[-1] == "![A](my%20log.figures/a.svg)"
 
 
 @pytest.mark.parametrize("seed", range(4))

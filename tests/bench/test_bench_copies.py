@@ -45,8 +45,10 @@ DEMO = (
 
 
 def _wall(argv: Sequence[str], env: dict[str, str] | None = None) -> float:
+    """Wall time of one command [s], run from ``out/`` (from the project root, ``import mirrorkit``
+    would find the working tree's before ``PYTHONPATH``'s)."""
     began = time.perf_counter()
-    subprocess.run(argv, check=True, env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    subprocess.run(argv, check=True, env=env, cwd=ROOT / "out", stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     return time.perf_counter() - began
 
 
@@ -71,8 +73,8 @@ def _aot_tree() -> tuple[Path, dict[str, str]]:
         out = tree / "warm.npz"
         for suffix in (".csv", ".npz"):
             argv = [*MIRRORKIT, *DEMO, "-o", str(out.with_suffix(suffix)), "--force"]
-            subprocess.run(argv, check=True, env={**env, "MIRRORKIT_AOT": "0"}, cwd=ROOT, capture_output=True)
-        subprocess.run([sys.executable, "-m", "mirrorkit._aot"], check=True, env=env, cwd=ROOT)
+            subprocess.run(argv, check=True, env={**env, "MIRRORKIT_AOT": "0"}, cwd=ROOT / "out", capture_output=True)
+        subprocess.run([sys.executable, "-m", "mirrorkit._aot"], check=True, env=env, cwd=ROOT / "out")
     assert len(list((tree / "mirrorkit" / "_aot").glob("*.so.sha256"))) == 2
     return tree, env
 
@@ -121,7 +123,7 @@ def test_upsample_start_up_numba_cache_against_pycc() -> None:
             check=True,
             capture_output=True,
             text=True,
-            cwd=ROOT,
+            cwd=ROOT / "out",
         )
         parts.append([float(x) for x in done.stdout.split()])
     numpy_s, numba_s, first_calls_s = (statistics.median(p[i] for p in parts) for i in range(3))
