@@ -149,3 +149,27 @@ def test_a_warm_cache_prints_nothing(monkeypatch: pytest.MonkeyPatch) -> None:
     with progress.progress_bar(True, [("mirrorkit._ik_kernel", "solve_trajectory")]):
         pass
     assert terminal.getvalue() == ""
+
+
+def test_warmup_fills_numba_cache_only_and_no_aot_is_a_deprecated_no_op(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``mirrorkit warmup`` builds numba's cache (no ahead-of-time build any more); the old
+    ``--no-aot`` still works for one release, with one deprecation line, and changes nothing."""
+    from click.testing import CliRunner
+
+    from mirrorkit.cli import warmup
+    from mirrorkit.cli.main import cli
+
+    calls: list[tuple[object, ...]] = []
+    monkeypatch.setattr(warmup, "main", lambda *args: calls.append(args))
+    plain = CliRunner().invoke(cli, ["warmup"])
+    old = CliRunner().invoke(cli, ["warmup", "--no-aot"])
+    assert (plain.exit_code, old.exit_code) == (0, 0), (plain.output, old.output)
+    assert calls == [(), ()]
+    assert plain.stderr == ""
+    assert old.stderr.splitlines() == [
+        "mirrorkit: warning: --no-aot is deprecated and does nothing (there is no ahead-of-time build any "
+        "more: warmup fills numba's cache only); it goes in the next release"
+    ]
+    assert "--no-aot" not in CliRunner().invoke(cli, ["warmup", "--help"]).output

@@ -22,26 +22,16 @@ import numpy.typing as npt
 class LibraryMcapWriter:
     """The interface of ``FixedSizeMcapWriter`` on the ``mcap`` package's own Writer."""
 
-    def __init__(
-        self,
-        stream: BinaryIO,
-        *,
-        schema_name: str,
-        schema_encoding: str,
-        schema_data: bytes,
-        topic: str,
-        message_encoding: str,
-        message_size: int,
-        profile: str = "ros2",
-        library: str = "mirrorkit",
-    ) -> None:
+    def __init__(self, stream: BinaryIO, **fields: Any) -> None:
+        """The keyword arguments of ``FixedSizeMcapWriter`` (schema, channel, message size, header)."""
         from mcap.writer import CompressionType, Writer
 
         self._writer = Writer(stream, compression=CompressionType.ZSTD)
-        self._writer.start(profile=profile, library=library)
-        schema = self._writer.register_schema(schema_name, schema_encoding, schema_data)
-        self._channel = self._writer.register_channel(topic, message_encoding, schema)
-        self._size = message_size
+        self._writer.start(profile=fields.get("profile", "ros2"), library=fields.get("library", "mirrorkit"))
+        schema = self._writer.register_schema(
+            fields["schema_name"], fields["schema_encoding"], fields["schema_data"]
+        )
+        self._channel = self._writer.register_channel(fields["topic"], fields["message_encoding"], schema)
         self._sequence = 0
 
     def add(self, log_time_ns: npt.NDArray[np.int64], payloads: npt.NDArray[np.uint8]) -> None:

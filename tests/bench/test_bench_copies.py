@@ -48,7 +48,9 @@ def _wall(argv: Sequence[str], env: dict[str, str] | None = None) -> float:
     """Wall time of one command [s], run from ``out/`` (from the project root, ``import mirrorkit``
     would find the working tree's before ``PYTHONPATH``'s)."""
     began = time.perf_counter()
-    subprocess.run(argv, check=True, env=env, cwd=ROOT / "out", stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    subprocess.run(
+        argv, check=True, env=env, cwd=ROOT / "out", stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
     return time.perf_counter() - began
 
 
@@ -73,7 +75,9 @@ def _aot_tree() -> tuple[Path, dict[str, str]]:
         out = tree / "warm.npz"
         for suffix in (".csv", ".npz"):
             argv = [*MIRRORKIT, *DEMO, "-o", str(out.with_suffix(suffix)), "--force"]
-            subprocess.run(argv, check=True, env={**env, "MIRRORKIT_AOT": "0"}, cwd=ROOT / "out", capture_output=True)
+            subprocess.run(
+                argv, check=True, env={**env, "MIRRORKIT_AOT": "0"}, cwd=ROOT / "out", capture_output=True
+            )
         subprocess.run([sys.executable, "-m", "mirrorkit._aot"], check=True, env=env, cwd=ROOT / "out")
     assert len(list((tree / "mirrorkit" / "_aot").glob("*.so.sha256"))) == 2
     return tree, env
@@ -82,7 +86,7 @@ def _aot_tree() -> tuple[Path, dict[str, str]]:
 #: In a fresh interpreter: numpy's import, then numba's, then the first call of the up-sampler's
 #: and the CSV formatter's kernels from numba's cache (on a tiny input) [s].
 _NUMBA_ALONE = """
-import time
+import sys, time
 t0 = time.perf_counter()
 import numpy as np
 t1 = time.perf_counter()
@@ -90,7 +94,7 @@ import numba
 t2 = time.perf_counter()
 from mirrorkit.io.csv_format import csv_rows
 from mirrorkit.upsampling import upsample
-sys_path = __import__("sys").path.insert(0, {tests!r})
+sys.path.insert(0, {tests!r})
 from reference_upsample import paper_signal
 s = paper_signal(30.0, 2.0, scale=0.3)
 t3 = time.perf_counter()
@@ -101,21 +105,21 @@ print(t1 - t0, t2 - t1, t4 - t3)
 """
 
 
-def test_upsample_start_up_numba_cache_against_pycc() -> None:
+def test_upsample_start_up_numba_cache_against_pycc(tmp_path: Path) -> None:
+    from test_bench_pipeline import _long_log
+
     tree, aot_env = _aot_tree()
-    out = ROOT / "out" / "bench-startup"
-    out.mkdir(parents=True, exist_ok=True)
+    logs = {"demo": list(DEMO), "20min": ["upsample", str(_long_log(tmp_path / "twenty.csv", 20.0))]}
     figures: dict[str, float | str] = {}
-    for suffix in (".csv", ".npz"):
-        args = [*DEMO, "-o", str(out / f"demo{suffix}"), "--force", "--quiet"]
-        median = _interleaved(
-            {
-                "numba_cache": ([*MIRRORKIT, *args], None),
-                "pycc": ([*MIRRORKIT, *args], aot_env),
-            }
-        )
-        figures[f"demo{suffix}_numba_cache_over_pycc"] = median["numba_cache"] / median["pycc"]
-        figures[f"demo{suffix}_difference_s"] = median["numba_cache"] - median["pycc"]
+    for name, log in logs.items():
+        for suffix in (".csv", ".npz"):
+            args = [*log, "-o", str(tmp_path / f"{name}{suffix}"), "--force", "--quiet"]
+            median = _interleaved(
+                {"numba_cache": ([*MIRRORKIT, *args], None), "pycc": ([*MIRRORKIT, *args], aot_env)}
+            )
+            figures[f"{name}{suffix}_numba_cache_over_pycc"] = median["numba_cache"] / median["pycc"]
+            figures[f"{name}{suffix}_difference_s"] = median["numba_cache"] - median["pycc"]
+            figures[f"{name}{suffix}_numba_cache_s"] = median["numba_cache"]
     parts = []
     for _ in range(ROUNDS):
         done = subprocess.run(
@@ -171,3 +175,44 @@ def _mcap_messages(path: Path) -> tuple[int, int, int]:
     assert summary is not None and summary.statistics is not None
     stats = summary.statistics
     return stats.message_count, stats.message_start_time, stats.message_end_time
+
+
+def test_markdown_html_share_of_verify_limits_html(tmp_path: Path) -> None:
+    """The Markdown → HTML step of ``verify-limits --html`` (markdown-it-py since issue 20) against
+    the whole command: a converter, however fast, could save at most its share."""
+    from mirrorkit.markdown_html import markdown_html
+
+    figures, md = tmp_path / "figures", tmp_path / "r.md"
+    args = [
+        *DEMO,
+        "--scale",
+        "1",
+        "--plots",
+        str(figures),
+        "--markdown",
+        str(md),
+        "--html",
+        str(tmp_path / "r.html"),
+    ]
+    command: list[float] = []
+    for _ in range(ROUNDS):
+        began = time.perf_counter()
+        subprocess.run(
+            [*MIRRORKIT, "verify-limits", *args[1:], "--force", "--quiet"], cwd=ROOT / "out", check=False
+        )
+        command.append(time.perf_counter() - began)
+    text = md.read_text()
+    inline = {Path(os.path.relpath(p, tmp_path)).as_posix(): p.read_text() for p in figures.glob("*.svg")}
+    assert "<svg" in markdown_html(text, "r", inline).split("<body>")[1]
+    convert = []
+    for _ in range(ROUNDS):
+        began = time.perf_counter()
+        markdown_html(text, "r", inline)
+        convert.append(time.perf_counter() - began)
+    report(
+        "markdown html (share of verify-limits --html)",
+        convert_s=statistics.median(convert),
+        command_s=statistics.median(command),
+        share=statistics.median(convert) / statistics.median(command),
+        rounds=str(ROUNDS),
+    )
