@@ -121,5 +121,6 @@ figures: demo
 golden: $(STAMP)
 	$(BIN)/python -m pytest -q tests/test_golden.py --update-golden
 
+# (mirrorkit/_aot: the builds of the removed numba.pycc step, issue 20, in older checkouts)
 clean:
-	rm -rf $(VENV) out build *.egg-info .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) out build *.egg-info .pytest_cache .mypy_cache .ruff_cache mirrorkit/_aot

@@ -16,7 +16,9 @@ steps per chunk of rows:
 3. a second kernel renders the digits in ``%g``'s layout: fixed notation for −4 ≤ e < 12, else
    ``d.ddde±XX``; trailing zeros and a bare point removed; ``-0``, ``nan``, ``inf`` as Python.
 
-The kernels of steps 1 and 3 are in :mod:`mirrorkit.io._csv_kernel` (numba).
+The kernels of steps 1 and 3 are in :mod:`mirrorkit.io._csv_kernel` (numba). Their standing reason:
+``upsample -o X.csv`` of a real 15-minute log takes 2.2× as long with Python's own ``%.12g``
+(``tests/bench/test_bench_copies.py``, docs/performance.md).
 """
 
 from __future__ import annotations

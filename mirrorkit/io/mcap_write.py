@@ -5,7 +5,9 @@ each); a 1 kHz trajectory has millions. This writer takes the messages of a whol
 (N, size) byte array and builds each chunk's message records and its message index with numpy:
 one schema, one channel, chunks of :data:`MESSAGES_PER_CHUNK` messages (zstd), message and chunk
 indexes, statistics and summary offsets, as the MCAP specification describes. The small records
-(header, schema, channel, chunk, metadata, summary) are serialised by ``mcap.records``.
+(header, schema, channel, chunk, metadata, summary) are serialised by ``mcap.records``. Its
+standing reason: ``upsample -o X.mcap`` of a real 15-minute log takes 2.2× as long with the
+Writer (``tests/bench/test_bench_copies.py``, docs/performance.md).
 
 The bytes depend only on the messages and their order, not on how they were split into blocks, so
 a log written in chunks gives the same file as in one piece.
