@@ -164,6 +164,7 @@ def test_own_copy_against_the_library(suffix: str, library: str) -> None:
         else:
             assert _mcap_messages(paths["own"]) == _mcap_messages(paths[library])
     report(f"copies ({library} against mirrorkit's own)", **figures, rounds=str(ROUNDS))
+    assert figures["ros_example_889s_library_over_own"] >= 2.0  # the copy's standing reason
 
 
 def _mcap_messages(path: Path) -> tuple[int, int, int]:
@@ -183,23 +184,13 @@ def test_markdown_html_share_of_verify_limits_html(tmp_path: Path) -> None:
     from mirrorkit.markdown_html import markdown_html
 
     figures, md = tmp_path / "figures", tmp_path / "r.md"
-    args = [
-        *DEMO,
-        "--scale",
-        "1",
-        "--plots",
-        str(figures),
-        "--markdown",
-        str(md),
-        "--html",
-        str(tmp_path / "r.html"),
-    ]
+    outputs = ["--plots", str(figures), "--markdown", str(md), "--html", str(tmp_path / "r.html"), "--force"]
+    argv = [*MIRRORKIT, "verify-limits", *DEMO[1:], "--scale", "1", *outputs, "--quiet"]
     command: list[float] = []
     for _ in range(ROUNDS):
         began = time.perf_counter()
-        subprocess.run(
-            [*MIRRORKIT, "verify-limits", *args[1:], "--force", "--quiet"], cwd=ROOT / "out", check=False
-        )
+        done = subprocess.run(argv, cwd=ROOT / "out", check=False, capture_output=True)
+        assert done.returncode == 1, done.stderr  # the demo at scale 1 fails a check, its report written
         command.append(time.perf_counter() - began)
     text = md.read_text()
     inline = {Path(os.path.relpath(p, tmp_path)).as_posix(): p.read_text() for p in figures.glob("*.svg")}
