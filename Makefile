@@ -3,8 +3,6 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.stamp-install
-# The kernels of `upsample` built ahead of time (mirrorkit/kernels/aot.py), again whenever their sources change.
-AOT    := $(VENV)/.stamp-aot
 DEMO_LOG := fixtures/hand_nexus.csv
 
 # The exact versions `make` installs (runtime, extras, dev tools, pip and the build tools): refreshed
@@ -27,14 +25,8 @@ $(STAMP): setup.cfg pyproject.toml $(LOCK)
 WARM    := $(VENV)/.stamp-warm
 KERNELS := $(wildcard mirrorkit/kernels/*.py)
 $(WARM): $(STAMP) $(KERNELS)
-	$(BIN)/mirrorkit warmup --no-aot
+	$(BIN)/mirrorkit warmup
 	touch $(WARM)
-
-$(AOT): $(STAMP) $(WARM) mirrorkit/kernels/upsample.py mirrorkit/kernels/upsample_layout.py mirrorkit/kernels/csv_rows.py \
-        mirrorkit/kernels/csv_layout.py
-	$(BIN)/python -m mirrorkit.kernels.aot
-	touch $(AOT)
-$(AOT): mirrorkit/kernels/aot.py  # a build is loaded only with the hash aot.py records (issue 24)
 
 # Every installed distribution at its locked version (the set-up runs it; `make lock-check` again).
 lock-check: $(STAMP)
@@ -60,7 +52,7 @@ DEMO_TOO_MUCH := --scale 1
 DEMO_ADVISED := --scale 0.47
 README_FIGURE := joint_velocity.svg
 
-demo: $(STAMP) $(WARM) $(AOT)
+demo: $(STAMP) $(WARM)
 	mkdir -p out/demo
 	$(BIN)/mirrorkit info $(DEMO_LOG) $(DEMO_SELECT)
 	$(BIN)/mirrorkit upsample $(DEMO_LOG) $(DEMO_SELECT) --config $(DEMO_CONFIG) -o out/demo/hand_1khz.csv --force
@@ -73,9 +65,10 @@ demo: $(STAMP) $(WARM) $(AOT)
 	$(BIN)/mirrorkit verify-limits $(DEMO_LOG) $(DEMO_SELECT) --config $(DEMO_CONFIG) $(DEMO_ADVISED)
 
 # ruff, then mypy, then the layer contract of .importlinter (import-linter: the stages import only
-# the stages below them, docs/architecture.md). Each linter runs whatever another reported, and `make test` runs the tests whatever lint said: one
-# message never hides the state of the rest. Each fails at its end if anything failed.
-lint: $(STAMP) $(WARM) $(AOT)
+# the stages below them, docs/architecture.md). Each linter runs whatever another reported, and
+# `make test` runs the tests whatever lint said: one message never hides the state of the rest.
+# Each fails at its end if anything failed.
+lint: $(STAMP) $(WARM)
 	@failed=0; \
 	$(BIN)/ruff check mirrorkit tests fixtures tools || failed=1; \
 	$(BIN)/ruff format --check mirrorkit tests fixtures tools || failed=1; \
@@ -83,18 +76,18 @@ lint: $(STAMP) $(WARM) $(AOT)
 	$(BIN)/lint-imports --no-cache || failed=1; \
 	exit $$failed
 
-test: $(STAMP) $(WARM) $(AOT)
+test: $(STAMP) $(WARM)
 	@lint=0; $(MAKE) --no-print-directory lint || lint=1; \
 	$(BIN)/python -m pytest -q tests --ignore=tests/bench; tests=$$?; \
 	if [ $$lint -ne 0 ]; then echo "make test: lint failed (its messages are above the tests)" >&2; fi; \
 	if [ $$tests -ne 0 ]; then echo "make test: the tests failed (exit $$tests)" >&2; fi; \
 	[ $$lint -eq 0 ] && [ $$tests -eq 0 ]
 
-# The numba kernels compiled into their cache, and the ahead-of-time ones built (`mirrorkit warmup`).
+# The numba kernels compiled into their cache (`mirrorkit warmup`).
 warmup: $(STAMP)
 	$(BIN)/mirrorkit warmup
 
-bench: $(STAMP) $(WARM) $(AOT)
+bench: $(STAMP) $(WARM)
 	mkdir -p out
 	$(PIP) --no-build-isolation -e '.[dev,plots,cluster,bench]'
 	$(BIN)/python -m pytest -q -s tests/bench 2>&1 | tee out/bench.txt
@@ -131,5 +124,6 @@ figures: demo
 golden: $(STAMP)
 	$(BIN)/python -m pytest -q tests/test_golden.py --update-golden
 
+# (mirrorkit/_aot: the builds of the removed numba.pycc step, issue 20, in older checkouts)
 clean:
-	rm -rf $(VENV) out build *.egg-info .pytest_cache .mypy_cache .ruff_cache mirrorkit/kernels/_aot
+	rm -rf $(VENV) out build *.egg-info .pytest_cache .mypy_cache .ruff_cache mirrorkit/_aot

@@ -29,7 +29,7 @@ def _environment(cache: Path, **extra: str) -> dict[str, str]:
 def test_an_empty_cache_is_cold_and_a_compiled_kernel_is_then_cached(tmp_path: Path) -> None:
     child = (
         "import json, numpy as np\n"
-        "from mirrorkit import _jit_cache, _envelope_kernel as k\n"
+        "from mirrorkit.kernels import jit_cache as _jit_cache, envelope as k\n"
         "before = _jit_cache.is_cached('mirrorkit.kernels.envelope', 'envelope_indices')\n"
         "k.envelope_indices(np.zeros((4, 2)), 2)\n"
         "after = _jit_cache.is_cached('mirrorkit.kernels.envelope', 'envelope_indices')\n"
@@ -49,7 +49,7 @@ def test_an_empty_cache_is_cold_and_a_compiled_kernel_is_then_cached(tmp_path: P
 
 def test_a_garbage_index_counts_as_cold(tmp_path: Path) -> None:
     child = (
-        "from mirrorkit import _jit_cache, _envelope_kernel as k\n"
+        "from mirrorkit.kernels import jit_cache as _jit_cache, envelope as k\n"
         "index = k.envelope_indices._cache._cache_file._index_path\n"
         "open(index, 'wb').write(b'not a pickle')\n"
         "print(_jit_cache.is_cached('mirrorkit.kernels.envelope', 'envelope_indices'))\n"
@@ -72,9 +72,9 @@ def test_the_set_up_warm_up_leaves_no_kernel_of_a_command_cold() -> None:
 
 
 def test_the_first_run_says_it_compiles_and_the_second_is_silent(tmp_path: Path) -> None:
-    """``upsample`` to NPZ without the ahead-of-time build compiles the up-sampler's kernel only
-    (the smallest command that compiles), from an empty cache, then loads it."""
-    env = _environment(tmp_path / "cache", MIRRORKIT_AOT="0")
+    """``upsample`` to NPZ compiles the up-sampler's kernel only (the smallest command that
+    compiles), from an empty cache, then loads it."""
+    env = _environment(tmp_path / "cache")
     log = FIXTURES / "hand_nexus.csv"
 
     def run(name: str) -> subprocess.CompletedProcess[str]:
@@ -149,3 +149,27 @@ def test_a_warm_cache_prints_nothing(monkeypatch: pytest.MonkeyPatch) -> None:
     with progress.progress_bar(True, [("mirrorkit.kernels.ik", "solve_trajectory")]):
         pass
     assert terminal.getvalue() == ""
+
+
+def test_warmup_fills_numba_cache_only_and_no_aot_is_a_deprecated_no_op(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``mirrorkit warmup`` builds numba's cache (no ahead-of-time build any more); the old
+    ``--no-aot`` still works for one release, with one deprecation line, and changes nothing."""
+    from click.testing import CliRunner
+
+    from mirrorkit.cli import warmup
+    from mirrorkit.cli.main import cli
+
+    calls: list[tuple[object, ...]] = []
+    monkeypatch.setattr(warmup, "main", lambda *args: calls.append(args))
+    plain = CliRunner().invoke(cli, ["warmup"])
+    old = CliRunner().invoke(cli, ["warmup", "--no-aot"])
+    assert (plain.exit_code, old.exit_code) == (0, 0), (plain.output, old.output)
+    assert calls == [(), ()]
+    assert plain.stderr == ""
+    assert old.stderr.splitlines() == [
+        "mirrorkit: warning: --no-aot is deprecated and does nothing (there is no ahead-of-time build any "
+        "more: warmup fills numba's cache only); it goes in the next release"
+    ]
+    assert "--no-aot" not in CliRunner().invoke(cli, ["warmup", "--help"]).output

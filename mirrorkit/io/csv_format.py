@@ -16,8 +16,9 @@ steps per chunk of rows:
 3. a second kernel renders the digits in ``%g``'s layout: fixed notation for −4 ≤ e < 12, else
    ``d.ddde±XX``; trailing zeros and a bare point removed; ``-0``, ``nan``, ``inf`` as Python.
 
-The kernels of steps 1 and 3 are in :mod:`mirrorkit.kernels.csv_rows` (numba), or, built ahead of time
-at set-up, loaded without numba (:mod:`mirrorkit.kernels.aot`).
+The kernels of steps 1 and 3 are in :mod:`mirrorkit.kernels.csv_rows` (numba). Their standing reason:
+``upsample -o X.csv`` of a real 15-minute log takes 2.2× as long with Python's own ``%.12g``
+(``tests/bench/test_bench_copies.py``, docs/performance.md).
 """
 
 from __future__ import annotations
@@ -52,13 +53,7 @@ _POW_HI, _POW_LO = _pow10_table()
 
 @cache
 def _kernel() -> Any:
-    """The compiled steps: their ahead-of-time build for the current sources if there is one
-    (loaded without numba, :mod:`mirrorkit.kernels.aot`), else the numba module (the same bytes)."""
-    from mirrorkit.kernels import aot as _aot
-
-    built = _aot.load_csv()
-    if built is not None:
-        return built
+    """The compiled steps' numba module, imported on first use."""
     from mirrorkit.kernels import csv_rows as _csv_kernel
 
     return _csv_kernel

@@ -22,8 +22,7 @@ VERIFY = (
     ("mirrorkit.kernels.dynamics", "rollout"),
     ("mirrorkit.kernels.upsample", "advance"),
 )
-#: The up-sampler's and the CSV formatter's, for ``upsample`` when their ahead-of-time builds are
-#: not there (mirrorkit.kernels.aot).
+#: The up-sampler's and the CSV formatter's, for ``upsample``.
 UPSAMPLE = (
     ("mirrorkit.kernels.upsample", "advance"),
     ("mirrorkit.kernels.csv_rows", "render"),
@@ -86,22 +85,10 @@ def notice(modules: list[str]) -> str:
 
 
 def for_verify() -> tuple[tuple[str, str], ...]:
-    """The kernels ``verify-limits`` and ``render`` run; the up-sampler's only where its ahead-of-time
-    build is not there."""
-    from mirrorkit.kernels import aot as _aot
-
-    if _aot.load() is not None:
-        return tuple(k for k in VERIFY if k[0] != "mirrorkit.kernels.upsample")
+    """The kernels ``verify-limits`` and ``render`` run."""
     return VERIFY
 
 
 def for_upsample(csv: bool) -> tuple[tuple[str, str], ...]:
-    """The kernels ``upsample`` runs that have no ahead-of-time build here (``csv``: to a CSV file)."""
-    from mirrorkit.kernels import aot as _aot
-
-    kernels = []
-    if _aot.load() is None:
-        kernels.append(UPSAMPLE[0])
-    if csv and _aot.load_csv() is None:
-        kernels.append(UPSAMPLE[1])
-    return tuple(kernels)
+    """The kernels ``upsample`` runs (``csv``: to a CSV file)."""
+    return UPSAMPLE if csv else UPSAMPLE[:1]

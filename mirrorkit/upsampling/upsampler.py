@@ -41,14 +41,8 @@ from mirrorkit.upsampling.trajectory import Trajectory, UpsampleResult, Upsample
 
 @cache
 def _kernel() -> Any:
-    """The kernel: its ahead-of-time build for the current sources if there is one (loaded without
-    numba, :mod:`mirrorkit.kernels.aot`), else the numba module, compiled (or loaded from numba's cache) on
-    first use. Both give the same bits."""
-    from mirrorkit.kernels import aot as _aot
-
-    built = _aot.load()
-    if built is not None:
-        return built
+    """The kernel's numba module, imported on first use (its functions are compiled, or loaded from
+    numba's cache, on their first call)."""
     from mirrorkit.kernels import upsample as kernel
 
     return kernel
