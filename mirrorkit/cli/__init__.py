@@ -1,1 +1,1 @@
-"""mirrorkit's command line (installed as ``mirrorkit.cli``)."""
+"""mirrorkit's command line (Click), installed as the ``mirrorkit`` command (``mirrorkit.cli.main:main``)."""
