@@ -21,7 +21,8 @@ from conftest import FIXTURES
 from mirrorkit.cli.main import cli
 from mirrorkit.core import quat
 from mirrorkit.io.outputs import write_trajectory
-from mirrorkit.reporting import plots
+from mirrorkit.reporting import plots, summary_figure
+from mirrorkit.reporting import spans as spans_module
 from mirrorkit.robot.model import load_robot
 
 SVG = "{http://www.w3.org/2000/svg}"
@@ -237,10 +238,10 @@ def test_the_summary_figure_is_the_same_bytes_in_another_process() -> None:
     # Another process with another string hash seed: nothing may depend on set or hash order.
     # And importing the modules imports no matplotlib: that waits for the first figure.
     code = (
-        "import json, sys, pathlib; from mirrorkit.reporting import plots, report\n"
+        "import json, sys, pathlib; from mirrorkit.reporting import plots, report, summary_figure\n"
         "print('matplotlib' in sys.modules)\n"
         "paths = sorted(pathlib.Path(sys.argv[1]).glob('*.report.json'))\n"
-        "sys.stdout.write(plots.summary_figure([json.loads(p.read_text()) for p in paths]))\n"
+        "sys.stdout.write(summary_figure.summary_figure([json.loads(p.read_text()) for p in paths]))\n"
     )
     env = {**os.environ, "PYTHONHASHSEED": "12345"}
     out = subprocess.run(
@@ -253,7 +254,7 @@ def test_the_summary_figure_is_the_same_bytes_in_another_process() -> None:
     reports = [json.loads(p.read_text()) for p in sorted((FIXTURES / "golden").glob("*.report.json"))]
     imported, svg = out.stdout.split("\n", 1)
     assert imported == "False"
-    assert svg == plots.summary_figure(reports)
+    assert svg == summary_figure.summary_figure(reports)
 
 
 def test_existing_figures_are_refused_and_a_file_is_no_folder(failing: dict[str, Path]) -> None:
@@ -307,11 +308,11 @@ def test_without_matplotlib_plots_and_html_exit_2_with_the_pip_command(
 def test_summary_figure_one_row_per_log_failing_first(failing: dict[str, Path]) -> None:
     reports = [json.loads(p.read_text()) for p in sorted((FIXTURES / "golden").glob("*.report.json"))]
     reports.append(_report(failing))
-    order = plots.summary_order(reports)
+    order = summary_figure.summary_order(reports)
     verdicts = [reports[i]["passed"] for i in order]
     assert verdicts == sorted(verdicts) and not verdicts[0]  # failing logs first
-    svg = plots.summary_figure(reports)
-    assert svg == plots.summary_figure(list(reversed(reports)))  # the order is the figure's own
+    svg = summary_figure.summary_figure(reports)
+    assert svg == summary_figure.summary_figure(list(reversed(reports)))  # the order is the figure's own
     root = ET.fromstring(svg)
     axes = _group(root, "axes-summary")
     texts = _texts(axes)
@@ -328,7 +329,7 @@ def test_summary_figure_one_row_per_log_failing_first(failing: dict[str, Path]) 
     residual = _check(reports[-1], "ik_residual")
     cell = _group(axes, f"cell-{row}-ik_residual")
     assert _texts(cell) == [f"{1 - residual['margin']:.3g}×"]
-    assert ET.fromstring(plots.summary_figure(reports[:1])).tag == f"{SVG}svg"
+    assert ET.fromstring(summary_figure.summary_figure(reports[:1])).tag == f"{SVG}svg"
 
 
 def _cell_fill(root: ET.Element, cell: ET.Element) -> str:
@@ -362,7 +363,7 @@ def test_summary_grid_reads_in_the_reports_convention_with_units_a_key_and_text_
     velocity["value"], velocity["margin"] = velocity["limit"], 0.0
     reports.append(at_limit)
     names = [f"log{i}" for i in range(len(reports))]
-    root = ET.fromstring(plots.summary_figure(reports, names))
+    root = ET.fromstring(summary_figure.summary_figure(reports, names))
     sizes = [float(m) for m in re.findall(r"font-size: ([\d.]+)px", ET.tostring(root, encoding="unicode"))]
     assert sizes and min(sizes) >= 10.0
     axes = _group(root, "axes-summary")
@@ -372,7 +373,7 @@ def test_summary_grid_reads_in_the_reports_convention_with_units_a_key_and_text_
     assert {u for k, u in units.items() if k not in ("joint_position", "input_coverage")} == {"%"}
     key = _texts(_group(root, "axes-summary-key"))
     assert "at limit" in key and "100 % left" in key and any("share of the limit left" in t for t in key)
-    order = plots.summary_order(reports, names)
+    order = summary_figure.summary_order(reports, names)
     row = order.index(len(reports) - 1)
     cell = _group(axes, f"cell-{row}-joint_velocity")
     assert _texts(cell) == ["at limit"]
@@ -475,7 +476,9 @@ def test_strip_labels_cover_neither_each_other_nor_another_bar(seed: int) -> Non
         for k, a in enumerate(starts):
             b = a + float(rng.choice([0.001, 0.05, 0.4, 2.0]))
             note = "panda_joint4 velocity limit; singularity (81 %)" if k % 2 else "beyond the arm's reach"
-            spans.append(plots.Span(check, k, round(float(a), 3), round(min(float(b), 20.0), 3), (), note))
+            spans.append(
+                spans_module.Span(check, k, round(float(a), 3), round(min(float(b), 20.0), 3), (), note)
+            )
     rows = list(dict.fromkeys(s.check for s in spans))
     with plots.figure_style("strip-test"):
         fig = Figure(figsize=(plots.WIDTH_IN, 1.5))
@@ -530,7 +533,7 @@ def test_the_strip_has_a_bar_at_the_worst_violation_however_short() -> None:
         tau=tau,
     )
     check = {"id": "torque_rate", "passed": False, "t_ns": int(t_ns[spike]), "limit": float(lim.dtau_max[0])}
-    spans = plots.failing_spans(run, {"checks": [check]})  # type: ignore[arg-type]
+    spans = spans_module.failing_spans(run, {"checks": [check]})  # type: ignore[arg-type]
     assert len(spans) == 10
     assert any(s.start_s <= 19.5 <= s.end_s for s in spans), [(s.start_s, s.end_s) for s in spans]
     assert spans[-1].causes[0]["joint"] == robot.joint_names[0]

@@ -10,7 +10,7 @@
   come back in the order of the logs, whatever order the jobs finish in.
 - :func:`write_summary` writes ``summary.csv``, ``summary.md``, ``summary.json`` and
   ``summary.html``, and for verify-limits ``summary.svg``: the worst margin per check, one row per
-  log, failing logs first (:func:`mirrorkit.reporting.plots.summary_figure`).
+  log, failing logs first (:func:`mirrorkit.reporting.summary_figure.summary_figure`).
 
 The exit code of a batch is the worst of its rows (:func:`exit_code`).
 """

@@ -254,6 +254,7 @@ def write_summary(
     from mirrorkit.io.outputs import Outputs
     from mirrorkit.reporting import plots
     from mirrorkit.reporting.markdown_html import markdown_html
+    from mirrorkit.reporting.summary_figure import summary_figure
 
     markdown = summary_markdown(rows, passed_over, reports=".report.md" if figure else None)
     page = summary_markdown(
@@ -262,7 +263,7 @@ def write_summary(
     svg = None
     if figure:
         if plots.available():
-            svg = plots.summary_figure(summary_reports(out_dir, rows), [r.key for r in rows])
+            svg = summary_figure(summary_reports(out_dir, rows), [r.key for r in rows])
         markdown += figure_markdown(svg is not None)
         page += figure_markdown(svg is not None)
     texts = {
