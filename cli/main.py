@@ -521,6 +521,13 @@ def _inputs(log: Path, config_path: Path | None, config: VerifyConfig) -> tuple[
     help="Write the joint trajectory: OUT.csv, or OUT.mcap (sensor_msgs/JointState on /joint_states).",
 )
 @click.option(
+    "--foxglove",
+    "foxglove_path",
+    type=click.Path(path_type=Path),
+    help="Write OUT.mcap for Foxglove's 3D panel: /robot_description, /tf, /tf_static, /joint_states, "
+    "the command and the input.",
+)
+@click.option(
     "--no-advice", "no_advice", is_flag=True, help="On failure, do not search for settings that pass."
 )
 @click.option(
@@ -539,6 +546,7 @@ def verify_limits(
     plots_dir: Path | None,
     html_path: Path | None,
     joints_path: Path | None,
+    foxglove_path: Path | None,
     no_advice: bool,
     with_joints: bool,
     out_dir: Path | None,
@@ -563,6 +571,11 @@ def verify_limits(
             f"{joints_path}: unknown suffix {joints_path.suffix or '(none)'}; use OUT.csv or OUT.mcap",
             param_hint="--joints-out",
         )
+    if foxglove_path is not None and foxglove_path.suffix.lower() != ".mcap":
+        raise click.BadParameter(
+            f"{foxglove_path}: unknown suffix {foxglove_path.suffix or '(none)'}; use OUT.mcap",
+            param_hint="--foxglove",
+        )
     config_for = _verify_config(kwargs, config_path)
     config = config_for({})
     selection = make_selection(kwargs)
@@ -573,6 +586,7 @@ def verify_limits(
                 "--json": json_report or None,
                 "--markdown": markdown_path,
                 "--joints-out": joints_path,
+                "--foxglove": foxglove_path,
             }
         )
         html = many.per_log_flag("--html", html_path, out_dir, "HTML report (DIR/<log>.report.html)")
@@ -603,6 +617,7 @@ def verify_limits(
         "markdown": markdown_path,
         "html": html_path,
         "joints": joints_path,
+        "foxglove": foxglove_path,
         "figures": plots_dir,
     }
     if plots_dir is not None:
@@ -724,6 +739,7 @@ VERIFY_OUTPUT_OPTIONS = (
     "plots_dir",
     "html_path",
     "joints_path",
+    "foxglove_path",
     "force",
     "quiet",
     "no_advice",

@@ -522,6 +522,7 @@ VERIFY_OUTPUTS = {
     "markdown": "--markdown",
     "html": "--html",
     "joints": "--joints-out",
+    "foxglove": "--foxglove",
     "figures": "--plots",
 }
 
@@ -586,7 +587,14 @@ def verify_to_files(
 
                     names = pipeline.load_arm(config).joint_names
                     joints = stack.enter_context(open_joints(out["joints"], names, outputs=outs))
-                run = pipeline.verify_streamed(log, selection, config, joints_out=joints, progress=progress)
+                foxglove = None
+                if "foxglove" in out:
+                    from mirrorkit.io.foxglove import open_foxglove
+
+                    foxglove = stack.enter_context(open_foxglove(out["foxglove"], outs))
+                run = pipeline.verify_streamed(
+                    log, selection, config, joints_out=joints, recording=foxglove, progress=progress
+                )
         advice = None
         if not run.passed and advice_argv is not None:
             from mirrorkit.advice import advise
@@ -613,6 +621,12 @@ def verify_to_files(
 
             with open_joints(out["joints"], run.robot.joint_names, outputs=outs) as sink:
                 sink.write(run.joints.t_ns, run.joints.q, run.joints.dq, run.tau)
+        if "foxglove" in out and drawn:
+            from mirrorkit.io.foxglove import open_foxglove
+
+            with open_foxglove(out["foxglove"], outs) as foxglove:
+                foxglove.open(run.robot, run.targets)
+                foxglove.add(run.trajectory, run.joints, run.tau)
     return report, bool(run.passed)
 
 
