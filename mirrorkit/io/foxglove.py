@@ -42,10 +42,10 @@ if TYPE_CHECKING:
     from mirrorkit.robot import LinkFrames, Robot
     from mirrorkit.stream import PoseStream
 
-#: The rate of ``/tf`` [Hz]. A TFMessage of the Panda's 7 moving joints is about 900 bytes, three
-#: times a JointState; at the command's 1 kHz ``/tf`` would triple the file for motion that a 60 Hz
-#: viewer cannot show (Foxglove draws the latest transform at or before its time, 10 ms at most
-#: behind). ``/joint_states`` keeps every sample for the plots.
+#: The rate of ``/tf`` [Hz]. A TFMessage of the Panda's 7 moving joints is 684 bytes, twice a
+#: JointState (356): at the command's 1 kHz ``/tf`` would more than double the file for motion a
+#: 60 Hz viewer does not show (Foxglove draws the latest transform at or before its time, here at
+#: most 10 ms old). ``/joint_states`` keeps every sample, for the plots.
 TF_RATE_HZ = 100.0
 
 TOPICS = {
@@ -284,7 +284,9 @@ class FoxgloveWriter:
         if first.size:
             p, w = self._frames.moving(q[first])
             frames = self._frames
-            self._messages("tf", t_ns[first], tf_message_cdr(t_ns[first], frames.parents, frames.children, p, w))
+            self._messages(
+                "tf", t_ns[first], tf_message_cdr(t_ns[first], frames.parents, frames.children, p, w)
+            )
 
     def finish(self) -> None:
         """Write the summary (indexes, statistics) and end the file."""
