@@ -44,6 +44,10 @@ URDF_DEFAULT_DDDQ_MAX = 1000.0
 #: singular everywhere with fewer.
 MIN_JOINTS = 6
 
+#: The position limits a continuous joint is given [rad]: 100 turns each way, no limit a
+#: mirrored hand reaches, and finite for the brake's arithmetic and the checks.
+CONTINUOUS_LIMIT_RAD = 200 * np.pi
+
 LIMIT_KEYS = ("q_min", "q_max", "dq_max", "ddq_max", "dddq_max", "tau_max", "dtau_max")
 
 # Named SRDF states tried, in this order, when no home is given.
@@ -223,6 +227,8 @@ class Robot:
         massless_links: The links moved by a joint of the arm whose body (the link and the links
             fixed to it) has no mass, base to tool (the report's robot section lists them).
         payload: What the tool carries (in ``model`` and ``chain`` already), or None.
+        continuous_joints: The URDF's continuous joints among the arm's: in ``model`` as revolute
+            joints of one unwrapped angle, within ±:data:`CONTINUOUS_LIMIT_RAD` (:func:`_revolute_text`).
     """
 
     name: str
@@ -241,6 +247,7 @@ class Robot:
     massless_links: tuple[str, ...] = ()
     home_from: str = ""
     payload: Payload | None = None
+    continuous_joints: tuple[str, ...] = ()
 
     @property
     def nq(self) -> int:
@@ -287,6 +294,7 @@ class Robot:
             "limits": self.limits.to_json(),
             "massless_links": list(self.massless_links),
             "payload": None if self.payload is None else self.payload.to_json(),
+            **({"continuous_joints": list(self.continuous_joints)} if self.continuous_joints else {}),
         }
 
 
@@ -393,6 +401,7 @@ def load_robot(
         massless_links=massless,
         home_from=home_from,
         payload=payload,
+        continuous_joints=tuple(j for j in continuous_joints(urdf) if j in model.names),
     )
 
 
@@ -545,9 +554,13 @@ def _parse_urdf(urdf_path: Path) -> tuple[Any, RobotXml]:
             but complained (it went on without an element: the element and its line).
     """
     urdf = read_robot_xml(urdf_path, "URDF")
+    continuous = continuous_joints(urdf)
     try:
         with native_stderr() as noise:  # urdfdom prints its complaints before it raises
-            model = pin.buildModelFromUrdf(str(urdf_path))
+            if continuous:
+                model = pin.buildModelFromXML(_revolute_text(urdf.text))
+            else:
+                model = pin.buildModelFromUrdf(str(urdf_path))
     except (RuntimeError, ValueError) as exc:
         detail = " ".join(line.strip() for line in noise if line.strip())
         raise ModelError(
@@ -559,6 +572,37 @@ def _parse_urdf(urdf_path: Path) -> tuple[Any, RobotXml]:
     if complaint is not None:
         raise complaint
     return model, urdf
+
+
+def continuous_joints(urdf: RobotXml) -> tuple[str, ...]:
+    """The joints of a URDF of type ``continuous`` (a revolute joint without position limits)."""
+    return tuple(
+        e.attrs.get("name", "") for e in urdf.elements if e.tag == "joint" and e.attrs.get("type") == "continuous"
+    )
+
+
+def _revolute_text(text: str) -> str:
+    """The URDF with every continuous joint a revolute one whose position limits are
+    ±:data:`CONTINUOUS_LIMIT_RAD` (its velocity and effort limits kept).
+
+    Pinocchio models a continuous joint by (cos θ, sin θ) (nq 2, nv 1); the compiled kernels, the
+    IK and the limits take one angle per joint. The angle θ, unwrapped as the joint turns, is that
+    joint's configuration read as a revolute joint's: the same kinematics and dynamics for any θ
+    (``cos``, ``sin`` of θ + 2πk are those of θ), nq = nv = n, and a home, an SRDF state or
+    ``--home`` give it one value, as they do a continuous joint.
+    """
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(text)
+    for joint in root.findall("joint"):
+        if joint.get("type") == "continuous":
+            joint.set("type", "revolute")
+            limit = joint.find("limit")
+            if limit is None:
+                limit = ET.SubElement(joint, "limit")
+            limit.set("lower", repr(-CONTINUOUS_LIMIT_RAD))
+            limit.set("upper", repr(CONTINUOUS_LIMIT_RAD))
+    return ET.tostring(root, encoding="unicode")
 
 
 def _is_file(path: Path, what: str) -> bool:
@@ -638,7 +682,7 @@ def _reduce(
             raise ModelError(
                 f"joint {model.names[j]!r} ({model.joints[j].shortname()}) is not supported",
                 path=where.urdf_path,
-                hint="the arm's joints must be revolute or prismatic (not continuous, spherical or floating)",
+                hint="the arm's joints must be revolute, continuous or prismatic (not spherical, planar or floating)",
             )
     q_home = np.array(home_full[[full.joints[j].idx_q for j in sorted(arm)]], dtype=np.float64)
     return model, q_home, home_name
@@ -970,7 +1014,7 @@ def link_frames(robot: Robot) -> LinkFrames:
 
     model = robot.model
     root = ET.fromstring(read_robot_xml(robot.urdf_path, "URDF").text)
-    joints = [(j.get("name", ""), _link_of(j, "parent"), _link_of(j, "child")) for j in root.iter("joint")]
+    joints = [(j.get("name", ""), _link_of(j, "parent"), _link_of(j, "child")) for j in root.findall("joint")]
 
     def body(link: str) -> int:
         for name in (link, f"{link} [link]"):  # (_unclash)
@@ -979,7 +1023,7 @@ def link_frames(robot: Robot) -> LinkFrames:
         raise ModelError(f"link {link!r} of the URDF is not in the model", path=robot.urdf_path)
 
     children = {child for _, _, child in joints}
-    roots = [link.get("name", "") for link in root.iter("link") if link.get("name") not in children]
+    roots = [link.get("name", "") for link in root.findall("link") if link.get("name") not in children]
     data = model.createData()
     pin.framesForwardKinematics(model, data, robot.q_home)
     arm = {name: i for i, name in enumerate(robot.joint_names)}

@@ -245,3 +245,52 @@ def test_foxglove_needs_an_mcap_and_keeps_an_existing_file(tmp_path: Path) -> No
     result = CliRunner().invoke(cli, [*args, "--max-duration", "0.5", "--foxglove", str(out)])
     assert result.exit_code == 3 and "output exists" in result.stderr
     assert out.read_bytes() == b"keep"
+
+
+def test_a_kinova_run_with_continuous_joints_shows_in_foxglove(tmp_path: Path) -> None:
+    """example-robot-data's Kinova (three continuous joints, refused before): verify-limits runs on
+    it, and the /tf of its file is Pinocchio's forward kinematics of its own (cos, sin) model at the
+    joint states' angles."""
+    from mirrorkit.robot import example_robot_data_file
+
+    urdf = example_robot_data_file("robots/kinova_description/robots/kinova.urdf")
+    out, report = tmp_path / "k.mcap", tmp_path / "k.json"
+    args = ["verify-limits", str(FIXTURES / "hand_nexus.csv"), "--subject", "Hand", "--robot", str(urdf)]
+    args += ["--ee-frame", "j2s6s200_end_effector", "--max-duration", "1", "--no-advice", "--quiet"]
+    result = CliRunner().invoke(cli, [*args, "--foxglove", str(out), "--report", str(report)])
+    assert result.exit_code in (0, 1), result.stderr
+    import json
+
+    robot_json = json.loads(report.read_text())["robot"]
+    assert robot_json["continuous_joints"] == ["j2s6s200_joint_1", "j2s6s200_joint_4", "j2s6s200_joint_6"]
+    by_topic, _, _ = _decoded(out)
+    original = pin.buildModelFromUrdf(str(urdf))
+    data = original.createData()
+    states = {s: m for s, m in by_topic["/joint_states"]}
+    static = by_topic["/tf_static"][0][1]
+    root = by_topic["/mirrorkit/pose"][0][1].header.frame_id
+    assert root == "base"
+    for stamp, message in by_topic["/tf"][::7]:
+        edges = [
+            (t.header.frame_id, t.child_frame_id, t.transform)
+            for t in [*static.transforms, *message.transforms]
+        ]
+        poses = {root: pin.SE3.Identity()}
+        for _ in edges:
+            for parent, child, tr in edges:
+                if parent in poses and child not in poses:
+                    xyzq = [tr.translation.x, tr.translation.y, tr.translation.z]
+                    xyzq += [tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w]
+                    poses[child] = poses[parent] * pin.XYZQUATToSE3(np.array(xyzq))
+        q = pin.neutral(original)
+        for name, angle in zip(states[stamp].name, states[stamp].position, strict=True):
+            joint = original.joints[original.getJointId(name)]
+            if joint.nq == 2:
+                q[joint.idx_q : joint.idx_q + 2] = np.cos(angle), np.sin(angle)
+            else:
+                q[joint.idx_q] = angle
+        pin.framesForwardKinematics(original, data, q)
+        bodies = [(i, f) for i, f in enumerate(original.frames) if f.type == pin.FrameType.BODY]
+        assert {f.name for _, f in bodies} <= set(poses)
+        for i, frame in bodies:
+            np.testing.assert_allclose(poses[frame.name].homogeneous, data.oMf[i].homogeneous, atol=1e-9)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.metadata
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -245,11 +246,77 @@ def test_prismatic_joint_and_unaligned_axis_match_pinocchio(tmp_path: Path) -> N
         np.testing.assert_allclose(P[k], data.oMf[robot.ee_frame_id].translation, atol=1e-12)
 
 
-def test_continuous_joint_is_refused(tmp_path: Path) -> None:
+def _cos_sin_configuration(original: Any, robot: robot_module.Robot, q: np.ndarray) -> np.ndarray:
+    """The configuration of Pinocchio's own model of the URDF (a continuous joint as cos θ, sin θ)
+    for one angle per arm joint; the other joints at neutral."""
+    full = pin.neutral(original)
+    for name, angle in zip(robot.joint_names, q, strict=True):
+        joint = original.joints[original.getJointId(name)]
+        if joint.nq == 2:
+            full[joint.idx_q : joint.idx_q + 2] = np.cos(angle), np.sin(angle)
+        else:
+            full[joint.idx_q] = angle
+    return full
+
+
+def test_a_continuous_joint_is_one_unwrapped_angle(tmp_path: Path) -> None:
+    """The toy arm's middle joint continuous: read (it was refused, exit 3), one angle, no position
+    limit a hand reaches; the tool pose is that of Pinocchio's own (cos, sin) model at any angle."""
     path = tmp_path / "toy.urdf"
     path.write_text(_urdf_with("continuous"))
+    robot = load_robot(path, ee_frame="tip")
+    assert robot.nq == 3 and robot.continuous_joints == ("j2",)
+    assert robot.limits.q_max[1] == -robot.limits.q_min[1] == robot_module.CONTINUOUS_LIMIT_RAD
+    assert robot.limits.q_max[0] == 1.0  # the revolute joints keep theirs
+    assert robot.to_json()["continuous_joints"] == ["j2"]
+    original = pin.buildModelFromUrdf(str(path))
+    assert original.joints[2].nq == 2 and original.joints[2].nv == 1  # Pinocchio's own: cos, sin
+    data = original.createData()
+    rng = np.random.default_rng(5)
+    Q = np.column_stack([rng.uniform(-1, 1, 40), rng.uniform(-30, 30, 40), rng.uniform(-1, 1, 40)])
+    P, W = forward_kinematics(robot, Q)
+    tip = original.getFrameId("tip")
+    for k in range(Q.shape[0]):
+        pin.framesForwardKinematics(original, data, _cos_sin_configuration(original, robot, Q[k]))
+        np.testing.assert_allclose(P[k], data.oMf[tip].translation, atol=1e-12)
+        R = pin.Quaternion(W[k, 0], W[k, 1], W[k, 2], W[k, 3]).toRotationMatrix()
+        np.testing.assert_allclose(R, data.oMf[tip].rotation, atol=1e-12)
+
+
+def test_a_planar_joint_is_still_refused(tmp_path: Path) -> None:
+    path = tmp_path / "toy.urdf"
+    path.write_text(_urdf_with("planar"))
     with pytest.raises(ModelError, match="not supported"):
         load_robot(path, ee_frame="tip")
+
+
+def test_the_kinova_arm_reads_and_its_dynamics_are_pinocchios() -> None:
+    """example-robot-data's Kinova Jaco (joints 1, 4 and 6 continuous): the tool pose and the
+    inverse dynamics at random angles, beyond ±2π too, are those of Pinocchio's own model of the
+    URDF, which holds those joints as (cos θ, sin θ) and their velocities as θ̇."""
+    from mirrorkit.dynamics import inverse_dynamics
+
+    urdf = robot_module.example_robot_data_file("robots/kinova_description/robots/kinova.urdf")
+    robot = load_robot(urdf, ee_frame="j2s6s200_end_effector")
+    assert robot.continuous_joints == ("j2s6s200_joint_1", "j2s6s200_joint_4", "j2s6s200_joint_6")
+    assert robot.nq == 6 and np.all(np.isfinite(robot.limits.q_min))
+    original = pin.buildModelFromUrdf(str(urdf))
+    assert original.nq == 9 and original.nv == 6
+    data = original.createData()
+    rng = np.random.default_rng(11)
+    m = 25
+    lo = np.maximum(robot.limits.q_min, -20.0)
+    hi = np.minimum(robot.limits.q_max, 20.0)
+    Q = rng.uniform(lo, hi, (m, 6))
+    dQ, ddQ = rng.uniform(-1, 1, (m, 6)), rng.uniform(-3, 3, (m, 6))
+    P, _ = forward_kinematics(robot, Q)
+    tau = inverse_dynamics(robot, Q, dQ, ddQ)
+    tool = original.getFrameId("j2s6s200_end_effector")
+    for k in range(m):
+        q_full = _cos_sin_configuration(original, robot, Q[k])
+        pin.framesForwardKinematics(original, data, q_full)
+        np.testing.assert_allclose(P[k], data.oMf[tool].translation, atol=1e-12)
+        np.testing.assert_allclose(tau[k], pin.rnea(original, data, q_full, dQ[k], ddQ[k]), rtol=1e-9, atol=1e-9)
 
 
 def test_unreadable_urdf_is_a_model_error(tmp_path: Path) -> None:
