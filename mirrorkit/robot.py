@@ -577,7 +577,9 @@ def _parse_urdf(urdf_path: Path) -> tuple[Any, RobotXml]:
 def continuous_joints(urdf: RobotXml) -> tuple[str, ...]:
     """The joints of a URDF of type ``continuous`` (a revolute joint without position limits)."""
     return tuple(
-        e.attrs.get("name", "") for e in urdf.elements if e.tag == "joint" and e.attrs.get("type") == "continuous"
+        e.attrs.get("name", "")
+        for e in urdf.elements
+        if e.tag == "joint" and e.attrs.get("type") == "continuous"
     )
 
 

@@ -316,7 +316,9 @@ def test_the_kinova_arm_reads_and_its_dynamics_are_pinocchios() -> None:
         q_full = _cos_sin_configuration(original, robot, Q[k])
         pin.framesForwardKinematics(original, data, q_full)
         np.testing.assert_allclose(P[k], data.oMf[tool].translation, atol=1e-12)
-        np.testing.assert_allclose(tau[k], pin.rnea(original, data, q_full, dQ[k], ddQ[k]), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(
+            tau[k], pin.rnea(original, data, q_full, dQ[k], ddQ[k]), rtol=1e-9, atol=1e-9
+        )
 
 
 def test_unreadable_urdf_is_a_model_error(tmp_path: Path) -> None:
