@@ -684,7 +684,8 @@ def _reduce(
             raise ModelError(
                 f"joint {model.names[j]!r} ({model.joints[j].shortname()}) is not supported",
                 path=where.urdf_path,
-                hint="the arm's joints must be revolute, continuous or prismatic (not spherical, planar or floating)",
+                hint="the arm's joints must be revolute, continuous or prismatic "
+                "(not spherical, planar or floating)",
             )
     q_home = np.array(home_full[[full.joints[j].idx_q for j in sorted(arm)]], dtype=np.float64)
     return model, q_home, home_name
