@@ -181,7 +181,7 @@ def info(
         return
     many.refuse_batch_options()
     try:
-        inspection = pipeline.inspect(logs[0], selection)
+        inspection = pipeline.inspect(logs[0], selection, outliers=True)
     except MirrorkitError as exc:
         if as_json:
             click.echo(json.dumps({"error": exc.to_json()}, indent=2))

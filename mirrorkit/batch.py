@@ -476,7 +476,7 @@ def _info(job: Job) -> Row:
     from mirrorkit import pipeline
     from mirrorkit.io.outputs import write_text
 
-    inspection = pipeline.inspect(job.log, job.selection)
+    inspection = pipeline.inspect(job.log, job.selection, outliers=True)
     info = inspection.to_json()
     if "info" in job.outputs:
         write_text(job.outputs["info"], json.dumps(info, indent=2, sort_keys=True) + "\n", force=job.force)

@@ -21,7 +21,7 @@ from mirrorkit.config import VerifyConfig, jsonable
 from mirrorkit.errors import ConfigError
 from mirrorkit.io import read_log
 from mirrorkit.rate import RateEstimate, estimate_rate, require_capture_times, timing_findings
-from mirrorkit.stream import Finding, FloatArray, IntArray, LogContents, PoseStream, Selection
+from mirrorkit.stream import Finding, FloatArray, IntArray, LogContents, PoseStream, Selection, collapse
 
 if TYPE_CHECKING:
     from mirrorkit.dynamics import Rollout, RolloutState
@@ -103,12 +103,16 @@ class Inspection:
         }
 
 
-def inspect(path: str | Path, selection: Selection | None = None, *, orientation: bool = True) -> Inspection:
+def inspect(
+    path: str | Path, selection: Selection | None = None, *, orientation: bool = True, outliers: bool = False
+) -> Inspection:
     """Read, clean and time the selected stream of a log.
 
     Args:
         orientation: Whether the orientations will be used; without (``--orientation off``) a
             sample with a position is valid whatever its quaternion holds.
+        outliers: Also the ``outlier`` findings the up-sampler would give the stream with its
+            default gate (``info``: :func:`mirrorkit.upsampling.gate_outliers`).
     """
     contents = read_log(path, selection)
     samples_read = len(contents.stream)
@@ -117,6 +121,10 @@ def inspect(path: str | Path, selection: Selection | None = None, *, orientation
     contents = dataclasses.replace(contents, stream=stream)
     rate = estimate_rate(stream)
     timing = timing_findings(rate, stream.source, int(np.count_nonzero(stream.valid)))
+    if outliers:
+        from mirrorkit.upsampling import UpsampleParams, gate_outliers
+
+        timing += collapse(gate_outliers(stream, UpsampleParams()))
     return Inspection(contents, stream, rate, contents.findings + cleaning + timing, samples_read)
 
 
