@@ -64,7 +64,7 @@ def test_single_frame_flips_are_outliers_of_both() -> None:
 
 def test_info_reports_the_flips_that_upsample_rejects(tmp_path: Path) -> None:
     flips = [25, 26, 120, 200]
-    t, p, q = _flipped_motion(260, flips)
+    _, p, q = _flipped_motion(260, flips)
     log = write_tracker_csv(tmp_path / "flips.csv", None, p, q)
     runner = CliRunner()
     result = runner.invoke(cli, ["info", str(log), "--json"])
