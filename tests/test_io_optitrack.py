@@ -326,3 +326,76 @@ def test_file_read_in_chunks_of_any_size_gives_the_whole_file(
     monkeypatch.setattr(csvtext, "CHUNK_BYTES", size)
     for name, path in paths.items():
         assert outcome(path) == whole[name], name
+
+
+def _with_solved_markers(tmp_path: Path) -> Path:
+    """A take with the rigid body Hand, its three markers measured (type Marker) and the same three
+    where the body puts them (type Rigid Body Marker), under the same names, as Motive writes them."""
+    rng = np.random.default_rng(2)
+    n = 40
+    p, q = np.zeros((n, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    body = np.array([[0.0, 0.0, 0.0], [0.08, 0.0, 0.01], [0.02, 0.06, 0.0]])
+    measured = {f"Hand:Marker{k + 1}": body[k] + 1e-4 * rng.normal(size=(n, 3)) for k in range(3)}
+    path = writers_optitrack.write_motive_csv(
+        tmp_path / "take.csv", {"Hand": (p, q, None)}, measured, crlf=False
+    )
+    lines = path.read_text().split("\n")
+    rows = {line.split(",")[1]: i for i, line in enumerate(lines[:7]) if line.startswith(",")}
+    kinds = next(i for i, line in enumerate(lines) if line.startswith(",,"))
+    extra = {
+        rows["Type"]: ["Rigid Body Marker"] * 9,
+        rows["Name"]: [f"Hand:Marker{k // 3 + 1}" for k in range(9)],
+    }
+    extra[rows["ID"]] = ['"1"'] * 9
+    extra[kinds], extra[kinds + 1] = ["Position"] * 9, ["X", "Y", "Z"] * 3
+    for i, cells in extra.items():
+        lines[i] += "," + ",".join(cells)
+    for i in range(kinds + 2, len(lines)):
+        if lines[i]:
+            lines[i] += "," + ",".join(f"{x:.6f}" for x in body.reshape(-1))
+    path.write_text("\n".join(lines))
+    return path
+
+
+def test_solved_and_measured_markers_are_told_apart(tmp_path: Path) -> None:
+    """Motive names a rigid body's solved markers as its measured ones: listed under one name,
+    ``--markers`` took one of the two without a word. The solved ones are listed as
+    ``NAME [rigid body marker]`` and each name selects its own columns."""
+    path = _with_solved_markers(tmp_path)
+    contents = read_log(path)
+    names = [i.name for i in contents.streams]
+    assert names == ["Hand", *[f"Hand:Marker{k}" for k in (1, 2, 3)]] + [
+        f"Hand:Marker{k} [rigid body marker]" for k in (1, 2, 3)
+    ]
+    assert len(set(names)) == len(names)
+    measured = read_log(path, Selection(markers=("Marker1", "Marker2", "Marker3")))
+    solved = read_log(
+        path, Selection(markers=tuple(f"Hand:Marker{k} [rigid body marker]" for k in (1, 2, 3)))
+    )
+    # The solved markers sit exactly on the body: no residual; the measured ones carry their noise.
+    assert measured.stream.source.name == "Hand:Marker1,Hand:Marker2,Hand:Marker3"
+    assert not np.allclose(measured.stream.p, solved.stream.p, atol=1e-6)
+    np.testing.assert_allclose(
+        solved.stream.p,
+        np.tile(np.mean(np.array([[0.0, 0.0, 0.0], [0.08, 0.0, 0.01], [0.02, 0.06, 0.0]]), axis=0), (40, 1)),
+        atol=1e-9,
+    )
+
+
+@pytest.mark.parametrize("header_rows", [True, False])
+def test_an_export_without_assets_is_not_cut_short(tmp_path: Path, header_rows: bool) -> None:
+    """A whole Motive export of a take with no asset chosen holds frames and times only: say so,
+    not "is the file cut short?"."""
+    p, q = _poses(3)
+    text = writers_optitrack.write_motive_csv(
+        tmp_path / "full.csv", {"Hand": (p, q, None)}, crlf=False
+    ).read_text()
+    lines = text.split("\n")
+    head = [lines[0], ""] + ([",Type", ",Name", ",ID", ","] if header_rows else [])
+    rows = [",".join(line.split(",")[:2]) for line in lines if line[:1].isdigit()]
+    path = tmp_path / "empty.csv"
+    path.write_text("\n".join([*head, "Frame,Time (Seconds)", *rows, ""]))
+    with pytest.raises(InputError) as info:
+        read_log(path)
+    assert "no rigid body, bone or marker: only frame numbers and times" in info.value.what
+    assert "cut short" not in str(info.value)

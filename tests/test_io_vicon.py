@@ -365,7 +365,10 @@ def test_real_muscle_synergies_devices_and_trajectories(tmp_path: Path) -> None:
     with pytest.raises(SelectionError, match="marker trajectories only") as info:
         read_log(path)
     markers = ("Angelica:HV", "Angelica:CM_E", "Angelica:CL_E", "Angelica:ELAST_DP")
-    assert info.value.candidates == markers
+    # Only the markers with data are offered, and the message names those never seen (issue 23).
+    assert info.value.candidates == ("Angelica:HV", "Angelica:CL_E")
+    assert "2 markers never seen: Angelica:CM_E, Angelica:ELAST_DP" in info.value.what
+    assert "a rigid body needs three markers with data, and only 2 markers have any" in str(info.value)
     # Only HV and CL_E hold data: CM_E and ELAST_DP are empty for the whole trial, so no three
     # markers of this file make a body, and the message says why.
     with pytest.raises(InputError, match="never visible: Angelica:CM_E") as err:
@@ -720,3 +723,30 @@ def test_real_pyomeca_rows_parsed_in_chunks(monkeypatch: pytest.MonkeyPatch) -> 
     assert _outcome(path, selection) == whole
     monkeypatch.setattr(csvtext, "CHUNK_BYTES", 997)  # the file read 997 bytes at a time
     assert _outcome(path, selection) == whole
+
+
+@pytest.mark.parametrize("label", ["", "Count"])
+def test_a_trajectory_count_column_is_no_marker(tmp_path: Path, label: str) -> None:
+    """Nexus can put a ``Trajectory Count`` column before the markers: it is not listed (it was
+    offered as a marker) and selecting markers still works."""
+    rng = np.random.default_rng(1)
+    body = np.array([[0.0, 0.0, 0.0], [0.08, 0.0, 0.01], [0.02, 0.06, 0.0]])
+    markers = {name: body[k] + 0.001 * rng.normal(size=(50, 3)) for k, name in enumerate("ABC")}
+    path = write_nexus_markers_csv(tmp_path / "m.csv", None, markers, 100, subject="Hand", crlf=False)
+    lines = path.read_text().split("\n")
+    at = next(i for i, line in enumerate(lines) if line.startswith("Frame,")) - 1  # the group row
+    lines[at] = lines[at].replace(",,", ",,Trajectory Count,", 1)
+    lines[at + 1] = lines[at + 1].replace("Frame,Sub Frame,", f"Frame,Sub Frame,{label},", 1)
+    lines[at + 2] = ",," + lines[at + 2]
+    for i in range(at + 3, len(lines)):
+        if lines[i].strip():
+            cells = lines[i].split(",")
+            lines[i] = ",".join([*cells[:2], "3", *cells[2:]])
+    path.write_text("\n".join(lines))
+    with pytest.raises(SelectionError, match=r"marker trajectories only \(3 markers\)") as info:
+        read_log(path)
+    assert info.value.candidates == ("Hand:A", "Hand:B", "Hand:C")
+    contents = read_log(path, Selection(markers=("A", "B", "C")))
+    assert [i.name for i in contents.streams] == ["Hand:A", "Hand:B", "Hand:C"]
+    assert contents.stream.valid.all()
+    assert any(f.code == "not_a_marker" and "Trajectory Count" in f.message for f in contents.findings)

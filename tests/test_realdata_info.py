@@ -62,4 +62,6 @@ def test_turtlebot_without_selection_lists_every_stream() -> None:
 def test_muscle_synergies_asks_for_markers_and_names_them() -> None:
     result = CliRunner().invoke(cli, ["info", str(realdata("muscle_synergies_abridged_data.csv"))])
     assert result.exit_code == 3
-    assert "--markers A,B,C" in result.stderr and "Angelica:HV" in result.stderr
+    # Two of its four markers are never seen: no three make a body, and the error says so (issue 23).
+    assert "only 2 markers have any (Angelica:HV, Angelica:CL_E)" in result.stderr
+    assert "never seen: Angelica:CM_E, Angelica:ELAST_DP" in result.stderr

@@ -65,6 +65,8 @@ LENGTH_UNITS = {"meters": 1.0, "centimeters": 1e-2, "millimeters": 1e-3}
 EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 POSE_TYPES = {"rigid body": "rigid-body", "bone": "bone"}
 MARKER_TYPES = {"marker", "rigid body marker", "bone marker"}
+#: Markers that Motive solves from an asset (where the asset puts them), not measured.
+_SOLVED = {"rigid body marker", "bone marker"}
 
 _HEADER_ROWS = ("Type", "Name", "ID", "Parent")
 _LISTED = 12
@@ -183,6 +185,15 @@ def _scan(path: Path) -> _File:
         break
     i = lines.index - (line is not None)  # the index of ``line``, the first after the header rows
     after = lines.next() if line is not None else None
+    for at, row in ((i, line), (i + 1, after)):
+        if row is not None and row.startswith("Frame,") and not any(_split(row)[2:]):
+            # A whole export of a take with no asset chosen: frames and times, nothing else.
+            raise InputError(
+                "the export holds no rigid body, bone or marker: only frame numbers and times",
+                path=path,
+                where=Place(line=at + 1),
+                hint="export the take again from Motive with its rigid bodies or markers selected",
+            )
     for needed in ("Type", "Name"):
         if needed not in rows:
             raise InputError(
@@ -238,7 +249,14 @@ def _assets(
                 hint="each component appears once per asset",
             )
         cols[component] = c
-    return [_Asset(name, type_, cols) for (type_, name), cols in order.items()]
+    measured = {name for type_, name in order if type_.lower() == "marker"}
+    # Motive names a rigid body's (solved) markers as the measured ones: told apart in the listing.
+    return [
+        _Asset(
+            f"{name} [{kind.lower()}]" if name in measured and kind.lower() in _SOLVED else name, kind, cols
+        )
+        for (kind, name), cols in order.items()
+    ]
 
 
 def _rate(f: _File) -> Fraction | None:
@@ -507,8 +525,6 @@ def _fit_markers(
         found = exact or [m for m in markers if ":" not in wanted and split_name(m.name)[1] == wanted]
         if len(found) > 1 and selection.subject:
             found = [m for m in found if split_name(m.name)[0] == selection.subject] or found
-        if len(found) > 1:  # the same marker as a Marker and as a Rigid Body Marker: take the measured one
-            found = [m for m in found if m.type.lower() == "marker"] or found
         if len(found) != 1:
             what = (
                 "matches several markers: " + ", ".join(m.name for m in found) if found else "is not a marker"

@@ -311,7 +311,11 @@ def _streams_of(f: _File, block: _Block) -> list[_Stream]:
     out = []
     for name, cols in _groups(f, block):
         if block.name == "Trajectories":
-            out.append(_Stream(name, "marker", block, cols))
+            if all(label in cols for label in _POSITION):
+                out.append(_Stream(name, "marker", block, cols))
+            else:  # Nexus's "Trajectory Count" column, or another that is no marker
+                what = f"column {name} of the Trajectories block has no X, Y, Z: not a marker"
+                f.findings.append(Finding("not_a_marker", what))
         elif block.name == "Segments":
             out.append(_Stream(name, "segment", block, cols, angle="helical"))
         elif any(t in cols for t in _TRANSLATION):
@@ -404,12 +408,20 @@ def _choose_pose(f: _File, streams: Sequence[_Stream], selection: Selection) -> 
     markers = [s for s in streams if s.kind == "marker"]
     wanted = selection.subject
     if not poses and markers:
-        raise SelectionError(
-            f"the file holds marker trajectories only ({len(markers)} markers), no segment or object poses",
-            path=f.path,
-            candidates=[m.name for m in markers],
-            hint=f"fit a rigid body with --markers A,B,C (three or more of: {_listing(markers)})",
+        seen, never = _with_data(f, markers)
+        empty = f"; {_count(len(never), 'marker')} never seen: {_listing(never)}" if never else ""
+        what = (
+            f"the file holds marker trajectories only ({len(markers)} markers{empty}), "
+            "no segment or object poses"
         )
+        if len(seen) < 3:
+            hint = (
+                f"a rigid body needs three markers with data, and only {_count(len(seen), 'marker')} "
+                f"{'has' if len(seen) == 1 else 'have'} any" + (f" ({_listing(seen)})" if seen else "")
+            )
+        else:
+            hint = f"fit a rigid body with --markers A,B,C (three or more of: {_listing(seen)})"
+        raise SelectionError(what, path=f.path, candidates=[m.name for m in seen], hint=hint)
     if wanted is not None and poses:
         twins = [s for s in poses if s.repeated and wanted in (s.repeated, *split_name(s.repeated))]
         if len({s.repeated for s in twins}) == 1 and not any(s.name == wanted for s in poses):
@@ -440,6 +452,17 @@ def _choose_pose(f: _File, streams: Sequence[_Stream], selection: Selection) -> 
             poses, _name, path=f.path, kind="subjects", option="--subject", matches=matcher, wanted=wanted
         )
     return choose(poses, _name, path=f.path, kind="subjects", option="--subject")
+
+
+def _with_data(f: _File, markers: Sequence[_Stream]) -> tuple[list[_Stream], list[_Stream]]:
+    """The markers with a position in some row, and those without any (never seen)."""
+    seen: list[_Stream] = []
+    never: list[_Stream] = []
+    for m in markers:
+        table = _table(f, m.block)
+        cols = [m.columns[label] for label in _POSITION]
+        (seen if bool(np.isfinite(table[:, cols]).all(axis=1).any()) else never).append(m)
+    return seen, never
 
 
 def _name(stream: _Stream) -> str:
