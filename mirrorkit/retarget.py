@@ -382,31 +382,56 @@ HEIGHT_BAND_M = (0.2, 2.5)
 BELOW_FLOOR_M = -0.05
 
 
+#: A coordinate that moves less than this share of the other two's motion is nearly constant: the
+#: hand then moves in the plane of those two (vertical_axis finding).
+FLAT_SHARE = 0.1
+
+
 def vertical_axis_finding(stream: PoseStream, calibration: Calibration) -> Finding | None:
     """A ``vertical_axis`` finding when the positions suggest the other up axis, else None.
 
-    The statistic is the one gravity leaves in a capture: a motion-capture origin lies on the
-    floor, so a hand's height stays above it, within :data:`HEIGHT_BAND_M`, for the whole log (5th
-    to 95th percentile of the valid samples). The finding is raised when the axis read as vertical
+    The statistics are those gravity leaves in a capture (5th to 95th percentile of the valid
+    samples). A motion-capture origin lies on the floor, so a hand's height stays above it, within
+    :data:`HEIGHT_BAND_M`, for the whole log: the finding is raised when the axis read as vertical
     would put the hand under the floor (its 5th percentile below :data:`BELOW_FLOOR_M`) while the
-    other candidate axis (z or y) stays in the band. A tracker whose origin is not on the floor
-    gives no finding either way.
+    other candidate axis (z or y) stays in the band. It is raised too when the other axis stays in
+    the band and moves less than :data:`FLAT_SHARE` of each of the two others (the hand moves in
+    their plane at a constant height, as over a table), while the axis read as vertical moves as a
+    horizontal one does: e.g. an OptiTrack capture (Y-up) through a ROS driver, y nearly constant,
+    the motion in x and z. A tracker whose origin is not on the floor gives no finding either way.
     """
     valid = stream.p[stream.valid]
     if valid.shape[0] < 2:
         return None
     low, high = np.percentile(valid, [5.0, 95.0], axis=0)
+    spread = high - low
     index = {"z": 2, "y": 1}
     chosen = calibration.up
     other = "y" if chosen == "z" else "z"
     i, j = index[chosen], index[other]
-    if not (low[i] < BELOW_FLOOR_M and HEIGHT_BAND_M[0] <= low[j] and high[j] <= HEIGHT_BAND_M[1]):
+    like_height = HEIGHT_BAND_M[0] <= low[j] and high[j] <= HEIGHT_BAND_M[1]
+    if not like_height:
+        return None
+    where = f"its {other} stays {low[j]:.2f}-{high[j]:.2f} m like a height"
+    if low[i] < BELOW_FLOOR_M:
+        what = (
+            f"read as {chosen}-up, the hand goes {-low[i]:.2f} m below the floor "
+            f"({chosen} from {low[i]:.2f} m)"
+        )
+    elif spread[j] < FLAT_SHARE * min(spread[0], spread[i]):
+        what = (
+            f"read as {chosen}-up, the hand moves {spread[0]:.2f} m in x and {spread[i]:.2f} m in {chosen}, "
+            f"only {spread[j] * 1e3:.0f} mm in {other}"
+        )
+        where = (
+            f"its {other} stays {low[j]:.2f}-{high[j]:.2f} m like the height of a hand moving in a "
+            "horizontal plane"
+        )
+    else:
         return None
     return Finding(
         "vertical_axis",
-        f"read as {chosen}-up, the hand goes {-low[i]:.2f} m below the floor ({chosen} from {low[i]:.2f} m), "
-        f"while its {other} stays {low[j]:.2f}-{high[j]:.2f} m like a height: the tracker may be "
-        f"{other}-up (try --up {other})",
+        f"{what}, while {where}: the tracker may be {other}-up (try --up {other})",
         details={"up": chosen, "suggested_up": other},
     )
 

@@ -376,3 +376,28 @@ def test_a_stream_mapped_in_blocks_is_the_stream_mapped_whole(
     reference = retarget_module.reference_pose(s, calibration)
     p_whole, q_whole = retarget_arrays(p, q, calibration, home_p=HOME_P, home_q=HOME_Q, reference=reference)
     assert mapped.p.tobytes() == p_whole.tobytes() and mapped.q.tobytes() == q_whole.tobytes()
+
+
+def test_a_y_up_hand_moving_in_a_horizontal_plane_points_to_up_y() -> None:
+    """OptiTrack through a ROS driver (Y-up): y nearly constant at a hand's height, the motion in x
+    and z, z never below the floor. The z-up reading keeps the hand above the floor, so only the
+    flat height gives it away (issue 23: no finding, and the advice never tried --up y)."""
+    rng = np.random.default_rng(8)
+    n = 400
+    s = np.linspace(0, 2 * np.pi, n)
+    p_yup = np.column_stack([0.3 * np.sin(s), 1.05 + 0.004 * rng.normal(size=n), 0.5 + 0.25 * np.sin(2 * s)])
+    finding = vertical_axis_finding(_stream(p_yup, np.tile(STILL, (n, 1))), Calibration())
+    assert finding is not None and finding.details == {"up": "z", "suggested_up": "y"}
+    assert "only 13 mm in y" in finding.message and "--up y" in finding.message
+    assert vertical_axis_finding(_stream(p_yup, np.tile(STILL, (n, 1))), Calibration(up="y")) is None
+    # The same motion captured z-up (z the flat height, y horizontal): nothing to say either way.
+    p_zup = p_yup[:, [0, 2, 1]]
+    assert vertical_axis_finding(_stream(p_zup, np.tile(STILL, (n, 1))), Calibration()) is None
+    # A hand moving in all three directions at a height in y, z-up: no plane, no finding.
+    p_free = p_yup.copy()
+    p_free[:, 1] = 1.05 + 0.2 * np.cos(3 * s)
+    assert vertical_axis_finding(_stream(p_free, np.tile(STILL, (n, 1))), Calibration()) is None
+    # Nearly flat but not at a hand's height (a table-top origin, y around 0.05 m): no finding.
+    p_table = p_yup.copy()
+    p_table[:, 1] -= 1.0
+    assert vertical_axis_finding(_stream(p_table, np.tile(STILL, (n, 1))), Calibration()) is None
