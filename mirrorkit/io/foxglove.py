@@ -33,7 +33,7 @@ import numpy.typing as npt
 
 from mirrorkit.io.joint_states import SCHEMA as JOINT_STATE_SCHEMA
 from mirrorkit.io.joint_states import joint_state_cdr
-from mirrorkit.io.mcap_write import HEADER_DEFINITIONS, check_ros_time
+from mirrorkit.io.mcap_write import check_ros_time
 from mirrorkit.io.trajectory_writers import _POSE_STAMPED_SCHEMA, MCAP_TOPIC, pose_stamped_cdr
 
 if TYPE_CHECKING:
@@ -57,29 +57,15 @@ TOPICS = {
     "input": "/mirrorkit/input",
 }
 
-TF_SCHEMA = (
-    "geometry_msgs/TransformStamped[] transforms\n"
-    "================================================================================\n"
-    "MSG: geometry_msgs/TransformStamped\n"
-    "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform\n"
-    + HEADER_DEFINITIONS
-    + """================================================================================
-MSG: geometry_msgs/Transform
-geometry_msgs/Vector3 translation
-geometry_msgs/Quaternion rotation
-================================================================================
-MSG: geometry_msgs/Vector3
-float64 x
-float64 y
-float64 z
-================================================================================
-MSG: geometry_msgs/Quaternion
-float64 x
-float64 y
-float64 z
-float64 w
-"""
-)
+
+def tf_schema() -> str:
+    """The ``ros2msg`` definition of ``tf2_msgs/msg/TFMessage`` with its dependencies, as rosbags'
+    typestore (ROS 2 Humble) generates it."""
+    from rosbags.typesys import Stores, get_typestore
+
+    text, _ = get_typestore(Stores.ROS2_HUMBLE).generate_msgdef("tf2_msgs/msg/TFMessage", ros_version=2)
+    return str(text)
+
 
 #: rosbag2's QoS of a latched topic (durability 1: transient local), as ``ros2 bag record`` stores
 #: it in the channel's metadata: a player offers the message to whoever subscribes later.
@@ -224,8 +210,9 @@ class FoxgloveWriter:
         self._description = read_robot_xml(robot.urdf_path, "URDF").text
         self._mcap.start(profile="ros2", library="mirrorkit")
         self._channel("description", "std_msgs/msg/String", "string data\n", latched=True)
-        self._channel("tf_static", "tf2_msgs/msg/TFMessage", TF_SCHEMA, latched=True)
-        self._channel("tf", "tf2_msgs/msg/TFMessage", TF_SCHEMA)
+        tf = tf_schema()
+        self._channel("tf_static", "tf2_msgs/msg/TFMessage", tf, latched=True)
+        self._channel("tf", "tf2_msgs/msg/TFMessage", tf)
         self._channel("joints", "sensor_msgs/msg/JointState", JOINT_STATE_SCHEMA)
         self._channel("command", "geometry_msgs/msg/PoseStamped", _POSE_STAMPED_SCHEMA)
         if targets is None:
