@@ -564,7 +564,14 @@ def _joint_position(sig: _Signals) -> str:
     q = _Envelope.of(sig.t, sig.run.joints.q)
     margin = sig.check("joint_position")["limit"] or 0.0
 
+    continuous = [name in sig.run.robot.continuous_joints for name in sig.run.robot.joint_names]
+
     def draw(ax: Axes, j: int) -> None:
+        if continuous[j]:  # no limit a hand reaches (±100 turns): the axis is the motion's
+            q_lo, q_hi = q.range(j)
+            q.plot(ax, j, color=EXECUTED_COLOR)
+            ax.set_ylim(q_lo - max(0.08 * (q_hi - q_lo), 0.05), q_hi + max(0.08 * (q_hi - q_lo), 0.05))
+            return
         lo, hi = float(lim.q_min[j]), float(lim.q_max[j])
         pad = 0.08 * (hi - lo)
         ax.axhspan(lo - pad, lo + margin, color=LIMIT_COLOR, alpha=0.25, linewidth=0)
@@ -576,6 +583,8 @@ def _joint_position(sig: _Signals) -> str:
     def title(j: int, name: str) -> str:
         lo, hi = float(lim.q_min[j]), float(lim.q_max[j])
         q_lo, q_hi = q.range(j)
+        if continuous[j]:
+            return f"{name}: continuous, {q_lo:.3g} … {q_hi:.3g} rad (no position limit)"
         dist = min(q_lo - lo, hi - q_hi)
         return f"{name}: range {lo:.3g} … {hi:.3g} rad, closest {dist:.3g} rad from a limit"
 

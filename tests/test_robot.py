@@ -367,3 +367,25 @@ def test_a_urdf_without_srdf_or_home_gets_a_well_conditioned_home(tmp_path: Path
     given = load_robot(urdf, ee_frame="panda_hand_tcp", home=list(clipped))
     assert given.home_from == "the joint values given"
     np.testing.assert_allclose(given.q_home, clipped)
+
+
+def test_the_joint_position_figure_of_a_continuous_joint_shows_its_motion(tmp_path: Path) -> None:
+    """The Kinova's continuous joints have ±100 turns as limits: their panels take the motion's own
+    range (a ±628 rad axis would flatten it) and say the joint is continuous."""
+    import re
+
+    from click.testing import CliRunner
+    from conftest import FIXTURES
+
+    from mirrorkit.cli.main import cli
+
+    urdf = robot_module.example_robot_data_file("robots/kinova_description/robots/kinova.urdf")
+    args = ["verify-limits", str(FIXTURES / "hand_nexus.csv"), "--subject", "Hand", "--robot", str(urdf)]
+    args += ["--ee-frame", "j2s6s200_end_effector", "--max-duration", "1", "--no-advice", "--quiet"]
+    result = CliRunner().invoke(cli, [*args, "--plots", str(tmp_path / "fig")])
+    assert result.exit_code in (0, 1), result.stderr
+    svg = (tmp_path / "fig" / "joint_position.svg").read_text()
+    for name in ("j2s6s200_joint_1", "j2s6s200_joint_4", "j2s6s200_joint_6"):
+        assert re.search(rf"{name}: continuous, \S+ … \S+ rad \(no position limit\)", svg), name
+    assert "j2s6s200_joint_2: range 0.82 … 5.46 rad" in svg
+    assert not re.search(r">[−-]?[1-9]\d{2,}(\.\d+)?</text>", svg)  # no tick at hundreds of rad
