@@ -15,7 +15,7 @@ import numpy as np
 
 from mirrorkit.config import VerifyConfig
 from mirrorkit.core.errors import ConfigError
-from mirrorkit.core.stream import Finding, FloatArray, IntArray, Selection
+from mirrorkit.core.stream import Finding, FloatArray, IntArray, Selection, collapse
 from mirrorkit.io import read_log
 from mirrorkit.prepare.clean import clean
 from mirrorkit.prepare.rate import estimate_rate, require_capture_times, timing_findings
@@ -56,12 +56,16 @@ def _no_progress(stage: str, fraction: float) -> None:
     """The progress callback used when nobody is watching."""
 
 
-def inspect(path: str | Path, selection: Selection | None = None, *, orientation: bool = True) -> Inspection:
+def inspect(
+    path: str | Path, selection: Selection | None = None, *, orientation: bool = True, outliers: bool = False
+) -> Inspection:
     """Read, clean and time the selected stream of a log.
 
     Args:
         orientation: Whether the orientations will be used; without (``--orientation off``) a
             sample with a position is valid whatever its quaternion holds.
+        outliers: Also the ``outlier`` findings the up-sampler would give the stream with its
+            default gate (``info``: :func:`mirrorkit.upsampling.outliers.gate_outliers`).
     """
     contents = read_log(path, selection)
     samples_read = len(contents.stream)
@@ -70,6 +74,11 @@ def inspect(path: str | Path, selection: Selection | None = None, *, orientation
     contents = dataclasses.replace(contents, stream=stream)
     rate = estimate_rate(stream)
     timing = timing_findings(rate, stream.source, int(np.count_nonzero(stream.valid)))
+    if outliers:
+        from mirrorkit.upsampling.outliers import gate_outliers
+        from mirrorkit.upsampling.params import UpsampleParams
+
+        timing += collapse(gate_outliers(stream, UpsampleParams()))
     return Inspection(contents, stream, rate, contents.findings + cleaning + timing, samples_read)
 
 

@@ -31,7 +31,7 @@ from hostile import (
 
 from mirrorkit.core.errors import OutputError
 from mirrorkit.io.outputs import Outputs
-from mirrorkit.robot.model import example_robot_data_file
+from mirrorkit.robot.files import example_robot_data_file
 
 NEXUS = FIXTURES / "hand_nexus.csv"
 MIRRORKIT = (sys.executable, "-c", "from mirrorkit.cli.main import main; main()")
@@ -813,7 +813,7 @@ def test_every_key_has_a_range_and_docs_cli_lists_it() -> None:
     from mirrorkit.motion.ik import IKParams
     from mirrorkit.motion.retarget import Calibration
     from mirrorkit.robot.dynamics import ImpedanceParams
-    from mirrorkit.robot.model import LIMIT_KEYS
+    from mirrorkit.robot.limits import LIMIT_KEYS
     from mirrorkit.upsampling.params import UpsampleParams
 
     fields = {

@@ -62,7 +62,10 @@ def main() -> int:
     new = text[:start] + table() + text[stop:]
     if "--check" in sys.argv[1:]:
         if new != text:
-            print("docs/architecture.md: the module table is stale; run python tools/architecture.py", file=sys.stderr)
+            print(
+                "docs/architecture.md: the module table is stale; run python tools/architecture.py",
+                file=sys.stderr,
+            )
             return 1
         return 0
     DOC.write_text(new)

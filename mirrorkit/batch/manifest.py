@@ -312,7 +312,7 @@ def _setting_value(manifest: Manifest, row: int, column: str, text: str, root: P
 
 def _robot(manifest: Manifest, row: int, text: str, root: Path) -> str:
     """A built-in robot's name as it is, a URDF file relative to the manifest's folder."""
-    from mirrorkit.robot.model import BUILTIN_ROBOTS
+    from mirrorkit.robot.files import BUILTIN_ROBOTS
 
     if text in BUILTIN_ROBOTS:
         return text

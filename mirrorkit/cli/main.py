@@ -182,7 +182,7 @@ def info(
         return
     many.refuse_batch_options()
     try:
-        inspection = pipeline.inspect(logs[0], selection)
+        inspection = pipeline.inspect(logs[0], selection, outliers=True)
     except MirrorkitError as exc:
         if as_json:
             click.echo(json.dumps({"error": exc.to_json()}, indent=2))
@@ -522,6 +522,13 @@ def _inputs(log: Path, config_path: Path | None, config: VerifyConfig) -> tuple[
     help="Write the joint trajectory: OUT.csv, or OUT.mcap (sensor_msgs/JointState on /joint_states).",
 )
 @click.option(
+    "--foxglove",
+    "foxglove_path",
+    type=click.Path(path_type=Path),
+    help="Write OUT.mcap for Foxglove's 3D panel: /robot_description, /tf, /tf_static, /joint_states, "
+    "the command and the input.",
+)
+@click.option(
     "--no-advice", "no_advice", is_flag=True, help="On failure, do not search for settings that pass."
 )
 @click.option(
@@ -540,6 +547,7 @@ def verify_limits(
     plots_dir: Path | None,
     html_path: Path | None,
     joints_path: Path | None,
+    foxglove_path: Path | None,
     no_advice: bool,
     with_joints: bool,
     out_dir: Path | None,
@@ -564,6 +572,11 @@ def verify_limits(
             f"{joints_path}: unknown suffix {joints_path.suffix or '(none)'}; use OUT.csv or OUT.mcap",
             param_hint="--joints-out",
         )
+    if foxglove_path is not None and foxglove_path.suffix.lower() != ".mcap":
+        raise click.BadParameter(
+            f"{foxglove_path}: unknown suffix {foxglove_path.suffix or '(none)'}; use OUT.mcap",
+            param_hint="--foxglove",
+        )
     config_for = _verify_config(kwargs, config_path)
     config = config_for({})
     selection = make_selection(kwargs)
@@ -574,6 +587,7 @@ def verify_limits(
                 "--json": json_report or None,
                 "--markdown": markdown_path,
                 "--joints-out": joints_path,
+                "--foxglove": foxglove_path,
             }
         )
         html = many.per_log_flag("--html", html_path, out_dir, "HTML report (DIR/<log>.report.html)")
@@ -604,6 +618,7 @@ def verify_limits(
         "markdown": markdown_path,
         "html": html_path,
         "joints": joints_path,
+        "foxglove": foxglove_path,
         "figures": plots_dir,
     }
     if plots_dir is not None:
@@ -725,6 +740,7 @@ VERIFY_OUTPUT_OPTIONS = (
     "plots_dir",
     "html_path",
     "joints_path",
+    "foxglove_path",
     "force",
     "quiet",
     "no_advice",

@@ -9,7 +9,6 @@ from the base to the tool. The base frame is the URDF's root link.
 
 from __future__ import annotations
 
-import importlib.metadata
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -21,181 +20,32 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from mirrorkit.core.errors import ConfigError, ModelError, NotWithinLimits
-from mirrorkit.core.limit_profiles import FRANKA_JOINT_LIMITS, JOINT_PROFILES, LIMIT_RANGES
+from mirrorkit.core.errors import ModelError, NotWithinLimits
 from mirrorkit.core.native_stderr import native_stderr
 from mirrorkit.kernels import kinematics as _kinematics_kernel
 from mirrorkit.kernels.kinematics import KinematicChain
+from mirrorkit.robot.files import BUILTIN_ROBOTS, Located, is_regular_file, locate
+from mirrorkit.robot.limits import JointLimits, limits_of
 from mirrorkit.robot.payload import Payload, attach
 from mirrorkit.robot.urdf import RobotXml, check_srdf_states, read_robot_xml, urdfdom_complaint
 
 FloatArray = npt.NDArray[np.float64]
 
-ERD_DISTRIBUTION = "example-robot-data"
-
-# A URDF has no acceleration or jerk limits; these are MoveIt's defaults for a joint without them
-# (trajectory_processing/ruckig_traj_smoothing.cpp): 10 rad/s², 1000 rad/s³. Override them in the
-# [limits] table with the arm's own figures.
-URDF_DEFAULT_DDQ_MAX = 10.0
-URDF_DEFAULT_DDDQ_MAX = 1000.0
 
 #: The fewest joints an arm may have: the IK follows a 6-D pose, and its Jacobian J·Jᵀ (6 × 6) is
 #: singular everywhere with fewer.
 MIN_JOINTS = 6
 
-LIMIT_KEYS = ("q_min", "q_max", "dq_max", "ddq_max", "dddq_max", "tau_max", "dtau_max")
+#: The position limits a continuous joint is given [rad]: 100 turns each way, no limit a
+#: mirrored hand reaches, and finite for the brake's arithmetic and the checks.
+CONTINUOUS_LIMIT_RAD = 200 * np.pi
+
 
 # Named SRDF states tried, in this order, when no home is given.
 _HOME_STATES = ("default", "home", "ready", "neutral")
 #: Without a home given or named in an SRDF, the home is the best conditioned of this many
 #: configurations within the joint limits (:func:`conditioned_home`).
 HOME_CANDIDATES = 512
-
-
-@dataclass(frozen=True)
-class _Builtin:
-    urdf: str
-    srdf: str | None
-    ee_frame: str
-    home: str | tuple[float, ...]
-    profile: str
-
-
-# Paths relative to the distribution's share/example-robot-data directory.
-BUILTIN_ROBOTS: dict[str, _Builtin] = {
-    # SRDF "default" = libfranka's ready pose (0, −π/4, 0, −3π/4, 0, π/2, π/4); tool frame
-    # panda_hand_tcp, 0.1034 m along the hand's z axis, is in this URDF.
-    "panda": _Builtin(
-        "robots/panda_description/urdf/panda.urdf",
-        "robots/panda_description/srdf/panda.srdf",
-        "panda_hand_tcp",
-        "default",
-        "franka",
-    ),
-    # The SRDF's "home" (all zeros) has joints 1, 3, 5, 7 coaxial: singular. This bent pose has
-    # the tool pointing down 0.33 m in front of the base, condition number 9.
-    "xarm7": _Builtin(
-        "robots/xarm_description/urdf/xarm7.urdf",
-        "robots/xarm_description/srdf/xarm7.srdf",
-        "link_eef",
-        (0.0, -0.5, 0.0, 0.9, 0.0, 1.4, 0.0),
-        "urdf",
-    ),
-    # The SRDF names no state and all zeros is stretched out (singular); this is the common UR
-    # "home": upper arm up, forearm forward, tool pointing down.
-    "ur5": _Builtin(
-        "robots/ur_description/urdf/ur5_robot.urdf",
-        "robots/ur_description/srdf/ur5.srdf",
-        "tool0",
-        (0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0),
-        "urdf",
-    ),
-}
-
-
-def example_robot_data_file(relative: str) -> Path:
-    """A file of the installed ``example-robot-data`` distribution, found through its metadata.
-
-    Args:
-        relative: Path below ``share/example-robot-data``, e.g. ``"robots/ur_description/srdf/ur5.srdf"``.
-
-    Raises:
-        ModelError: The distribution is not installed or does not hold the file.
-    """
-    try:
-        dist = importlib.metadata.distribution(ERD_DISTRIBUTION)
-    except importlib.metadata.PackageNotFoundError as exc:
-        raise ModelError(
-            f"the {ERD_DISTRIBUTION} distribution is not installed",
-            hint=f"pip install {ERD_DISTRIBUTION}, or pass a URDF file",
-        ) from exc
-    suffix = f"share/{ERD_DISTRIBUTION}/{relative}"
-    for entry in dist.files or ():
-        if entry.as_posix().endswith(suffix):
-            return Path(str(dist.locate_file(entry)))
-    raise ModelError(f"{ERD_DISTRIBUTION} {dist.version} has no file {suffix}", hint="reinstall it")
-
-
-@dataclass(frozen=True, eq=False)
-class JointLimits:
-    """Per-joint limits, each (n,).
-
-    Attributes:
-        q_min, q_max: Position limits [rad] (or [m] for a prismatic joint).
-        dq_max: Velocity limits [rad/s].
-        tau_max: Torque limits [N·m].
-        ddq_max: Acceleration limits [rad/s²] (``urdf``: ``URDF_DEFAULT_DDQ_MAX``).
-        dddq_max: Jerk limits [rad/s³] (``urdf``: ``URDF_DEFAULT_DDDQ_MAX``).
-        dtau_max: Torque-rate limits [N·m/s], if the profile has them.
-        profile: Where they come from: ``"urdf"`` or ``"franka"`` (libfranka's table), ``+overrides``.
-    """
-
-    q_min: FloatArray
-    q_max: FloatArray
-    dq_max: FloatArray
-    tau_max: FloatArray
-    ddq_max: FloatArray | None = None
-    dddq_max: FloatArray | None = None
-    dtau_max: FloatArray | None = None
-    profile: str = "urdf"
-
-    def __post_init__(self) -> None:
-        n = self.q_min.shape[0]
-        for key in LIMIT_KEYS:
-            value = getattr(self, key)
-            if value is None:
-                continue
-            if value.shape != (n,) or not np.all(np.isfinite(value)):
-                raise ConfigError(f"limit {key} must be {n} finite numbers, got {value.tolist()}")
-            if key not in ("q_min", "q_max") and np.any(value <= 0.0):
-                raise ConfigError(f"limit {key} must be positive, got {value.tolist()}")
-        if np.any(self.q_min >= self.q_max):
-            raise ConfigError(
-                f"q_min must be below q_max, got {self.q_min.tolist()} and {self.q_max.tolist()}"
-            )
-
-    @classmethod
-    def from_model(cls, model: Any) -> JointLimits:
-        """The URDF's limits from a Pinocchio model (position, velocity, effort), with the default
-        acceleration and jerk limits."""
-        n = int(model.nq)
-        return cls(
-            q_min=np.array(model.lowerPositionLimit, dtype=np.float64),
-            q_max=np.array(model.upperPositionLimit, dtype=np.float64),
-            dq_max=np.array(model.velocityLimit, dtype=np.float64),
-            tau_max=np.array(model.upperEffortLimit, dtype=np.float64),
-            ddq_max=np.full(n, URDF_DEFAULT_DDQ_MAX),
-            dddq_max=np.full(n, URDF_DEFAULT_DDDQ_MAX),
-        )
-
-    def with_overrides(self, overrides: Mapping[str, float | Sequence[float]]) -> JointLimits:
-        """These limits with some replaced: each value one number for every joint, or one per joint.
-
-        Raises:
-            ConfigError: An unknown key, or a value of the wrong length or sign.
-        """
-        n = self.q_min.shape[0]
-        changes: dict[str, Any] = {}
-        for key, value in overrides.items():
-            if key not in LIMIT_KEYS:
-                raise ConfigError(f"unknown limit {key!r}", hint=f"use one of {', '.join(LIMIT_KEYS)}")
-            arr = np.array(value, dtype=np.float64).reshape(-1)
-            if arr.shape[0] == 1:
-                arr = np.full(n, arr[0])
-            if arr.shape[0] != n:
-                raise ConfigError(f"[limits] {key} needs 1 or {n} values (one per joint), got {arr.shape[0]}")
-            changes[key] = arr
-        if not changes:
-            return self
-        return replace(self, profile=f"{self.profile}+overrides", **changes)
-
-    def to_json(self) -> dict[str, Any]:
-        """Plain lists for the report (absent limits as null)."""
-        out: dict[str, Any] = {"profile": self.profile}
-        for key in LIMIT_KEYS:
-            value = getattr(self, key)
-            out[key] = None if value is None else [float(x) for x in value]
-        return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -222,6 +72,8 @@ class Robot:
         massless_links: The links moved by a joint of the arm whose body (the link and the links
             fixed to it) has no mass, base to tool (the report's robot section lists them).
         payload: What the tool carries (in ``model`` and ``chain`` already), or None.
+        continuous_joints: The URDF's continuous joints among the arm's: in ``model`` as revolute
+            joints of one unwrapped angle, within ±:data:`CONTINUOUS_LIMIT_RAD` (:func:`_revolute_text`).
     """
 
     name: str
@@ -240,6 +92,7 @@ class Robot:
     massless_links: tuple[str, ...] = ()
     home_from: str = ""
     payload: Payload | None = None
+    continuous_joints: tuple[str, ...] = ()
 
     @property
     def nq(self) -> int:
@@ -286,6 +139,7 @@ class Robot:
             "limits": self.limits.to_json(),
             "massless_links": list(self.massless_links),
             "payload": None if self.payload is None else self.payload.to_json(),
+            **({"continuous_joints": list(self.continuous_joints)} if self.continuous_joints else {}),
         }
 
 
@@ -351,13 +205,13 @@ def load_robot(
             exist), unsupported joint type, home outside the limits.
         ConfigError: Bad limits profile or overrides.
     """
-    where = _locate(name_or_urdf, ee_frame, srdf, home, limits_profile)
+    where = locate(name_or_urdf, ee_frame, srdf, home, limits_profile)
     full, urdf = _parse_urdf(where.urdf_path)
     states = _srdf_states(full, where.srdf_path)
     name = where.name or full.name
     ee_id, ee_frame = _tool_frame(full, where.ee_frame, where.urdf_path, name)
     model, q_home, home_name = _reduce(full, ee_id, states, where)
-    joint_limits = _joint_limits(model, where.profile, limits or {}, where.urdf_path)
+    joint_limits = limits_of(model, where.profile, limits or {}, where.urdf_path)
     ee_frame_id = _frame_id(model, full.frames[ee_id].name, where.urdf_path, name)
     if payload is not None:
         attach(model, ee_frame_id, payload)
@@ -392,10 +246,11 @@ def load_robot(
         massless_links=massless,
         home_from=home_from,
         payload=payload,
+        continuous_joints=tuple(j for j in continuous_joints(urdf) if j in model.names),
     )
 
 
-def _home_from(where: _Located, home_name: str | None, states: Mapping[str, FloatArray]) -> str:
+def _home_from(where: Located, home_name: str | None, states: Mapping[str, FloatArray]) -> str:
     """How the home came about, in words (a home :func:`conditioned_home` chose says so itself)."""
     if home_name is not None:
         assert where.srdf_path is not None
@@ -444,98 +299,6 @@ def conditioned_home(chain: KinematicChain, limits: JointLimits) -> tuple[FloatA
     return np.array(best, dtype=np.float64), best_cond
 
 
-@dataclass(frozen=True)
-class _Located:
-    """Where an arm's files are and what it defaults to: a built-in robot's, or a URDF file's.
-
-    Attributes:
-        name: The built-in robot's name; empty for a URDF file (its robot name is used).
-        ee_frame: The tool frame asked for, or the built-in robot's; None: not given.
-        home: As :func:`load_robot`'s ``home``, the built-in robot's by default.
-        srdf_beside: The SRDF was not given but found beside the URDF.
-        profile: The limits profile (checked).
-        package_dirs: Where the URDF's ``package://`` mesh URIs resolve.
-        source: Where the model came from, for the report.
-    """
-
-    name: str
-    urdf_path: Path
-    srdf_path: Path | None
-    ee_frame: str | None
-    home: str | Sequence[float] | None
-    profile: str
-    package_dirs: tuple[Path, ...]
-    source: str
-    srdf_beside: bool = False
-
-
-def _locate(
-    name_or_urdf: str | Path,
-    ee_frame: str | None,
-    srdf: str | Path | None,
-    home: str | Sequence[float] | None,
-    limits_profile: str | None,
-) -> _Located:
-    """The files and defaults of a built-in robot name or a URDF path (the options win).
-
-    Raises:
-        ModelError: neither a built-in robot nor a URDF file.
-        ConfigError: an unknown limits profile.
-    """
-    builtin = BUILTIN_ROBOTS.get(str(name_or_urdf)) if isinstance(name_or_urdf, str) else None
-    if builtin is not None:
-        urdf_path = example_robot_data_file(builtin.urdf)
-        where = _Located(
-            name=str(name_or_urdf),
-            urdf_path=urdf_path,
-            srdf_path=Path(srdf) if srdf is not None else _optional_erd_file(builtin.srdf),
-            ee_frame=builtin.ee_frame if ee_frame is None else ee_frame,
-            home=builtin.home if home is None else home,
-            profile=builtin.profile if limits_profile is None else limits_profile,
-            # .../share resolves the URDF's package://example-robot-data/... mesh URIs.
-            package_dirs=(urdf_path.parents[3],),
-            source=f"{ERD_DISTRIBUTION} {importlib.metadata.version(ERD_DISTRIBUTION)}:{builtin.urdf}",
-        )
-    else:
-        urdf_path = Path(name_or_urdf)
-        if not _is_file(urdf_path, "URDF"):
-            raise ModelError(
-                f"no robot named {str(name_or_urdf)!r} and no such URDF file",
-                candidates=tuple(BUILTIN_ROBOTS),
-                hint=f"use one of {', '.join(BUILTIN_ROBOTS)} or the path of a .urdf file",
-            )
-        numbers = home is not None and not isinstance(home, str)
-        beside = _srdf_beside(urdf_path) if srdf is None and not numbers else None
-        where = _Located(
-            name="",
-            urdf_path=urdf_path,
-            srdf_path=Path(srdf) if srdf is not None else beside,
-            ee_frame=ee_frame,
-            home=home,
-            profile="urdf" if limits_profile is None else limits_profile,
-            package_dirs=(urdf_path.parent,),
-            source=str(name_or_urdf),
-            srdf_beside=beside is not None,
-        )
-    if where.profile not in JOINT_PROFILES:
-        raise ConfigError(
-            f"unknown limits profile {where.profile!r}", hint=f"use one of {', '.join(JOINT_PROFILES)}"
-        )
-    return where
-
-
-def _srdf_beside(urdf_path: Path) -> Path | None:
-    """The SRDF of a URDF that none was given for: ``NAME.srdf`` beside it, or in ``../srdf/``
-    (the layout of ROS description packages and example-robot-data), or None."""
-    for candidate in (
-        urdf_path.with_suffix(".srdf"),
-        urdf_path.parent.parent / "srdf" / f"{urdf_path.stem}.srdf",
-    ):
-        if candidate.is_file():
-            return candidate
-    return None
-
-
 def _parse_urdf(urdf_path: Path) -> tuple[Any, RobotXml]:
     """The full Pinocchio model of a URDF file, and the file as checked (:mod:`mirrorkit.robot.urdf`).
 
@@ -544,9 +307,13 @@ def _parse_urdf(urdf_path: Path) -> tuple[Any, RobotXml]:
             but complained (it went on without an element: the element and its line).
     """
     urdf = read_robot_xml(urdf_path, "URDF")
+    continuous = continuous_joints(urdf)
     try:
         with native_stderr() as noise:  # urdfdom prints its complaints before it raises
-            model = pin.buildModelFromUrdf(str(urdf_path))
+            if continuous:
+                model = pin.buildModelFromXML(_revolute_text(urdf.text))
+            else:
+                model = pin.buildModelFromUrdf(str(urdf_path))
     except (RuntimeError, ValueError) as exc:
         detail = " ".join(line.strip() for line in noise if line.strip())
         raise ModelError(
@@ -560,13 +327,37 @@ def _parse_urdf(urdf_path: Path) -> tuple[Any, RobotXml]:
     return model, urdf
 
 
-def _is_file(path: Path, what: str) -> bool:
-    """Whether ``path`` is a file; a name the file system cannot take (ENAMETOOLONG) is a ModelError."""
-    try:
-        return path.is_file()
-    except OSError as exc:
-        hint = "give a shorter path (a link, or a nearer folder)"
-        raise ModelError(f"cannot look up the {what}: {exc.strerror}", hint=hint) from None
+def continuous_joints(urdf: RobotXml) -> tuple[str, ...]:
+    """The joints of a URDF of type ``continuous`` (a revolute joint without position limits)."""
+    return tuple(
+        e.attrs.get("name", "")
+        for e in urdf.elements
+        if e.tag == "joint" and e.attrs.get("type") == "continuous"
+    )
+
+
+def _revolute_text(text: str) -> str:
+    """The URDF with every continuous joint a revolute one whose position limits are
+    ±:data:`CONTINUOUS_LIMIT_RAD` (its velocity and effort limits kept).
+
+    Pinocchio models a continuous joint by (cos θ, sin θ) (nq 2, nv 1); the compiled kernels, the
+    IK and the limits take one angle per joint. The angle θ, unwrapped as the joint turns, is that
+    joint's configuration read as a revolute joint's: the same kinematics and dynamics for any θ
+    (``cos``, ``sin`` of θ + 2πk are those of θ), nq = nv = n, and a home, an SRDF state or
+    ``--home`` give it one value, as they do a continuous joint.
+    """
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(text)
+    for joint in root.findall("joint"):
+        if joint.get("type") == "continuous":
+            joint.set("type", "revolute")
+            limit = joint.find("limit")
+            if limit is None:
+                limit = ET.SubElement(joint, "limit")
+            limit.set("lower", repr(-CONTINUOUS_LIMIT_RAD))
+            limit.set("upper", repr(CONTINUOUS_LIMIT_RAD))
+    return ET.tostring(root, encoding="unicode")
 
 
 def _srdf_states(full: Any, srdf_path: Path | None) -> dict[str, FloatArray]:
@@ -576,7 +367,7 @@ def _srdf_states(full: Any, srdf_path: Path | None) -> dict[str, FloatArray]:
         ModelError: no such SRDF file, or it does not parse.
     """
     if srdf_path is not None:
-        if not _is_file(srdf_path, "SRDF"):
+        if not is_regular_file(srdf_path, "SRDF"):
             raise ModelError("no such SRDF file", path=srdf_path, hint="check the --srdf path")
         # The values a state gives a joint: one angle for a continuous joint (cos, sin in q), else nq.
         joints = {
@@ -617,7 +408,7 @@ def _tool_frame(full: Any, ee_frame: str | None, urdf_path: Path, name: str) -> 
 
 
 def _reduce(
-    full: Any, ee_id: int, states: dict[str, FloatArray], where: _Located
+    full: Any, ee_id: int, states: dict[str, FloatArray], where: Located
 ) -> tuple[Any, FloatArray, str | None]:
     """The model of the joints that move the tool (the others locked at home), the home of those
     joints [rad] and the SRDF state it came from.
@@ -637,30 +428,11 @@ def _reduce(
             raise ModelError(
                 f"joint {model.names[j]!r} ({model.joints[j].shortname()}) is not supported",
                 path=where.urdf_path,
-                hint="the arm's joints must be revolute or prismatic (not continuous, spherical or floating)",
+                hint="the arm's joints must be revolute, continuous or prismatic "
+                "(not spherical, planar or floating)",
             )
     q_home = np.array(home_full[[full.joints[j].idx_q for j in sorted(arm)]], dtype=np.float64)
     return model, q_home, home_name
-
-
-def _joint_limits(
-    model: Any, profile: str, overrides: Mapping[str, float | Sequence[float]], urdf_path: Path
-) -> JointLimits:
-    """The limits of the profile (libfranka's or the URDF's), with the overrides applied.
-
-    Raises:
-        ConfigError: the franka profile for an arm of other than 7 joints, or a bad override.
-        ModelError: a limit the URDF lacks and no override gives (:func:`_urdf_limits`).
-    """
-    if profile == "franka":
-        if model.nq != 7:
-            raise ConfigError(f"the franka limits profile is for 7 joints, this arm has {model.nq}")
-        limits = JointLimits(
-            **{k: np.array(v, dtype=np.float64) for k, v in FRANKA_JOINT_LIMITS.items()}, profile="franka"
-        )
-    else:
-        limits = _urdf_limits(model, urdf_path, overrides)
-    return limits.with_overrides(overrides)
 
 
 def _check_home(model: Any, q_home: FloatArray, limits: JointLimits, urdf_path: Path) -> None:
@@ -771,62 +543,6 @@ def _massless_links(model: Any, urdf: RobotXml) -> tuple[str, ...]:
         for j in range(1, model.njoints)
         if not float(model.inertias[j].mass) > 0.0
     )
-
-
-def _urdf_limits(model: Any, urdf_path: Path, overrides: Mapping[str, Any]) -> JointLimits:
-    """The URDF's limits, where ``overrides`` does not replace them; a missing or zero limit is an
-    error naming the joint, the URDF and the fix.
-
-    Raises:
-        ModelError: a limit the URDF leaves out (±inf, 0) and no override gives.
-    """
-    values = {
-        "q_min": np.array(model.lowerPositionLimit, dtype=np.float64),
-        "q_max": np.array(model.upperPositionLimit, dtype=np.float64),
-        "dq_max": np.array(model.velocityLimit, dtype=np.float64),
-        "tau_max": np.array(model.upperEffortLimit, dtype=np.float64),
-    }
-    attribute = {"q_min": "lower", "q_max": "upper", "dq_max": "velocity", "tau_max": "effort"}
-    placeholders = False
-    for key, value in values.items():
-        positive = key in ("dq_max", "tau_max")
-        # What the config accepts for the limit is what an arm can have: a velocity limit of 1e300
-        # is no limit (and the brake's arithmetic would not end), as a missing one is.
-        _, ceiling, unit = LIMIT_RANGES[key]
-        bad = np.flatnonzero(
-            ~np.isfinite(value) | ((value <= 0.0) if positive else False) | (np.abs(value) > ceiling)
-        )
-        if bad.size and key not in overrides:
-            joint = model.names[int(bad[0]) + 1]
-            bound = f" (at most {ceiling:g} {unit})" if np.isfinite(value[bad[0]]) else ""
-            raise ModelError(
-                f"joint {joint!r} has no usable {attribute[key]} limit ({value[bad[0]]:g}){bound}",
-                path=urdf_path,
-                where=f"joint {joint}",
-                hint=f'give it its real <limit {attribute[key]}="..."/>'
-                + (" > 0" if positive else "")
-                + f" in the URDF, or set [limits] {key} in the config",
-            )
-        if bad.size:  # a placeholder the override replaces
-            values[key][bad] = {"q_min": -1.0, "q_max": 1.0}.get(key, 1.0)
-            placeholders = True
-    if not placeholders:
-        return JointLimits.from_model(model)
-    q_min, q_max = values["q_min"], values["q_max"]
-    q_min = np.where(q_min < q_max, q_min, q_max - 1.0)
-    n = q_min.shape[0]
-    return JointLimits(
-        q_min=q_min,
-        q_max=q_max,
-        dq_max=values["dq_max"],
-        tau_max=values["tau_max"],
-        ddq_max=np.full(n, URDF_DEFAULT_DDQ_MAX),
-        dddq_max=np.full(n, URDF_DEFAULT_DDDQ_MAX),
-    )
-
-
-def _optional_erd_file(relative: str | None) -> Path | None:
-    return None if relative is None else example_robot_data_file(relative)
 
 
 def _home_configuration(

@@ -34,6 +34,7 @@ from mirrorkit.core.errors import InputError, Place
 from mirrorkit.core.stream import BoolArray, Finding, FloatArray, IntArray, PoseStream, collapse
 from mirrorkit.prepare.rate import FrequencyObserver
 from mirrorkit.upsampling.delay import search_delay
+from mirrorkit.upsampling.outliers import outlier_finding
 from mirrorkit.upsampling.params import MAX_TAIL_S, UpsampleParams
 from mirrorkit.upsampling.statistics import OutputStats, output_stats, speed_findings
 from mirrorkit.upsampling.trajectory import Trajectory, UpsampleResult, UpsampleStats, among, empty_trajectory
@@ -364,20 +365,8 @@ class Upsampler:
                 assert self._accepted is not None
                 t_ref, p_ref, q_ref = self._accepted
             self.outliers_rejected += 1
-            span = (int(inputs.t_ns[j]) - t_ref) * 1e-9
-            dist = float(np.linalg.norm(inputs.p[j] - p_ref))
-            angle = float(quat.rotation_angle(q_ref, inputs.q[j]))
-            self._findings.append(
-                Finding(
-                    "outlier",
-                    f"a target {dist:.3g} m and {angle:.3g} rad from the last accepted one after "
-                    f"{span * 1e3:.3g} ms ({dist / span:.3g} m/s, {angle / span:.3g} rad/s) was "
-                    "rejected as an outlier",
-                    t_ns=int(inputs.t_ns[j]),
-                    count=1,
-                    details={"index": int(inputs.index[j])},
-                )
-            )
+            sample = (int(inputs.t_ns[j]), inputs.p[j], inputs.q[j])
+            self._findings.append(outlier_finding((t_ref, p_ref, q_ref), sample, int(inputs.index[j])))
         if accepted.size:
             i = int(accepted[-1])
             self._accepted = (int(inputs.t_ns[i]), inputs.p[i].copy(), inputs.q[i].copy())
