@@ -17,6 +17,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
+import cloup
+from cloup import option_group
 
 from mirrorkit.errors import ConfigError, Interrupted, MirrorkitError
 from mirrorkit.limit_profiles import CARTESIAN_PROFILES, FRANKA_CARTESIAN_LIMITS
@@ -93,9 +95,88 @@ def handle_errors(func: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
+class KeyOption(click.Option):
+    """An option that sets a config key (``config_key``: table, key): its help is made, when shown,
+    from :data:`mirrorkit.config.KEYS` and the key's default (never written twice), so that
+    building the command line imports nothing heavy."""
+
+    def __init__(self, *decls: Any, config_key: tuple[str, str], help_extra: str = "", **attrs: Any) -> None:
+        super().__init__(*decls, **attrs)
+        self.config_key = config_key
+        self.help_extra = help_extra
+
+    def get_help_record(self, ctx: click.Context) -> tuple[str, str] | None:
+        if self.help is None and not self.hidden:
+            from mirrorkit.config import option_help
+
+            self.help = option_help(*self.config_key, self.help_extra)
+        return super().get_help_record(ctx)
+
+
+def _key(*decls: str, key: str, extra: str = "", **attrs: Any) -> Callable[[F], F]:
+    """An option of the config key ``key`` (``table.key``)."""
+    table, _, name = key.partition(".")
+    return click.option(*decls, cls=KeyOption, config_key=(table, name), help_extra=extra, **attrs)
+
+
+#: The options that moved to the config file and ``--set`` (issue 20): their spelling → the key they
+#: set. They work for one release, hidden from the help, each with one deprecation line on stderr.
+MOVED = {
+    "--rate": "upsample.rate_hz",
+    "--alpha-max": "upsample.alpha_max_rad_s2",
+    "--a-max": "upsample.a_max_m_s2",
+    "--method": "upsample.method",
+    "--no-sync": "upsample.sync",
+    "--max-gap": "upsample.max_gap_s",
+    "--ee-frame": "robot.ee_frame",
+    "--srdf": "robot.srdf",
+    "--payload-mass": "robot.payload_mass_kg",
+    "--payload-com": "robot.payload_com_m",
+    "--payload-inertia": "robot.payload_inertia_kg_m2",
+    "--mirror": "retarget.mirror",
+    "--anchor": "retarget.anchor",
+    "--3d-rate": "render.rate_3d_hz",
+}
+
+
+def _key_value(option: str, value: Any) -> Any:
+    """The config value of a moved option's value (``--no-sync`` is ``sync = false``)."""
+    if option == "--no-sync":
+        return False
+    if option in ("--payload-com", "--payload-inertia"):
+        return _numbers(value, option)
+    return str(value) if isinstance(value, Path) else value
+
+
+def _warn_moved(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
+    """One line on stderr when a moved option is given, naming its ``--set`` replacement."""
+    from click.core import ParameterSource
+
+    if param.name and ctx.get_parameter_source(param.name) is ParameterSource.COMMANDLINE:
+        option = param.opts[0]
+        given = "--no-mirror" if option == "--mirror" and value is False else option
+        key = MOVED[option]
+        from mirrorkit.config import value_text
+
+        shown = value_text(_key_value(option, value))
+        table, _, name = key.partition(".")
+        click.echo(
+            f"mirrorkit: warning: {given} is deprecated and will be removed in the next release; use "
+            f"--set {key}={shown} (or [{table}] {name} in the --config file)",
+            err=True,
+        )
+    return value
+
+
+def _moved(*decls: str, **attrs: Any) -> Callable[[F], F]:
+    """A moved option (:data:`MOVED`): hidden, still working, with a deprecation line."""
+    return click.option(*decls, hidden=True, callback=_warn_moved, **attrs)
+
+
 def select_options(func: F) -> F:
     """The SELECT options (docs/cli.md), shared by every command that reads a log."""
-    options = [
+    return option_group(
+        "Input selection",
         click.option("--topic", help="Bag or MCAP topic."),
         click.option("--frame", help="TF child frame (with /tf or /tf_static)."),
         click.option("--parent", help="TF parent frame, with --frame."),
@@ -114,10 +195,131 @@ def select_options(func: F) -> F:
             show_default=True,
             help="Stamps from message headers (log time where zero) or the bag's log time.",
         ),
-    ]
-    for option in reversed(options):
-        func = option(func)
-    return func
+    )(func)
+
+
+def config_options(func: F) -> F:
+    """``--config`` and ``--set``: every parameter, by file or one at a time."""
+    return option_group(
+        "Config",
+        click.option(
+            "--config", "config_path", type=click.Path(path_type=Path), help="TOML file of parameters."
+        ),
+        click.option(
+            "--set",
+            "settings",
+            metavar="TABLE.KEY=VALUE",
+            multiple=True,
+            callback=_parse_settings,
+            help="Set one config key, value in TOML syntax (repeatable): --set upsample.max_gap_s=0.2, "
+            "--set ik.torque_limits=true. Over --config; an option of the key's own wins over it. "
+            "Keys: docs/cli.md, Config keys.",
+        ),
+    )(func)
+
+
+#: The tables each command reads from ``--set`` (and the file: the others are checked, not used).
+_SET_TABLES = {
+    "upsample": ("upsample",),
+    "verify-limits": ("upsample", "limits", "retarget", "robot", "ik", "dynamics", "checks"),
+    "render": ("upsample", "limits", "retarget", "robot", "ik", "dynamics", "checks", "render"),
+}
+
+
+def _parse_settings(ctx: click.Context, param: click.Parameter, value: tuple[str, ...]) -> Any:
+    """``--set`` as ``{table: {key: value}}``; a bad one is a usage error (exit 2) naming the key."""
+    if not value:
+        return {}
+    from mirrorkit.config import parse_set
+
+    try:
+        return parse_set(value, _SET_TABLES[ctx.info_name or ""])
+    except ConfigError as exc:
+        raise click.BadParameter(exc.one_line(), ctx=ctx, param=param) from None
+
+
+def limit_options(func: F) -> F:
+    """The up-sampler's options (docs/cli.md); None means "from --set, the config file or the default"."""
+    franka = FRANKA_CARTESIAN_LIMITS
+    return option_group(
+        "Limits",
+        click.option(
+            "--limits",
+            "limits_profile",
+            type=click.Choice(list(CARTESIAN_PROFILES)),
+            help=f"libfranka's published limits: Cartesian {franka['v_max_m_s']:g} m/s, "
+            f"{franka['a_max_m_s2']:g} m/s^2, {franka['omega_max_rad_s']:g} rad/s, "
+            f"{franka['alpha_max_rad_s2']:g} rad/s^2 (and, for verify-limits, its joint limits).",
+        ),
+        _key("--omega-max", "omega_max_rad_s", type=float, key="upsample.omega_max_rad_s"),
+        _key("--v-max", "v_max_m_s", type=float, key="upsample.v_max_m_s"),
+        _key("--max-duration", "max_duration_s", type=float, key="upsample.max_duration_s"),
+        _moved("--rate", "rate_hz", type=int),
+        _moved("--alpha-max", "alpha_max_rad_s2", type=float),
+        _moved("--a-max", "a_max_m_s2", type=float),
+        _moved("--method", type=click.Choice(["filtered-slerp", "slerp", "filter"])),
+        _moved("--no-sync", "no_sync", is_flag=True),
+        _moved("--max-gap", "max_gap_s", type=float),
+    )(func)
+
+
+def robot_options(func: F) -> F:
+    """Options of the robot and the retargeting (verify-limits, render)."""
+    func = option_group(
+        "Retargeting",
+        _key("--scale", type=float, key="retarget.scale"),
+        _key("--up", type=click.Choice(["z", "y"]), key="retarget.up"),
+        _key("--place", type=click.Choice(["none", "auto"]), key="retarget.place"),
+        _key("--orientation", type=click.Choice(["full", "scaled", "yaw", "off"]), key="retarget.orientation"),
+        _key(
+            "--rotation-scale",
+            type=float,
+            key="retarget.rotation_scale",
+            extra=", with scaled or yaw (alone it implies --orientation scaled)",
+        ),
+        _key("--time-scale", type=float, key="retarget.time_scale"),
+        _moved("--mirror/--no-mirror", default=None),
+        _moved("--anchor", type=click.Choice(["first", "center"])),
+    )(func)
+    return option_group(
+        "Robot",
+        _key("--robot", key="robot.name"),
+        _key("--home", key="robot.home", extra=", here comma-separated"),
+        _moved("--ee-frame"),
+        _moved("--srdf", type=click.Path(path_type=Path)),
+        _moved("--payload-mass", "payload_mass_kg", type=float),
+        _moved("--payload-com", "payload_com_m"),
+        _moved("--payload-inertia", "payload_inertia_kg_m2"),
+    )(func)
+
+
+#: The up-sampler's options, under their ``[upsample]`` keys (``--no-sync`` is ``sync = false``).
+UPSAMPLE_KEYS = (
+    "rate_hz",
+    "omega_max_rad_s",
+    "v_max_m_s",
+    "alpha_max_rad_s2",
+    "a_max_m_s2",
+    "method",
+    "max_gap_s",
+    "max_duration_s",
+)
+#: The retargeting options, under their ``[retarget]`` keys.
+RETARGET_KEYS = ("mirror", "scale", "up", "anchor", "place", "orientation", "rotation_scale", "time_scale")
+
+
+def _given(values: dict[str, Any]) -> dict[str, Any]:
+    """The options the user gave (Click leaves the others None)."""
+    return {k: v for k, v in values.items() if v is not None}
+
+
+def _upsample_overrides(kwargs: dict[str, Any]) -> tuple[dict[str, Any], str | None]:
+    """Pop the up-sampler's options from a command's kwargs: those given over ``--set``'s
+    ``[upsample]`` keys (option > --set), and the ``--limits`` profile."""
+    given = _given({k: kwargs.pop(k) for k in UPSAMPLE_KEYS})
+    if kwargs.pop("no_sync"):
+        given["sync"] = False
+    return {**kwargs.get("settings", {}).get("upsample", {}), **given}, kwargs.pop("limits_profile")
 
 
 def make_selection(kwargs: dict[str, Any]) -> Any:
@@ -135,7 +337,7 @@ def make_selection(kwargs: dict[str, Any]) -> Any:
     )
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
+@cloup.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
 @click.option("--debug", is_flag=True, help="Show tracebacks of errors.")
 @click.version_option(package_name="mirrorkit")
 def cli(debug: bool) -> None:
@@ -149,8 +351,8 @@ def cli(debug: bool) -> None:
 @cli.command()
 @many.logs_argument
 @select_options
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text.")
-@many.many_options
+@option_group("Outputs", click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text."))
+@many.many_options()
 @handle_errors
 def info(
     logs: tuple[Path, ...],
@@ -163,6 +365,10 @@ def info(
     **kwargs: Any,
 ) -> None:
     """Show the streams of LOG and the timing, gaps and findings of the selected one.
+
+    \b
+    Example:
+      mirrorkit info fixtures/hand_nexus.csv --subject Hand
 
     With --json, a failure prints {"error": {...}} on stdout (the fields of the error line) as well.
     With several logs (or --out-dir): a summary of each (and DIR/<log>.info.json); with --json, the
@@ -192,140 +398,6 @@ def info(
         click.echo(format_info(inspection.to_json()))
 
 
-def upsample_options(func: F) -> F:
-    """Options of the up-sampler (docs/cli.md); None means "from the config file or the default"."""
-    franka = FRANKA_CARTESIAN_LIMITS
-    options = [
-        click.option("--rate", "rate_hz", type=int, help="Output rate [Hz], must divide 1e9 (default 1000)."),
-        click.option(
-            "--omega-max", "omega_max_rad_s", type=float, help="Angular speed limit [rad/s] (default 2)."
-        ),
-        click.option("--v-max", "v_max_m_s", type=float, help="Linear speed limit [m/s] (default 1)."),
-        click.option(
-            "--alpha-max", "alpha_max_rad_s2", type=float, help="Angular acceleration limit [rad/s^2]."
-        ),
-        click.option("--a-max", "a_max_m_s2", type=float, help="Linear acceleration limit [m/s^2]."),
-        click.option(
-            "--limits",
-            "limits_profile",
-            type=click.Choice(list(CARTESIAN_PROFILES)),
-            help=f"libfranka's published limits: Cartesian {franka['v_max_m_s']:g} m/s, "
-            f"{franka['a_max_m_s2']:g} m/s^2, {franka['omega_max_rad_s']:g} rad/s, "
-            f"{franka['alpha_max_rad_s2']:g} rad/s^2 (and, for verify-limits, its joint limits).",
-        ),
-        click.option(
-            "--method",
-            type=click.Choice(["filtered-slerp", "slerp", "filter"]),
-            help="filtered-slerp (default), slerp (stage 1 only) or filter (stage 2 on the raw signal).",
-        ),
-        click.option(
-            "--no-sync", "no_sync", is_flag=True, help="Position and orientation take their own time."
-        ),
-        click.option(
-            "--max-gap",
-            "max_gap_s",
-            type=float,
-            help="Longest stretch without data that is filled [s] (default 300); a longer one is an error.",
-        ),
-        click.option(
-            "--max-duration",
-            "max_duration_s",
-            type=float,
-            help="Up-sample only the first this many seconds of the log [s].",
-        ),
-        click.option(
-            "--config", "config_path", type=click.Path(path_type=Path), help="TOML file of parameters."
-        ),
-        click.option("--force", is_flag=True, help="Overwrite existing outputs."),
-        click.option("--quiet", "-q", is_flag=True, help="No progress bar or summary on stderr."),
-    ]
-    for option in reversed(options):
-        func = option(func)
-    return func
-
-
-def robot_options(func: F) -> F:
-    """Options of the robot and the retargeting (verify-limits, render)."""
-    options = [
-        click.option("--robot", help="panda (default), xarm7, ur5, or a URDF file."),
-        click.option("--ee-frame", help="Tool frame of the URDF (default per built-in robot)."),
-        click.option("--srdf", type=click.Path(path_type=Path), help="SRDF with the named home state."),
-        click.option("--home", help="Home: an SRDF state name or comma-separated joint values [rad]."),
-        click.option(
-            "--payload-mass", "payload_mass_kg", type=float, help="Mass the tool carries [kg] (default none)."
-        ),
-        click.option(
-            "--payload-com",
-            "payload_com_m",
-            help="Its centre of mass in the tool frame: x,y,z [m] (default the tool's origin).",
-        ),
-        click.option(
-            "--payload-inertia",
-            "payload_inertia_kg_m2",
-            help="Its inertia about the centre of mass, tool axes: 9 values, column-major [kg*m^2] "
-            "(default a point mass).",
-        ),
-        click.option(
-            "--mirror/--no-mirror", default=None, help="Mirror the motion (operator facing the robot)."
-        ),
-        click.option("--scale", type=float, help="Scale of the hand's displacements (default 1)."),
-        click.option("--up", type=click.Choice(["z", "y"]), help="The tracker's vertical axis (default z)."),
-        click.option(
-            "--anchor",
-            type=click.Choice(["first", "center"]),
-            help="Hand position put at the tool's home: the first sample (default) or the motion's centre.",
-        ),
-        click.option(
-            "--place",
-            type=click.Choice(["none", "auto"]),
-            help="auto: choose the offset and the turn about the vertical where the arm is best conditioned.",
-        ),
-        click.option(
-            "--orientation",
-            type=click.Choice(["full", "scaled", "yaw", "off"]),
-            help="Hand rotation: all of it (default), scaled, only about the vertical, or none.",
-        ),
-        click.option(
-            "--rotation-scale",
-            type=float,
-            help="Factor on the rotation angle, 0-1 (implies --orientation scaled when not given).",
-        ),
-        click.option("--time-scale", type=float, help="Replay the log this many times slower, 1-100."),
-    ]
-    for option in reversed(options):
-        func = option(func)
-    return func
-
-
-#: The up-sampler's options, under their ``[upsample]`` keys (``--no-sync`` is ``sync = false``).
-UPSAMPLE_KEYS = (
-    "rate_hz",
-    "omega_max_rad_s",
-    "v_max_m_s",
-    "alpha_max_rad_s2",
-    "a_max_m_s2",
-    "method",
-    "max_gap_s",
-    "max_duration_s",
-)
-#: The retargeting options, under their ``[retarget]`` keys.
-RETARGET_KEYS = ("mirror", "scale", "up", "anchor", "place", "orientation", "rotation_scale", "time_scale")
-
-
-def _given(values: dict[str, Any]) -> dict[str, Any]:
-    """The options the user gave (Click leaves the others None)."""
-    return {k: v for k, v in values.items() if v is not None}
-
-
-def _upsample_overrides(kwargs: dict[str, Any]) -> tuple[dict[str, Any], str | None]:
-    """Pop the up-sampler's options from a command's kwargs: those given, and the ``--limits``
-    profile."""
-    given = _given({k: kwargs.pop(k) for k in UPSAMPLE_KEYS})
-    if kwargs.pop("no_sync"):
-        given["sync"] = False
-    return given, kwargs.pop("limits_profile")
-
-
 def _numbers(text: str | None, option: str) -> tuple[float, ...] | None:
     """Comma-separated numbers of an option, or None when it was not given."""
     if text is None:
@@ -341,10 +413,13 @@ def _verify_config(
 ) -> Callable[[Mapping[str, Any]], VerifyConfig]:
     """Pop the options of verify-limits and render from a command's kwargs; return the parameters
     in force (:func:`mirrorkit.config.load_verify`) for a log's own settings (a manifest row's:
-    ``config``, the retargeting keys, ``robot``; ``{}`` for none), which override the options."""
+    ``config``, the retargeting keys, ``robot``; ``{}`` for none), which override the options.
+    Per key: a manifest row's > an option given > ``--set`` > the config file > ``--limits`` > the
+    default."""
     from mirrorkit.config import load_verify
 
     upsample, profile = _upsample_overrides(kwargs)
+    sets: dict[str, dict[str, Any]] = kwargs.pop("settings")
     home = kwargs.pop("home")
     if home is not None and "," in home:
         home = _numbers(home, "--home")
@@ -363,9 +438,10 @@ def _verify_config(
     def config_for(settings: Mapping[str, Any]) -> VerifyConfig:
         own = {key: settings[key] for key in RETARGET_KEYS if key in settings}
         overrides = {
+            **{table: values for table, values in sets.items() if table != "render"},
             "upsample": upsample,
-            "robot": _given({**robot, "name": settings.get("robot", robot["name"])}),
-            "retarget": _given({**retarget, **own}),
+            "robot": {**sets.get("robot", {}), **_given({**robot, "name": settings.get("robot", robot["name"])})},
+            "retarget": {**sets.get("retarget", {}), **_given({**retarget, **own})},
         }
         return load_verify(settings.get("config", config_path), overrides, profile=profile)
 
@@ -409,17 +485,24 @@ def _print_upsample_summary(run: UpsampleRun[UpsampleSummary], params: UpsampleP
 @cli.command()
 @many.logs_argument
 @select_options
-@click.option("-o", "--output", type=click.Path(path_type=Path), help="OUT.csv, OUT.npz or OUT.mcap.")
-@click.option(
-    "--format",
-    "fmt",
-    type=click.Choice(["csv", "npz", "mcap"]),
-    default="csv",
-    show_default=True,
-    help="With --out-dir: the type of DIR/<log>.<format>.",
+@limit_options
+@config_options
+@option_group(
+    "Outputs",
+    click.option("-o", "--output", type=click.Path(path_type=Path), help="OUT.csv, OUT.npz or OUT.mcap."),
+    click.option("--force", is_flag=True, help="Overwrite existing outputs."),
+    click.option("--quiet", "-q", is_flag=True, help="No progress bar or summary on stderr."),
 )
-@upsample_options
-@many.many_options
+@many.many_options(
+    click.option(
+        "--format",
+        "fmt",
+        type=click.Choice(["csv", "npz", "mcap"]),
+        default="csv",
+        show_default=True,
+        help="With --out-dir: the type of DIR/<log>.<format>.",
+    )
+)
 @handle_errors
 def upsample(
     logs: tuple[Path, ...],
@@ -436,6 +519,10 @@ def upsample(
     **kwargs: Any,
 ) -> None:
     """Up-sample LOG to a smooth, velocity-limited command (filtered SLERP) and write it to OUT.
+
+    \b
+    Example:
+      mirrorkit upsample fixtures/hand_nexus.csv --subject Hand -o hand_1khz.csv --omega-max 2
 
     Several logs (or folders of logs) go to --out-dir DIR, as DIR/<log>.<format>.
     """
@@ -476,6 +563,17 @@ def upsample(
         click.echo(f"wrote {output}", err=True)
 
 
+def _warn_joints(ctx: click.Context, param: click.Parameter, value: bool) -> bool:
+    """``--joints`` (a batch's DIR/<log>.joints.csv) is ``--joints-out`` given as a flag now."""
+    if value:
+        click.echo(
+            "mirrorkit: warning: --joints is deprecated and will be removed in the next release; use "
+            "--joints-out (as a flag in a batch: DIR/<log>.joints.csv)",
+            err=True,
+        )
+    return value
+
+
 def _inputs(log: Path, config_path: Path | None, config: VerifyConfig) -> tuple[str | Path | None, ...]:
     """Every file a verify run reads: no output may be one of them."""
     return (log, config_path, config.robot.name, config.robot.srdf)
@@ -485,48 +583,55 @@ def _inputs(log: Path, config_path: Path | None, config: VerifyConfig) -> tuple[
 @many.logs_argument
 @select_options
 @robot_options
-@upsample_options
-@click.option(
-    "--report",
-    "report_path",
-    type=click.Path(path_type=Path),
-    help="Write the JSON report here (- : stdout).",
+@limit_options
+@config_options
+@option_group(
+    "Outputs",
+    click.option(
+        "--report",
+        "report_path",
+        type=click.Path(path_type=Path),
+        help="Write the JSON report here (- : stdout).",
+    ),
+    click.option("--json", "json_report", is_flag=True, help="Print the JSON report to stdout (as --report -)."),
+    click.option(
+        "--markdown", "markdown_path", type=click.Path(path_type=Path), help="Write a Markdown report here."
+    ),
+    click.option(
+        "--html",
+        "html_path",
+        is_flag=False,
+        flag_value=many.PER_LOG,
+        type=click.Path(path_type=Path),
+        help="Write the report as one self-contained HTML file, figures inline; in a batch a flag: "
+        "DIR/<log>.report.html.",
+    ),
+    click.option(
+        "--plots",
+        "plots_dir",
+        is_flag=False,
+        flag_value=many.PER_LOG,
+        type=click.Path(path_type=Path),
+        help="Write SVG figures into this folder (made if missing), linked from --markdown; in a batch a "
+        "flag: DIR/<log>.figures/.",
+    ),
+    click.option(
+        "--joints-out",
+        "joints_path",
+        is_flag=False,
+        flag_value=many.PER_LOG,
+        type=click.Path(path_type=Path),
+        help="Write the joint trajectory: OUT.csv, or OUT.mcap (sensor_msgs/JointState on /joint_states); "
+        "in a batch a flag: DIR/<log>.joints.csv.",
+    ),
+    click.option(
+        "--no-advice", "no_advice", is_flag=True, help="On failure, do not search for settings that pass."
+    ),
+    click.option("--force", is_flag=True, help="Overwrite existing outputs."),
+    click.option("--quiet", "-q", is_flag=True, help="No progress bar or summary on stderr."),
+    click.option("--joints", "with_joints", is_flag=True, hidden=True, callback=_warn_joints),
 )
-@click.option("--json", "json_report", is_flag=True, help="Print the JSON report to stdout (as --report -).")
-@click.option(
-    "--markdown", "markdown_path", type=click.Path(path_type=Path), help="Write a Markdown report here."
-)
-@click.option(
-    "--plots",
-    "plots_dir",
-    is_flag=False,
-    flag_value=many.PER_LOG,
-    type=click.Path(path_type=Path),
-    help="Write SVG figures into this folder (made if missing), linked from --markdown; in a batch a "
-    "flag: DIR/<log>.figures/.",
-)
-@click.option(
-    "--html",
-    "html_path",
-    is_flag=False,
-    flag_value=many.PER_LOG,
-    type=click.Path(path_type=Path),
-    help="Write the report as one self-contained HTML file, figures inline; in a batch a flag: "
-    "DIR/<log>.report.html.",
-)
-@click.option(
-    "--joints-out",
-    "joints_path",
-    type=click.Path(path_type=Path),
-    help="Write the joint trajectory: OUT.csv, or OUT.mcap (sensor_msgs/JointState on /joint_states).",
-)
-@click.option(
-    "--no-advice", "no_advice", is_flag=True, help="On failure, do not search for settings that pass."
-)
-@click.option(
-    "--joints", "with_joints", is_flag=True, help="With --out-dir: also write DIR/<log>.joints.csv."
-)
-@many.many_options
+@many.many_options()
 @handle_errors
 def verify_limits(
     logs: tuple[Path, ...],
@@ -550,6 +655,11 @@ def verify_limits(
 ) -> None:
     """Check that a robot arm can follow LOG within its limits; exit 1 when a check fails.
 
+    \b
+    Example:
+      mirrorkit verify-limits fixtures/hand_nexus.csv --subject Hand --scale 0.47 --report r.json
+      mirrorkit verify-limits logs/ --out-dir out/ --html --set ik.torque_limits=true
+
     LOG is a tracker log (retargeted to the robot and up-sampled first) or a CSV written by
     `mirrorkit upsample` (taken as the command as it is). Several logs (or folders of logs) give a
     summary, and with --out-dir DIR/<log>.report.json and .report.md for each.
@@ -558,7 +668,10 @@ def verify_limits(
     from mirrorkit.batch import verify_to_files
     from mirrorkit.report import summary_text
 
-    if joints_path is not None and joints_path.suffix.lower() not in (".csv", ".mcap"):
+    if joints_path is not None and str(joints_path) != many.PER_LOG and joints_path.suffix.lower() not in (
+        ".csv",
+        ".mcap",
+    ):
         raise click.BadParameter(
             f"{joints_path}: unknown suffix {joints_path.suffix or '(none)'}; use OUT.csv or OUT.mcap",
             param_hint="--joints-out",
@@ -572,8 +685,10 @@ def verify_limits(
                 "--report": report_path,
                 "--json": json_report or None,
                 "--markdown": markdown_path,
-                "--joints-out": joints_path,
             }
+        )
+        joints = with_joints or many.per_log_flag(
+            "--joints-out", joints_path, out_dir, "joint trajectory (DIR/<log>.joints.csv)"
         )
         html = many.per_log_flag("--html", html_path, out_dir, "HTML report (DIR/<log>.report.html)")
         figures = many.per_log_flag("--plots", plots_dir, out_dir, "figures (DIR/<log>.figures/)")
@@ -585,16 +700,16 @@ def verify_limits(
         drop = (*VERIFY_OUTPUT_OPTIONS, *many.BATCH_PARAMETERS, "logs", "with_joints")
         many.run(
             "verify-limits", logs, selection=selection, params=config, out_dir=out_dir, jobs=jobs,
-            scheduler=scheduler, skip_existing=skip_existing, force=force, quiet=quiet, joints=with_joints,
+            scheduler=scheduler, skip_existing=skip_existing, force=force, quiet=quiet, joints=joints,
             manifest=manifest, params_for=config_for, html=html, figures=figures,
             command_line=None if no_advice else lambda own: _command_line(ctx, drop=(*drop, *own)),
         )  # fmt: skip
         return
     html_path = many.single_path("--html", html_path, "OUT.html")
     plots_dir = many.single_path("--plots", plots_dir, "DIR")
+    joints_path = many.single_path("--joints-out", joints_path, "OUT.csv")
     many.refuse_batch_options(
-        with_joints="--joints writes DIR/<log>.joints.csv with --out-dir; "
-        "for one log use --joints-out OUT.csv"
+        with_joints="--joints writes DIR/<log>.joints.csv with --out-dir; for one log use --joints-out OUT.csv"
     )
     log = logs[0]
     to_stdout = json_report or (report_path is not None and str(report_path) == "-")
@@ -638,16 +753,17 @@ def verify_limits(
 @cli.command()
 @many.logs_argument
 @select_options
-@click.option("-o", "--output", type=click.Path(path_type=Path), help="OUT.rrd")
 @robot_options
-@upsample_options
-@click.option(
-    "--3d-rate",
-    "rate_3d_hz",
-    type=float,
-    help="Rate of the 3D transforms [Hz] (default 100; plots keep every sample).",
+@limit_options
+@config_options
+@option_group(
+    "Outputs",
+    click.option("-o", "--output", type=click.Path(path_type=Path), help="OUT.rrd"),
+    click.option("--force", is_flag=True, help="Overwrite existing outputs."),
+    click.option("--quiet", "-q", is_flag=True, help="No progress bar or summary on stderr."),
+    _moved("--3d-rate", "rate_3d_hz", type=float),
 )
-@many.many_options
+@many.many_options()
 @handle_errors
 def render(
     logs: tuple[Path, ...],
@@ -665,6 +781,10 @@ def render(
 ) -> None:
     """Write a rerun recording of LOG: the hand, the 1 kHz command, the arm following it, and plots.
 
+    \b
+    Example:
+      mirrorkit render fixtures/hand_nexus.csv --subject Hand --config fixtures/demo.toml -o demo.rrd
+
     Open it with `rerun OUT.rrd`. Several logs (or folders of logs) go to --out-dir DIR, as
     DIR/<log>.rrd.
     """
@@ -674,6 +794,7 @@ def render(
     from mirrorkit.recording import check_rate_3d
     from mirrorkit.report import checked_part
 
+    render_set = kwargs["settings"].get("render", {})
     config_for = _verify_config(kwargs, config_path)
     config = config_for({})
     selection = make_selection(kwargs)
@@ -684,14 +805,16 @@ def render(
         many.run(
             "render", logs, selection=selection, params=config, out_dir=out_dir, jobs=jobs,
             scheduler=scheduler, skip_existing=skip_existing, force=force, quiet=quiet,
-            options={"rate_3d_hz": rate_3d_hz}, manifest=manifest, params_for=config_for,
+            options={"rate_3d_hz": render_set.get("rate_3d_hz") if rate_3d_hz is None else rate_3d_hz}, manifest=manifest, params_for=config_for,
         )  # fmt: skip
         return
     many.refuse_batch_options()
     if output is None:
         raise click.UsageError("Missing option '-o' / '--output'.")
     log = logs[0]
-    render_config = section("render", load_config(config_path), {"rate_3d_hz": rate_3d_hz}, path=config_path)
+    render_config = section(
+        "render", load_config(config_path), {**render_set, "rate_3d_hz": rate_3d_hz}, path=config_path
+    )
     rate_3d = check_rate_3d(render_config.get("rate_3d_hz"))
     with Outputs(inputs=_inputs(log, config_path, config), force=force) as outs:
         outs.add(output, "-o", suffixes=(".rrd",))
@@ -766,7 +889,11 @@ def _command_line(ctx: click.Context, drop: tuple[str, ...]) -> list[str]:
         elif (
             isinstance(param, click.Option) and ctx.get_parameter_source(name) is ParameterSource.COMMANDLINE
         ):
-            if param.is_flag:
+            if name == "settings":
+                argv += _set_tokens(value)
+            elif param.opts[0] in MOVED:  # as its replacement, not the deprecated spelling
+                argv += _set_tokens({MOVED[param.opts[0]]: _key_value(param.opts[0], value)})
+            elif param.is_flag:
                 if value:
                     argv.append(param.opts[0])
                 elif param.secondary_opts:
@@ -774,6 +901,19 @@ def _command_line(ctx: click.Context, drop: tuple[str, ...]) -> list[str]:
             else:
                 argv += [param.opts[0], _token(value)]
     return argv
+
+
+def _set_tokens(settings: Mapping[str, Any]) -> list[str]:
+    """``--set`` tokens of ``{table: {key: value}}`` (or ``{"table.key": value}``)."""
+    from mirrorkit.config import value_text
+
+    flat: dict[str, Any] = {}
+    for name, value in settings.items():
+        if isinstance(value, dict):
+            flat.update({f"{name}.{key}": v for key, v in value.items()})
+        else:
+            flat[name] = value
+    return [token for name, value in flat.items() for token in ("--set", f"{name}={value_text(value)}")]
 
 
 def _token(value: Any) -> str:

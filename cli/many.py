@@ -12,6 +12,7 @@ from typing import Any, TypeVar
 
 import click
 from click.core import ParameterSource
+from cloup import option_group
 
 from .progress import progress_bar
 
@@ -28,9 +29,11 @@ def logs_argument(func: F) -> F:
 BATCH_PARAMETERS = ("out_dir", "jobs", "scheduler", "skip_existing", "manifest")
 
 
-def many_options(func: F) -> F:
-    """The MANY options (docs/cli.md)."""
-    options = [
+def many_options(*extra: Callable[[F], F]) -> Callable[[F], F]:
+    """The MANY options (docs/cli.md), declared here once: one "Batch" group in each command's
+    help, with the command's own batch-only options ``extra`` (``--format``) after them."""
+    return option_group(
+        "Batch (several logs, a folder, --out-dir)",
         click.option(
             "--out-dir",
             type=click.Path(path_type=Path, file_okay=False),
@@ -60,10 +63,8 @@ def many_options(func: F) -> F:
             help="CSV of logs, one row each, with their own selection and settings (docs/cli.md); "
             "without LOGs, its logs.",
         ),
-    ]
-    for option in reversed(options):
-        func = option(func)
-    return func
+        *extra,
+    )
 
 
 #: A Dask scheduler's address: ``tcp://HOST:PORT`` (or tls://, ws://, wss://, ucx://, or no scheme:

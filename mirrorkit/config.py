@@ -21,9 +21,10 @@ key, whichever command reads the file and whether the value comes from the file 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
@@ -61,6 +62,8 @@ class Key:
         length: The length a list must have, or 0 for any (1 to :data:`MAX_LIST`).
         choices: The values of a ``"choice"``.
         inf: ``inf`` is allowed too (it switches the limit off).
+        help: What the key sets, a phrase for the options' help and docs/cli.md.
+        unset: What a default of None means (``"the whole log"``).
     """
 
     kind: str
@@ -71,6 +74,8 @@ class Key:
     length: int = 0
     choices: tuple[str, ...] = ()
     inf: bool = False
+    help: str = ""
+    unset: str = "none"
 
     def describe(self) -> str:
         """The type and range in words, e.g. ``a number from 1e-06 to 1000 [m/s]``."""
@@ -107,105 +112,280 @@ def _n(low: float, high: float, unit: str = "", **kw: Any) -> Key:
     return Key("number", low, high, unit, **kw)
 
 
-#: Every key of every table: its type and range. Ranges are wide (they catch nonsense: NaN, a
-#: negative limit, a unit slip by 10⁶, work without end), not tuning advice.
+#: Every key of every table: its type, range, unit and meaning: the one home of each tunable (its
+#: default is the field's of the table's dataclass, :func:`default`). The config check, the help of
+#: the options that set a key and the table of docs/cli.md ("Config keys") are made from it. Ranges
+#: are wide (they catch nonsense: NaN, a negative limit, a unit slip by 10⁶, work without end), not
+#: tuning advice.
 KEYS: dict[str, dict[str, Key]] = {
     "upsample": {
-        "rate_hz": Key("integer", 1, 100_000, "Hz"),
-        "omega_max_rad_s": _n(_POS, 1e3, "rad/s"),
-        "v_max_m_s": _n(_POS, 1e3, "m/s"),
-        "alpha_max_rad_s2": _n(_POS, 1e6, "rad/s^2", optional=True),
-        "a_max_m_s2": _n(_POS, 1e6, "m/s^2", optional=True),
-        "method": Key("choice", choices=("filtered-slerp", "slerp", "filter")),
-        "sync": Key("bool"),
-        "K": _n(_POS, 1e6, "1/s"),
-        "tau": _n(_POS, 1e3, "s"),
-        "D": _n(_POS, 1e6),
-        "outlier_speed_m_s": _n(_POS, 1e6, "m/s", inf=True),
-        "outlier_rate_rad_s": _n(_POS, 1e6, "rad/s", inf=True),
-        "initial_period_s": _n(_POS, 10.0, "s"),
-        "max_gap_s": _n(1e-3, 1e6, "s"),
-        "max_duration_s": _n(1e-3, 1e9, "s", optional=True),
-        "max_samples": Key("integer", 1, 1e9),
+        "rate_hz": Key("integer", 1, 100_000, "Hz", help="output rate; must divide 1e9"),
+        "omega_max_rad_s": _n(_POS, 1e3, "rad/s", help="angular speed limit of the command"),
+        "v_max_m_s": _n(_POS, 1e3, "m/s", help="linear speed limit of the command"),
+        "alpha_max_rad_s2": _n(_POS, 1e6, "rad/s^2", optional=True, help="angular acceleration limit"),
+        "a_max_m_s2": _n(_POS, 1e6, "m/s^2", optional=True, help="linear acceleration limit"),
+        "method": Key(
+            "choice",
+            choices=("filtered-slerp", "slerp", "filter"),
+            help="both stages, SLERP only, or the filter on the raw targets",
+        ),
+        "sync": Key("bool", help="position and orientation arrive together"),
+        "K": _n(_POS, 1e6, "1/s", help="filter stiffness (docs/algorithm.md)"),
+        "tau": _n(_POS, 1e3, "s", help="filter time scale"),
+        "D": _n(_POS, 1e6, help="filter damping, at least sqrt(4 K tau)"),
+        "outlier_speed_m_s": _n(_POS, 1e6, "m/s", inf=True, help="a faster jump is rejected as an outlier"),
+        "outlier_rate_rad_s": _n(_POS, 1e6, "rad/s", inf=True, help="the same for the rotation"),
+        "initial_period_s": _n(_POS, 10.0, "s", help="sample period assumed before the first interval"),
+        "max_gap_s": _n(1e-3, 1e6, "s", help="longest stretch without data that is filled (Bounds)"),
+        "max_duration_s": _n(1e-3, 1e9, "s", optional=True, unset="the whole log", help="up-sample only the first this many seconds"),
+        "max_samples": Key("integer", 1, 1e9, help="most output samples of one run (Bounds)"),
     },
     "retarget": {
-        "mode": Key("choice", choices=retarget.MODES),
-        "q_base_tracker": Key("numbers", -1.0, 1.0, length=4),
-        "p_base_tracker": Key("numbers", -1e3, 1e3, "m", length=3),
-        "scale": _n(*retarget.SCALE_RANGE),
-        "mirror": Key("bool"),
-        "facing_axis": Key("numbers", -1e3, 1e3, length=3),
-        "q_hand_tool": Key("numbers", -1.0, 1.0, length=4),
-        "p_hand_tool": Key("numbers", -1e3, 1e3, "m", length=3),
-        "up": Key("choice", choices=retarget.UP_AXES),
-        "anchor": Key("choice", choices=retarget.ANCHORS),
-        "anchor_offset": Key(
-            "numbers", -retarget.ANCHOR_OFFSET_MAX_M, retarget.ANCHOR_OFFSET_MAX_M, "m", length=3
+        "mode": Key("choice", choices=retarget.MODES, help="displacements from the start, or poses as they are"),
+        "q_base_tracker": Key("numbers", -1.0, 1.0, length=4, help="tracker-to-base rotation (w, x, y, z)"),
+        "p_base_tracker": Key("numbers", -1e3, 1e3, "m", length=3, help="tracker origin in the base frame"),
+        "scale": _n(*retarget.SCALE_RANGE, help="factor on the hand's displacements"),
+        "mirror": Key("bool", help="mirror the motion (operator facing the robot)"),
+        "facing_axis": Key("numbers", -1e3, 1e3, length=3, help="direction from the robot to the operator"),
+        "q_hand_tool": Key("numbers", -1.0, 1.0, length=4, help="tool orientation in the hand frame"),
+        "p_hand_tool": Key("numbers", -1e3, 1e3, "m", length=3, help="tool origin in the hand frame"),
+        "up": Key("choice", choices=retarget.UP_AXES, help="the tracker's vertical axis"),
+        "anchor": Key(
+            "choice", choices=retarget.ANCHORS, help="hand position put at home: first sample or centre"
         ),
-        "place": Key("choice", choices=retarget.PLACEMENTS),
-        "orientation": Key("choice", choices=retarget.ORIENTATIONS),
-        "rotation_scale": _n(*retarget.ROTATION_SCALE_RANGE),
-        "time_scale": _n(*retarget.TIME_SCALE_RANGE),
+        "anchor_offset": Key(
+            "numbers",
+            -retarget.ANCHOR_OFFSET_MAX_M,
+            retarget.ANCHOR_OFFSET_MAX_M,
+            "m",
+            length=3,
+            help="where the anchor sits from the tool's home, base frame",
+        ),
+        "place": Key(
+            "choice", choices=retarget.PLACEMENTS, help="auto: the offset and turn where the arm is best conditioned"
+        ),
+        "orientation": Key(
+            "choice", choices=retarget.ORIENTATIONS, help="hand rotation: all, scaled, about the vertical, none"
+        ),
+        "rotation_scale": _n(*retarget.ROTATION_SCALE_RANGE, help="factor on the rotation angle"),
+        "time_scale": _n(*retarget.TIME_SCALE_RANGE, help="replay the log this many times slower"),
     },
     "robot": {
-        "name": Key("text"),
-        "ee_frame": Key("text", optional=True),
-        "srdf": Key("text", optional=True),
-        "home": Key("text|numbers", -1e3, 1e3, "rad", optional=True),
-        "limits_profile": Key("choice", choices=JOINT_PROFILES, optional=True),
-        "payload_mass_kg": _n(_POS, 1e3, "kg", optional=True),
-        "payload_com_m": Key("numbers", -10.0, 10.0, "m", optional=True, length=3),
-        "payload_inertia_kg_m2": Key("numbers", -1e3, 1e3, "kg*m^2", optional=True, length=9),
+        "name": Key("text", help="the arm: panda, xarm7, ur5, or a URDF file"),
+        "ee_frame": Key("text", optional=True, unset="the built-in robot's", help="tool frame of the URDF"),
+        "srdf": Key("text", optional=True, unset="the built-in robot's, or beside the URDF", help="SRDF file with the named home state"),
+        "home": Key(
+            "text|numbers", -1e3, 1e3, "rad", optional=True, unset="the SRDF's, else the best conditioned", help="an SRDF state name or one value per joint"
+        ),
+        "limits_profile": Key("choice", choices=JOINT_PROFILES, optional=True, unset="franka for the Panda, else urdf", help="joint limits: URDF or libfranka"),
+        "payload_mass_kg": _n(_POS, 1e3, "kg", optional=True, help="mass the tool carries"),
+        "payload_com_m": Key(
+            "numbers", -10.0, 10.0, "m", optional=True, length=3, help="its centre of mass, tool frame"
+        ),
+        "payload_inertia_kg_m2": Key(
+            "numbers",
+            -1e3,
+            1e3,
+            "kg*m^2",
+            optional=True,
+            length=9,
+            help="its inertia about the centre of mass, column-major",
+        ),
     },
     "limits": {
-        "q_min": Key("number|numbers", -1e3, 1e3, "rad or m"),
-        "q_max": Key("number|numbers", -1e3, 1e3, "rad or m"),
-        "dq_max": Key("number|numbers", _POS, 1e4, "rad/s"),
-        "ddq_max": Key("number|numbers", _POS, 1e6, "rad/s^2"),
-        "dddq_max": Key("number|numbers", _POS, 1e9, "rad/s^3"),
-        "tau_max": Key("number|numbers", _POS, 1e6, "N*m"),
-        "dtau_max": Key("number|numbers", _POS, 1e9, "N*m/s"),
+        "q_min": Key("number|numbers", -1e3, 1e3, "rad or m", help="lower position limits"),
+        "q_max": Key("number|numbers", -1e3, 1e3, "rad or m", help="upper position limits"),
+        "dq_max": Key("number|numbers", _POS, 1e4, "rad/s", help="joint velocity limits"),
+        "ddq_max": Key("number|numbers", _POS, 1e6, "rad/s^2", help="joint acceleration limits"),
+        "dddq_max": Key("number|numbers", _POS, 1e9, "rad/s^3", help="joint jerk limits"),
+        "tau_max": Key("number|numbers", _POS, 1e6, "N*m", help="joint torque limits"),
+        "dtau_max": Key("number|numbers", _POS, 1e9, "N*m/s", help="joint torque-rate limits"),
     },
     "ik": {
-        "iterations": Key("integer", 1, 50),
-        "rotation_weight_m_per_rad": _n(_POS, 1e3, "m/rad"),
-        "damping_max_m": _n(1e-9, 10.0, "m"),
-        "singular_region_m": _n(1e-9, 10.0, "m"),
-        "null_gain_per_s": _n(0.0, 1e4, "1/s"),
-        "limit_gain_per_s": _n(0.0, 1e4, "1/s"),
-        "limit_margin_rad": _n(0.0, 1.0, "rad"),
-        "static_iterations": Key("integer", 1, 10_000),
-        "static_step_rad": _n(_POS, 10.0, "rad"),
-        "tolerance_m": _n(0.0, 1e-3, "m"),
-        "tracking_frequency_rad_s": _n(_POS, 1e4, "rad/s"),
-        "null_acceleration_rad_s2": _n(_POS, 1e6, "rad/s^2"),
-        "tracking_acceleration_max": _n(_POS, 1e6, "m/s^2"),
-        "residual_tol_mm": _n(_POS, 1e6, "mm"),
-        "residual_tol_deg": _n(_POS, 180.0, "deg"),
-        "torque_limits": Key("bool"),
+        "iterations": Key("integer", 1, 50, help="Gauss-Newton steps per sample"),
+        "rotation_weight_m_per_rad": _n(_POS, 1e3, "m/rad", help="weight of the orientation error"),
+        "damping_max_m": _n(1e-9, 10.0, "m", help="damping at a singularity"),
+        "singular_region_m": _n(1e-9, 10.0, "m", help="singular value below which damping starts"),
+        "null_gain_per_s": _n(0.0, 1e4, "1/s", help="gain of the null-space pull toward home"),
+        "limit_gain_per_s": _n(0.0, 1e4, "1/s", help="gain of the push out of the limit margin"),
+        "limit_margin_rad": _n(0.0, 1.0, "rad", help="margin inside each position limit"),
+        "static_iterations": Key("integer", 1, 10_000, help="iterations of the first sample's static solve"),
+        "static_step_rad": _n(_POS, 10.0, "rad", help="largest joint step of that solve"),
+        "tolerance_m": _n(0.0, 1e-3, "m", help="error below which a sample has converged"),
+        "tracking_frequency_rad_s": _n(_POS, 1e4, "rad/s", help="the catch-up loop's frequency"),
+        "null_acceleration_rad_s2": _n(_POS, 1e6, "rad/s^2", help="largest acceleration of the null-space pull"),
+        "tracking_acceleration_max": _n(_POS, 1e6, "m/s^2", help="largest acceleration the catch-up asks"),
+        "residual_tol_mm": _n(_POS, 1e6, "mm", help="residual above which a sample is not reached"),
+        "residual_tol_deg": _n(_POS, 180.0, "deg", help="the same for the orientation"),
+        "torque_limits": Key("bool", help="the joint motion keeps the torque limits too"),
     },
     "dynamics": {
-        "stiffness": Key("numbers", _POS, 1e9, "N*m/rad", optional=True),
-        "damping": Key("numbers", 0.0, 1e9, "N*m*s/rad", optional=True),
-        "natural_frequency_rad_s": _n(1e-3, 1e4, "rad/s"),
-        "damping_ratio": _n(1e-3, 100.0),
-        "feedforward": Key("bool"),
-        "substeps": Key("integer", 1, 100, optional=True),
-        "max_lag_s": _n(1e-3, 60.0, "s"),
+        "stiffness": Key("numbers", _POS, 1e9, "N*m/rad", optional=True, unset="from natural_frequency_rad_s", help="impedance stiffness per joint"),
+        "damping": Key("numbers", 0.0, 1e9, "N*m*s/rad", optional=True, unset="from damping_ratio", help="impedance damping per joint"),
+        "natural_frequency_rad_s": _n(1e-3, 1e4, "rad/s", help="natural frequency of the default gains"),
+        "damping_ratio": _n(1e-3, 100.0, help="damping ratio of the default damping"),
+        "feedforward": Key("bool", help="add the motion's inverse-dynamics torque"),
+        "substeps": Key("integer", 1, 100, optional=True, unset="the fewest that are stable", help="integration substeps per sample"),
+        "max_lag_s": _n(1e-3, 60.0, "s", help="longest time lag searched for"),
     },
     "checks": {
-        "joint_margin_rad": _n(0.0, 1.0, "rad"),
-        "ik_residual_mm": _n(_POS, 1e6, "mm"),
-        "ik_residual_deg": _n(_POS, 180.0, "deg"),
-        "tracking_error_mm": _n(_POS, 1e6, "mm"),
-        "tracking_error_deg": _n(_POS, 180.0, "deg"),
-        "singularity_warn": _n(1.0, 1e12),
-        "singularity_fail": _n(1.0, 1e12),
+        "joint_margin_rad": _n(0.0, 1.0, "rad", help="a joint closer to a limit fails joint_position"),
+        "ik_residual_mm": _n(_POS, 1e6, "mm", help="largest IK residual that passes"),
+        "ik_residual_deg": _n(_POS, 180.0, "deg", help="the same for the orientation"),
+        "tracking_error_mm": _n(_POS, 1e6, "mm", help="largest tracking error of the simulated arm"),
+        "tracking_error_deg": _n(_POS, 180.0, "deg", help="the same for the orientation"),
+        "singularity_warn": _n(1.0, 1e12, help="condition number that warns"),
+        "singularity_fail": _n(1.0, 1e12, help="condition number that fails"),
     },
     "render": {
-        "rate_3d_hz": _n(0.01, 1e6, "Hz"),
+        "rate_3d_hz": _n(0.01, 1e6, "Hz", help="rate of the 3D transforms (plots keep every sample)"),
     },
 }
+
+
+#: The tables whose defaults are the fields of a dataclass (:func:`default`); ``[limits]`` has the
+#: robot's (its URDF, or libfranka's for the Panda).
+def _table_class(table: str) -> type | None:
+    if table == "upsample":
+        from mirrorkit.upsampling import UpsampleParams
+
+        return UpsampleParams
+    if table == "ik":
+        from mirrorkit.ik import IKParams
+
+        return IKParams
+    if table == "dynamics":
+        from mirrorkit.dynamics import ImpedanceParams
+
+        return ImpedanceParams
+    return {"retarget": retarget.Calibration, "robot": RobotSpec, "checks": CheckParams}.get(table)
+
+
+#: The default of ``[render] rate_3d_hz`` (mirrorkit.recording.DEFAULT_RATE_3D_HZ; a test holds them
+#: equal, so that ``--help`` need not load the recording's module).
+RATE_3D_DEFAULT_HZ = 100.0
+
+
+def default(table: str, key: str) -> Any:
+    """The default of a key: its dataclass field's (None: "not set", see :attr:`Key.unset`), or None
+    for ``[limits]`` (the robot's)."""
+    if table == "render":
+        return RATE_3D_DEFAULT_HZ
+    cls = _table_class(table)
+    if cls is None:
+        return None
+    field = {f.name: f for f in dataclasses.fields(cls)}[key]
+    return field.default
+
+
+def value_text(value: Any) -> str:
+    """A value as TOML writes it: ``true``, ``2``, ``1e-10``, ``[0, 0, 0]``, ``"panda"`` as ``panda``."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(value_text(v) for v in value) + "]"
+    return str(value)
+
+
+def default_text(table: str, key: str) -> str:
+    """The default of a key in words, for the help and docs/cli.md."""
+    if table == "limits":
+        return "the robot's"
+    value = default(table, key)
+    return KEYS[table][key].unset if value is None else value_text(value)
+
+
+def option_help(table: str, key: str, extra: str = "") -> str:
+    """The help of the option that sets ``[table] key``: what it sets, its unit and its default,
+    from :data:`KEYS` and the dataclass (never written twice)."""
+    spec = KEYS[table][key]
+    unit = f" [{spec.unit}]" if spec.unit else ""
+    text = spec.help[:1].upper() + spec.help[1:] + unit + extra
+    return f"{text} (default {default_text(table, key)}; [{table}] {key})."
+
+
+def keys_markdown() -> str:
+    """The table of every key (docs/cli.md, "Config keys"), made from :data:`KEYS` and the defaults."""
+    lines = ["| table | key | type and range | default | what it sets |", "|---|---|---|---|---|"]
+    for table, keys in KEYS.items():
+        for key, spec in keys.items():
+            lines.append(
+                f"| `[{table}]` | `{key}` | {spec.describe()} | {default_text(table, key)} | {spec.help} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def _close_keys(name: str) -> list[str]:
+    """The keys closest to ``name`` (``table.key``), the closest first: the same key in another
+    table, then the nearest spellings of the whole name and of the key alone."""
+    names = [f"{t}.{k}" for t, keys in KEYS.items() for k in keys]
+    key = name.rpartition(".")[2]
+    close = [n for n in names if n.rpartition(".")[2] == key]
+    close += difflib.get_close_matches(name, names, n=4, cutoff=0.8)
+    for near in difflib.get_close_matches(key, [n.rpartition(".")[2] for n in names], n=3, cutoff=0.75):
+        close += [n for n in names if n.rpartition(".")[2] == near]
+    return list(dict.fromkeys(close))[:5]
+
+
+def _toml_value(text: str, spec: Key) -> Any:
+    """The value of ``--set table.key=TEXT``, in TOML's syntax; a bare word for a name or a choice."""
+    try:
+        doc = tomllib.loads(f"v = {text}")
+    except (tomllib.TOMLDecodeError, RecursionError):
+        doc = None
+    if doc is not None and list(doc) == ["v"]:
+        return doc["v"]
+    if any(k in {"text", "choice"} for k in spec.kind.split("|")):
+        return text.strip()
+    raise ConfigError(
+        f"not a TOML value: {text!r}", hint=f"it is {spec.describe()}, e.g. 0.2, true, [1, 2, 3], \"name\""
+    )
+
+
+def parse_set(items: Iterable[str], tables: Sequence[str] = tuple(KEYS)) -> dict[str, dict[str, Any]]:
+    """The ``--set table.key=value`` settings of a command line as ``{table: {key: value}}``, each
+    value in TOML syntax and checked against :data:`KEYS` (the last of two for one key wins).
+
+    Args:
+        items: The ``table.key=value`` texts.
+        tables: The tables the command reads (``upsample`` reads only ``[upsample]``).
+
+    Raises:
+        ConfigError: not ``table.key=value``, an unknown key (the hint lists the close ones), a
+            table the command does not read, or a value of the wrong type or out of range; its
+            ``where`` is the ``table.key``.
+    """
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        table, dot, key = name.partition(".")
+        if not sep or not dot:
+            raise ConfigError(
+                f"{item!r} is not table.key=value", where=name, hint="e.g. --set upsample.max_gap_s=0.2"
+            )
+        if key not in KEYS.get(table, {}):
+            close = _close_keys(name)
+            raise ConfigError(
+                "unknown key",
+                where=name,
+                hint=("close ones: " + ", ".join(close)) if close else "the keys are in docs/cli.md, Config keys",
+            )
+        if table not in tables:
+            raise ConfigError(
+                f"this command does not read [{table}]",
+                where=name,
+                hint="it reads " + ", ".join(f"[{t}]" for t in tables),
+            )
+        spec = KEYS[table][key]
+        try:
+            value = check_value(table, key, _toml_value(text, spec))
+        except ConfigError as exc:
+            raise ConfigError(exc.what, where=name, hint=exc.hint) from None
+        out.setdefault(table, {})[key] = value
+    return out
 
 
 def load_config(path: str | Path | None) -> dict[str, dict[str, Any]]:
