@@ -75,7 +75,7 @@ class Payload:
             if com_m is not None or inertia_kg_m2 is not None:
                 raise ConfigError(
                     "a payload centre of mass or inertia without its mass",
-                    hint="give payload_mass_kg (--payload-mass) too",
+                    hint="give payload_mass_kg (--set robot.payload_mass_kg=KG) too",
                 )
             return None
         com = (0.0, 0.0, 0.0) if com_m is None else tuple(float(x) for x in com_m)

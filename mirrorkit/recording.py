@@ -673,7 +673,7 @@ def check_rate_3d(rate_3d_hz: float | None) -> float:
         raise ConfigError(
             f"the 3D rate must be a number from {low:g} to {high:g} [Hz], got {rate_3d_hz!r}",
             where="rate_3d_hz",
-            hint="e.g. --3d-rate 100",
+            hint="e.g. --set render.rate_3d_hz=100",
         )
     return rate
 

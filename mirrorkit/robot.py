@@ -578,7 +578,7 @@ def _srdf_states(full: Any, srdf_path: Path | None) -> dict[str, FloatArray]:
     """
     if srdf_path is not None:
         if not _is_file(srdf_path, "SRDF"):
-            raise ModelError("no such SRDF file", path=srdf_path, hint="check the --srdf path")
+            raise ModelError("no such SRDF file", path=srdf_path, hint="check the SRDF path ([robot] srdf)")
         # The values a state gives a joint: one angle for a continuous joint (cos, sin in q), else nq.
         joints = {
             full.names[j]: 1 if (full.joints[j].nq, full.joints[j].nv) == (2, 1) else int(full.joints[j].nq)
@@ -608,7 +608,7 @@ def _tool_frame(full: Any, ee_frame: str | None, urdf_path: Path, name: str) -> 
             "no tool frame given for this URDF",
             candidates=frames,
             path=urdf_path,
-            hint=f"pass ee_frame (--ee-frame), one of: {', '.join(frames)}",
+            hint=f"pass ee_frame (--set robot.ee_frame=NAME), one of: {', '.join(frames)}",
         )
     ee_id = _frame_id(full, ee_frame, urdf_path, name)
     _unclash(full)
@@ -847,7 +847,7 @@ def _home_configuration(
                 path=srdf_path or urdf_path,
                 hint=f"use one of: {', '.join(sorted(states))}"
                 if states
-                else "pass --srdf FILE, or the home as joint values (--home q1,q2,...)",
+                else "pass --set robot.srdf=FILE, or the home as joint values (--home q1,q2,...)",
             )
         return states[home], home
     if home is None:

@@ -834,7 +834,7 @@ def refuse_long_gaps(
         f"than max_gap_s = {params.max_gap_s:g} s: a gap is not filled at {params.rate_hz} Hz",
         path=stream.source.path,
         where=Place(sample=first_index + int(index[k + 1])),
-        hint=cut + f"allow the gap with --max-gap {math.ceil(end_s - start_s)}",
+        hint=cut + f"allow the gap with --set upsample.max_gap_s={math.ceil(end_s - start_s)}",
     )
 
 
@@ -866,7 +866,7 @@ def _check_size(stream: PoseStream, par: UpsampleParams) -> None:
         f"the output would hold up to {n:,} samples ({span_s:.6g} s at {par.rate_hz} Hz plus up to "
         f"{MAX_TAIL_S:g} s of tail), more than max_samples = {par.max_samples:,}",
         path=stream.source.path,
-        hint=f"cap it with {cap}a lower --rate, or raise [upsample] max_samples (memory grows with it, "
+        hint=f"cap it with {cap}a lower rate (--set upsample.rate_hz=N), or raise [upsample] max_samples (memory grows with it, "
         "docs/cli.md)",
     )
 

@@ -178,7 +178,7 @@ def test_debug_shows_traceback(tmp_path: Path) -> None:
         (("--omega-max", "0"), "error: --omega-max must be a number from 1e-06 to 1000"),
         (("--omega-max", "nan"), "error: --omega-max must be a number from 1e-06 to 1000"),
         (("--v-max", "-1"), "error: --v-max must be a number from 1e-06 to 1000"),
-        (("--rate", "7"), "error: --rate must be a positive integer that divides 1e9"),
+        (("--set", "upsample.rate_hz=7"), "rate_hz must be a positive integer that divides 1e9"),
         (("--max-duration", "-1"), "error: --max-duration must be"),
     ],
 )
@@ -266,3 +266,164 @@ def test_frame_on_a_log_without_tf_names_its_pose_topics(log: str, topic: str) -
     assert code == 3
     assert err.count("\n") == 1
     assert f"this log has none; its pose topics: {topic}; drop --frame/--parent" in err
+
+
+# --- The command line in groups, --set, and the options that moved to it (issue 20) ---
+
+MOVED_SPELLINGS = ("--rate", "--alpha-max", "--a-max", "--method", "--no-sync", "--max-gap", "--ee-frame")
+
+
+def _options_in_help(text: str) -> list[str]:
+    """The long options a help screen lists (one per line of its option groups)."""
+    names = []
+    for line in text.splitlines():
+        words = line.strip().replace(",", " ").split()
+        if words and words[0].startswith("-"):
+            names.append(next(w for w in words if w.startswith("--")).split("/")[0])
+    return names
+
+
+@pytest.mark.parametrize("command", ["verify-limits", "render", "upsample", "info"])
+def test_help_shows_named_groups_an_example_and_not_the_moved_options(command: str) -> None:
+    code, out, _ = run(command, "--help")
+    assert code == 0
+    assert "Example:" in out.split("Input selection:")[0]  # at the top, before the options
+    assert f"mirrorkit {command} " in out.split("Input selection:")[0]
+    assert out.count("Batch (several logs") == 1  # declared once in cli/many.py, shown once
+    groups = [line for line in out.splitlines() if line.endswith(":") and not line.startswith(" ")]
+    expected = {"Input selection:", "Outputs:"}
+    if command != "info":
+        expected |= {"Limits:", "Config:"}
+    if command in ("verify-limits", "render"):
+        expected |= {"Robot:", "Retargeting:"}
+    assert expected <= set(groups), groups
+    listed = _options_in_help(out)
+    assert not set(listed) & {*MOVED_SPELLINGS, "--mirror", "--anchor", "--srdf", "--3d-rate", "--joints"}
+    assert len(listed) == len(set(listed))
+    # 49 lines of options before (verify-limits), 43 (render)
+    assert len(listed) <= {"verify-limits": 35, "render": 29, "upsample": 22, "info": 13}[command]
+
+
+def test_help_of_an_option_shows_the_default_of_its_dataclass() -> None:
+    from mirrorkit.config import KEYS, default
+    from mirrorkit.retarget import Calibration
+    from mirrorkit.upsampling import UpsampleParams
+
+    _, out, _ = run("verify-limits", "--help")
+    flat = " ".join(out.split())
+    assert f"(default {UpsampleParams().omega_max_rad_s:g}; [upsample] omega_max_rad_s)" in flat
+    assert f"(default {Calibration().time_scale:g}; [retarget] time_scale)" in flat
+    assert default("upsample", "max_gap_s") == UpsampleParams().max_gap_s
+    assert "[rad/s]" in flat and KEYS["upsample"]["omega_max_rad_s"].unit == "rad/s"
+
+
+def _report_config(tmp_path: Path, *args: str) -> tuple[dict[str, Any], str]:
+    report = tmp_path / "r.json"
+    code, _, err = run(
+        "verify-limits", str(FIXTURES / "hand_nexus.csv"), "--subject", "Hand", "--config",
+        str(FIXTURES / "demo.toml"), "--report", str(report), "--no-advice", "--force", "-q", *args,
+    )  # fmt: skip
+    assert code in (0, 1), err
+    return json.loads(report.read_text())["config"], err
+
+
+def test_set_gives_any_key_and_an_option_wins_over_it(tmp_path: Path) -> None:
+    config, err = _report_config(
+        tmp_path,
+        "--set", "ik.torque_limits=true",
+        "--set", "upsample.max_gap_s=2.5",
+        "--set", "limits.ddq_max=[5, 5, 5, 5, 8, 8, 8]",
+        "--set", "upsample.omega_max_rad_s=1.5",
+        "--omega-max", "1.25",
+        "--set", "retarget.scale=0.2",
+    )  # fmt: skip
+    assert err == ""
+    assert config["ik"]["torque_limits"] is True
+    assert config["upsample"]["max_gap_s"] == 2.5
+    assert config["limits"]["ddq_max"] == [5, 5, 5, 5, 8, 8, 8]
+    assert config["upsample"]["omega_max_rad_s"] == 1.25  # the option over --set
+    assert config["retarget"]["scale"] == 0.2  # --set over the file (demo.toml sets scale)
+
+
+def test_set_is_over_the_config_file(tmp_path: Path) -> None:
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[upsample]\nmax_gap_s = 5.0\n[ik]\ntorque_limits = false\n")
+    report = tmp_path / "r.json"
+    code, _, err = run(
+        "verify-limits", str(FIXTURES / "hand_nexus.csv"), "--subject", "Hand", "--config", str(cfg),
+        "--set", "upsample.max_gap_s=7", "--report", str(report), "--no-advice", "-q",
+    )  # fmt: skip
+    assert code in (0, 1), err
+    config = json.loads(report.read_text())["config"]
+    assert config["upsample"]["max_gap_s"] == 7.0 and config["ik"]["torque_limits"] is False
+
+
+@pytest.mark.parametrize(
+    ("setting", "fragments"),
+    [
+        ("upsample.max_gapp=0.2", ("upsample.max_gapp: unknown key", "close ones: upsample.max_gap_s")),
+        ("upsample.scale=0.5", ("upsample.scale: unknown key", "retarget.scale")),
+        ("ik.torque_limit=true", ("ik.torque_limit: unknown key", "ik.torque_limits")),
+        ("upsample.max_gap_s=-1", ("upsample.max_gap_s", "must be a number from 0.001 to 1e+06")),
+        ("upsample.max_gap_s=abc", ("upsample.max_gap_s", "not a TOML value")),
+        ("ik.torque_limits=yes", ("ik.torque_limits", "true or false")),
+        ("upsample.method=spline", ("upsample.method", "one of filtered-slerp, slerp, filter")),
+        ("render.rate_3d_hz=50", ("render.rate_3d_hz", "does not read [render]")),
+        ("upsample", ("is not table.key=value",)),
+    ],
+)
+def test_a_bad_set_is_a_usage_error_naming_the_key(tmp_path: Path, setting: str, fragments: tuple[str, ...]) -> None:
+    report = tmp_path / "r.json"
+    code, _, err = run("verify-limits", str(FIXTURES / "hand_nexus.csv"), "--set", setting, "--report", str(report))
+    assert code == 2, err
+    assert "Traceback" not in err and "--set" in err
+    for fragment in fragments:
+        assert fragment in err, err
+    assert not report.exists()
+
+
+def test_upsample_reads_only_upsample_keys_from_set(tmp_path: Path) -> None:
+    out = tmp_path / "o.csv"
+    args = ("upsample", str(FIXTURES / "hand_nexus.csv"), "--subject", "Hand", "-o", str(out), "-q")
+    code, _, err = run(*args, "--set", "retarget.scale=0.5")
+    assert code == 2 and "does not read [retarget]" in err
+    code, _, err = run(*args, "--set", "upsample.method=slerp", "--set", "upsample.rate_hz=500")
+    assert code == 0, err
+    rows = out.read_text().splitlines()[1:3]
+    assert int(rows[1].split(",")[0]) - int(rows[0].split(",")[0]) == 2_000_000  # 500 Hz
+
+
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [
+        (("--max-gap", "100"), ("--set", "upsample.max_gap_s=100")),
+        (("--no-sync",), ("--set", "upsample.sync=false")),
+        (("--method", "slerp"), ("--set", "upsample.method=slerp")),
+        (("--mirror",), ("--set", "retarget.mirror=true")),
+        (("--anchor", "center"), ("--set", "retarget.anchor=center")),
+        (("--payload-mass", "1.5", "--payload-com", "0,0,0.05"), ("--set", "robot.payload_mass_kg=1.5")),
+        (("--ee-frame", "panda_hand_tcp"), ("--set", "robot.ee_frame=panda_hand_tcp")),
+    ],
+)
+def test_a_moved_option_still_works_with_one_deprecation_line(
+    tmp_path: Path, old: tuple[str, ...], new: tuple[str, ...]
+) -> None:
+    before, err = _report_config(tmp_path, *old)
+    warnings = [line for line in err.splitlines() if "deprecated" in line]
+    assert len(warnings) == (2 if "--payload-com" in old else 1), err
+    assert warnings[0].startswith(f"mirrorkit: warning: {old[0]} is deprecated")
+    assert f"use {new[0]} {new[1]}" in warnings[0], warnings[0]
+    payload = ("--set", "robot.payload_com_m=[0, 0, 0.05]") if "--payload-com" in old else ()
+    after, err = _report_config(tmp_path, *new, *payload)
+    assert err == ""
+    assert before == after
+
+
+def test_joints_out_is_a_flag_in_a_batch(tmp_path: Path) -> None:
+    logs = [str(FIXTURES / "hand_nexus.csv"), str(FIXTURES / "hand_ros1.bag")]
+    out = tmp_path / "out"
+    code, _, err = run("verify-limits", *logs, "--subject", "Hand", "--out-dir", str(out), "--no-advice", "-q", "--joints-out")
+    assert code in (0, 1, 3), err
+    assert sorted(p.name for p in out.glob("*.joints.csv")), list(out.iterdir())
+    code, _, err = run("verify-limits", logs[0], "--subject", "Hand", "--joints-out")
+    assert code == 2 and "--joints-out names the output for one log" in err

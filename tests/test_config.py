@@ -324,3 +324,47 @@ def test_overrides_of_an_unknown_table_break_the_contract() -> None:
 def test_a_missing_file_is_a_config_error(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="cannot read config: No such file or directory"):
         load_upsample(tmp_path / "none.toml")
+
+
+def test_the_table_of_keys_in_docs_cli_md_is_the_one_made_from_keys() -> None:
+    """docs/cli.md's "Config keys" is generated from config.KEYS (python tools/cli_keys.py)."""
+    import importlib.util
+
+    from mirrorkit.config import KEYS, keys_markdown
+
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "cli.md").read_text(encoding="utf-8")
+    assert keys_markdown() in doc
+    spec = importlib.util.spec_from_file_location("cli_keys", Path(__file__).parent.parent / "tools" / "cli_keys.py")
+    assert spec is not None and spec.loader is not None
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    assert tool.rewritten(doc) == doc
+    assert sum(len(keys) for keys in KEYS.values()) == keys_markdown().count("\n") - 2
+    assert all(spec.help for keys in KEYS.values() for spec in keys.values())
+
+
+def test_every_key_has_a_default_of_its_dataclass_within_its_range() -> None:
+    from mirrorkit.config import KEYS, check_value, default
+
+    for table, keys in KEYS.items():
+        for key in keys:
+            value = default(table, key)
+            if table != "limits":
+                check_value(table, key, value)  # the default passes its own check
+    from mirrorkit.recording import DEFAULT_RATE_3D_HZ
+
+    assert default("render", "rate_3d_hz") == DEFAULT_RATE_3D_HZ
+
+
+def test_the_python_api_goes_through_the_same_check_as_set() -> None:
+    import mirrorkit
+    from mirrorkit.config import parse_set
+
+    with pytest.raises(ConfigError, match="max_gap_s must be a number from 0.001"):
+        mirrorkit.load_config(max_gap_s=-1.0)
+    with pytest.raises(ConfigError, match="max_gap_s must be a number from 0.001"):
+        parse_set(["upsample.max_gap_s=-1"])
+    assert parse_set(["upsample.max_gap_s=0.2", "ik.torque_limits=true", "upsample.method=slerp"]) == {
+        "upsample": {"max_gap_s": 0.2, "method": "slerp"},
+        "ik": {"torque_limits": True},
+    }

@@ -219,14 +219,14 @@ def options(draw: st.DrawFn, command: str) -> list[str]:
     """Random option values of the right click type, hostile or not."""
     args: list[str] = []
     pool = [
-        ("--rate", RATES),
+        ("--set", [f"upsample.rate_hz={v}" for v in RATES]),
         ("--v-max", SPEEDS),
         ("--omega-max", SPEEDS),
-        ("--a-max", SPEEDS),
-        ("--alpha-max", SPEEDS),
-        ("--max-gap", SECONDS),
+        ("--set", [f"upsample.a_max_m_s2={v}" for v in SPEEDS]),
+        ("--set", [f"upsample.alpha_max_rad_s2={v}" for v in SPEEDS]),
+        ("--set", [f"upsample.max_gap_s={v}" for v in SECONDS]),
         ("--max-duration", SECONDS),
-        ("--method", ["filtered-slerp", "slerp", "filter"]),
+        ("--set", [f"upsample.method={v}" for v in ("filtered-slerp", "slerp", "filter", "spline")]),
     ]
     select = [("--subject", SUBJECTS), ("--topic", TOPICS), ("--time", ["header", "log"])]
     for name, values in select + (pool if command != "info" else []):

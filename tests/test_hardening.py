@@ -125,7 +125,7 @@ def test_huge_grids_are_refused_with_their_size_and_how_to_cap_them(tmp_path: Pa
         3,
         "the output would hold up to 6,899,001 samples",
         "more than max_samples = 1,000,000",
-        "a lower --rate",
+        "a lower rate (--set upsample.rate_hz=N)",
     )
 
 
@@ -154,7 +154,7 @@ def test_a_two_hour_gap_is_not_filled_and_the_part_before_it_can_be_taken(tmp_pa
         3, "sample 1200", "no valid sample for 7200"
     )
     assert time.monotonic() - began < 10
-    assert "--max-duration 11.99" in line and "--max-gap 7201" in line
+    assert "--max-duration 11.99" in line and "--set upsample.max_gap_s=7201" in line
     ok = mirrorkit("upsample", log, "-o", tmp_path / "x.csv", "--max-duration=11.99", "-q")
     assert ok.code == 0, ok.stderr
     assert len((tmp_path / "x.csv").read_text().splitlines()) < 11_990 + 60_000 + 2
