@@ -210,7 +210,6 @@ def config_options(func: F) -> F:
             "settings",
             metavar="TABLE.KEY=VALUE",
             multiple=True,
-            callback=_parse_settings,
             help="Set one config key, value in TOML syntax (repeatable): --set upsample.max_gap_s=0.2, "
             "--set ik.torque_limits=true. Over --config; an option of the key's own wins over it. "
             "Keys: docs/cli.md, Config keys.",
@@ -226,16 +225,18 @@ _SET_TABLES = {
 }
 
 
-def _parse_settings(ctx: click.Context, param: click.Parameter, value: tuple[str, ...]) -> Any:
-    """``--set`` as ``{table: {key: value}}``; a bad one is a usage error (exit 2) naming the key."""
-    if not value:
+def _parse_settings(command: str, items: tuple[str, ...]) -> dict[str, dict[str, Any]]:
+    """``--set`` as ``{table: {key: value}}``; a bad one is a usage error (exit 2, one line) naming
+    the key (and, for an unknown one, the close ones)."""
+    if not items:
         return {}
     from mirrorkit.config import parse_set
+    from mirrorkit.errors import UsageError
 
     try:
-        return parse_set(value, _SET_TABLES[ctx.info_name or ""])
+        return parse_set(items, _SET_TABLES[command])
     except ConfigError as exc:
-        raise click.BadParameter(exc.one_line(), ctx=ctx, param=param) from None
+        raise UsageError(exc.what, where=f"--set {exc.where}", hint=exc.hint) from None
 
 
 def limit_options(func: F) -> F:
@@ -270,7 +271,9 @@ def robot_options(func: F) -> F:
         _key("--scale", type=float, key="retarget.scale"),
         _key("--up", type=click.Choice(["z", "y"]), key="retarget.up"),
         _key("--place", type=click.Choice(["none", "auto"]), key="retarget.place"),
-        _key("--orientation", type=click.Choice(["full", "scaled", "yaw", "off"]), key="retarget.orientation"),
+        _key(
+            "--orientation", type=click.Choice(["full", "scaled", "yaw", "off"]), key="retarget.orientation"
+        ),
         _key(
             "--rotation-scale",
             type=float,
@@ -313,13 +316,15 @@ def _given(values: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in values.items() if v is not None}
 
 
-def _upsample_overrides(kwargs: dict[str, Any]) -> tuple[dict[str, Any], str | None]:
+def _upsample_overrides(
+    kwargs: dict[str, Any], sets: Mapping[str, Mapping[str, Any]]
+) -> tuple[dict[str, Any], str | None]:
     """Pop the up-sampler's options from a command's kwargs: those given over ``--set``'s
     ``[upsample]`` keys (option > --set), and the ``--limits`` profile."""
     given = _given({k: kwargs.pop(k) for k in UPSAMPLE_KEYS})
     if kwargs.pop("no_sync"):
         given["sync"] = False
-    return {**kwargs.get("settings", {}).get("upsample", {}), **given}, kwargs.pop("limits_profile")
+    return {**sets.get("upsample", {}), **given}, kwargs.pop("limits_profile")
 
 
 def make_selection(kwargs: dict[str, Any]) -> Any:
@@ -351,7 +356,9 @@ def cli(debug: bool) -> None:
 @cli.command()
 @many.logs_argument
 @select_options
-@option_group("Outputs", click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text."))
+@option_group(
+    "Outputs", click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text.")
+)
 @many.many_options()
 @handle_errors
 def info(
@@ -409,7 +416,7 @@ def _numbers(text: str | None, option: str) -> tuple[float, ...] | None:
 
 
 def _verify_config(
-    kwargs: dict[str, Any], config_path: Path | None
+    kwargs: dict[str, Any], config_path: Path | None, sets: Mapping[str, Mapping[str, Any]]
 ) -> Callable[[Mapping[str, Any]], VerifyConfig]:
     """Pop the options of verify-limits and render from a command's kwargs; return the parameters
     in force (:func:`mirrorkit.config.load_verify`) for a log's own settings (a manifest row's:
@@ -418,8 +425,7 @@ def _verify_config(
     default."""
     from mirrorkit.config import load_verify
 
-    upsample, profile = _upsample_overrides(kwargs)
-    sets: dict[str, dict[str, Any]] = kwargs.pop("settings")
+    upsample, profile = _upsample_overrides(kwargs, sets)
     home = kwargs.pop("home")
     if home is not None and "," in home:
         home = _numbers(home, "--home")
@@ -440,7 +446,10 @@ def _verify_config(
         overrides = {
             **{table: values for table, values in sets.items() if table != "render"},
             "upsample": upsample,
-            "robot": {**sets.get("robot", {}), **_given({**robot, "name": settings.get("robot", robot["name"])})},
+            "robot": {
+                **sets.get("robot", {}),
+                **_given({**robot, "name": settings.get("robot", robot["name"])}),
+            },
             "retarget": {**sets.get("retarget", {}), **_given({**retarget, **own})},
         }
         return load_verify(settings.get("config", config_path), overrides, profile=profile)
@@ -529,7 +538,7 @@ def upsample(
     from mirrorkit import pipeline
     from mirrorkit.config import load_upsample
 
-    overrides, profile = _upsample_overrides(kwargs)
+    overrides, profile = _upsample_overrides(kwargs, _parse_settings("upsample", kwargs.pop("settings")))
     params = load_upsample(config_path, overrides, profile=profile)
     selection = make_selection(kwargs)
     if many.is_batch(logs, out_dir, scheduler, manifest):
@@ -593,7 +602,9 @@ def _inputs(log: Path, config_path: Path | None, config: VerifyConfig) -> tuple[
         type=click.Path(path_type=Path),
         help="Write the JSON report here (- : stdout).",
     ),
-    click.option("--json", "json_report", is_flag=True, help="Print the JSON report to stdout (as --report -)."),
+    click.option(
+        "--json", "json_report", is_flag=True, help="Print the JSON report to stdout (as --report -)."
+    ),
     click.option(
         "--markdown", "markdown_path", type=click.Path(path_type=Path), help="Write a Markdown report here."
     ),
@@ -668,15 +679,20 @@ def verify_limits(
     from mirrorkit.batch import verify_to_files
     from mirrorkit.report import summary_text
 
-    if joints_path is not None and str(joints_path) != many.PER_LOG and joints_path.suffix.lower() not in (
-        ".csv",
-        ".mcap",
+    if (
+        joints_path is not None
+        and str(joints_path) != many.PER_LOG
+        and joints_path.suffix.lower()
+        not in (
+            ".csv",
+            ".mcap",
+        )
     ):
         raise click.BadParameter(
             f"{joints_path}: unknown suffix {joints_path.suffix or '(none)'}; use OUT.csv or OUT.mcap",
             param_hint="--joints-out",
         )
-    config_for = _verify_config(kwargs, config_path)
+    config_for = _verify_config(kwargs, config_path, _parse_settings("verify-limits", kwargs.pop("settings")))
     config = config_for({})
     selection = make_selection(kwargs)
     if many.is_batch(logs, out_dir, scheduler, manifest):
@@ -709,7 +725,8 @@ def verify_limits(
     plots_dir = many.single_path("--plots", plots_dir, "DIR")
     joints_path = many.single_path("--joints-out", joints_path, "OUT.csv")
     many.refuse_batch_options(
-        with_joints="--joints writes DIR/<log>.joints.csv with --out-dir; for one log use --joints-out OUT.csv"
+        with_joints="--joints writes DIR/<log>.joints.csv with --out-dir; "
+        "for one log use --joints-out OUT.csv"
     )
     log = logs[0]
     to_stdout = json_report or (report_path is not None and str(report_path) == "-")
@@ -794,10 +811,12 @@ def render(
     from mirrorkit.recording import check_rate_3d
     from mirrorkit.report import checked_part
 
-    render_set = kwargs["settings"].get("render", {})
-    config_for = _verify_config(kwargs, config_path)
+    sets = _parse_settings("render", kwargs.pop("settings"))
+    render_set = sets.get("render", {})
+    config_for = _verify_config(kwargs, config_path, sets)
     config = config_for({})
     selection = make_selection(kwargs)
+    given_3d = render_set.get("rate_3d_hz") if rate_3d_hz is None else rate_3d_hz  # option > --set
     if many.is_batch(logs, out_dir, scheduler, manifest):
         many.refuse(**{"-o/--output": output})
         if out_dir is None:
@@ -805,16 +824,14 @@ def render(
         many.run(
             "render", logs, selection=selection, params=config, out_dir=out_dir, jobs=jobs,
             scheduler=scheduler, skip_existing=skip_existing, force=force, quiet=quiet,
-            options={"rate_3d_hz": render_set.get("rate_3d_hz") if rate_3d_hz is None else rate_3d_hz}, manifest=manifest, params_for=config_for,
+            options={"rate_3d_hz": given_3d}, manifest=manifest, params_for=config_for,
         )  # fmt: skip
         return
     many.refuse_batch_options()
     if output is None:
         raise click.UsageError("Missing option '-o' / '--output'.")
     log = logs[0]
-    render_config = section(
-        "render", load_config(config_path), {**render_set, "rate_3d_hz": rate_3d_hz}, path=config_path
-    )
+    render_config = section("render", load_config(config_path), {"rate_3d_hz": given_3d}, path=config_path)
     rate_3d = check_rate_3d(render_config.get("rate_3d_hz"))
     with Outputs(inputs=_inputs(log, config_path, config), force=force) as outs:
         outs.add(output, "-o", suffixes=(".rrd",))
@@ -890,7 +907,7 @@ def _command_line(ctx: click.Context, drop: tuple[str, ...]) -> list[str]:
             isinstance(param, click.Option) and ctx.get_parameter_source(name) is ParameterSource.COMMANDLINE
         ):
             if name == "settings":
-                argv += _set_tokens(value)
+                argv += [token for item in value for token in ("--set", item)]
             elif param.opts[0] in MOVED:  # as its replacement, not the deprecated spelling
                 argv += _set_tokens({MOVED[param.opts[0]]: _key_value(param.opts[0], value)})
             elif param.is_flag:
@@ -904,16 +921,10 @@ def _command_line(ctx: click.Context, drop: tuple[str, ...]) -> list[str]:
 
 
 def _set_tokens(settings: Mapping[str, Any]) -> list[str]:
-    """``--set`` tokens of ``{table: {key: value}}`` (or ``{"table.key": value}``)."""
+    """``--set`` tokens of ``{"table.key": value}``."""
     from mirrorkit.config import value_text
 
-    flat: dict[str, Any] = {}
-    for name, value in settings.items():
-        if isinstance(value, dict):
-            flat.update({f"{name}.{key}": v for key, v in value.items()})
-        else:
-            flat[name] = value
-    return [token for name, value in flat.items() for token in ("--set", f"{name}={value_text(value)}")]
+    return [token for name, value in settings.items() for token in ("--set", f"{name}={value_text(value)}")]
 
 
 def _token(value: Any) -> str:

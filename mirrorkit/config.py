@@ -137,11 +137,20 @@ KEYS: dict[str, dict[str, Key]] = {
         "outlier_rate_rad_s": _n(_POS, 1e6, "rad/s", inf=True, help="the same for the rotation"),
         "initial_period_s": _n(_POS, 10.0, "s", help="sample period assumed before the first interval"),
         "max_gap_s": _n(1e-3, 1e6, "s", help="longest stretch without data that is filled (Bounds)"),
-        "max_duration_s": _n(1e-3, 1e9, "s", optional=True, unset="the whole log", help="up-sample only the first this many seconds"),
+        "max_duration_s": _n(
+            1e-3,
+            1e9,
+            "s",
+            optional=True,
+            unset="the whole log",
+            help="up-sample only the first this many seconds",
+        ),
         "max_samples": Key("integer", 1, 1e9, help="most output samples of one run (Bounds)"),
     },
     "retarget": {
-        "mode": Key("choice", choices=retarget.MODES, help="displacements from the start, or poses as they are"),
+        "mode": Key(
+            "choice", choices=retarget.MODES, help="displacements from the start, or poses as they are"
+        ),
         "q_base_tracker": Key("numbers", -1.0, 1.0, length=4, help="tracker-to-base rotation (w, x, y, z)"),
         "p_base_tracker": Key("numbers", -1e3, 1e3, "m", length=3, help="tracker origin in the base frame"),
         "scale": _n(*retarget.SCALE_RANGE, help="factor on the hand's displacements"),
@@ -162,10 +171,14 @@ KEYS: dict[str, dict[str, Key]] = {
             help="where the anchor sits from the tool's home, base frame",
         ),
         "place": Key(
-            "choice", choices=retarget.PLACEMENTS, help="auto: the offset and turn where the arm is best conditioned"
+            "choice",
+            choices=retarget.PLACEMENTS,
+            help="auto: the offset and turn where the arm is best conditioned",
         ),
         "orientation": Key(
-            "choice", choices=retarget.ORIENTATIONS, help="hand rotation: all, scaled, about the vertical, none"
+            "choice",
+            choices=retarget.ORIENTATIONS,
+            help="hand rotation: all, scaled, about the vertical, none",
         ),
         "rotation_scale": _n(*retarget.ROTATION_SCALE_RANGE, help="factor on the rotation angle"),
         "time_scale": _n(*retarget.TIME_SCALE_RANGE, help="replay the log this many times slower"),
@@ -173,11 +186,28 @@ KEYS: dict[str, dict[str, Key]] = {
     "robot": {
         "name": Key("text", help="the arm: panda, xarm7, ur5, or a URDF file"),
         "ee_frame": Key("text", optional=True, unset="the built-in robot's", help="tool frame of the URDF"),
-        "srdf": Key("text", optional=True, unset="the built-in robot's, or beside the URDF", help="SRDF file with the named home state"),
-        "home": Key(
-            "text|numbers", -1e3, 1e3, "rad", optional=True, unset="the SRDF's, else the best conditioned", help="an SRDF state name or one value per joint"
+        "srdf": Key(
+            "text",
+            optional=True,
+            unset="the built-in robot's, or beside the URDF",
+            help="SRDF file with the named home state",
         ),
-        "limits_profile": Key("choice", choices=JOINT_PROFILES, optional=True, unset="franka for the Panda, else urdf", help="joint limits: URDF or libfranka"),
+        "home": Key(
+            "text|numbers",
+            -1e3,
+            1e3,
+            "rad",
+            optional=True,
+            unset="the SRDF's, else the best conditioned",
+            help="an SRDF state name or one value per joint",
+        ),
+        "limits_profile": Key(
+            "choice",
+            choices=JOINT_PROFILES,
+            optional=True,
+            unset="franka for the Panda, else urdf",
+            help="joint limits: URDF or libfranka",
+        ),
         "payload_mass_kg": _n(_POS, 1e3, "kg", optional=True, help="mass the tool carries"),
         "payload_com_m": Key(
             "numbers", -10.0, 10.0, "m", optional=True, length=3, help="its centre of mass, tool frame"
@@ -213,19 +243,44 @@ KEYS: dict[str, dict[str, Key]] = {
         "static_step_rad": _n(_POS, 10.0, "rad", help="largest joint step of that solve"),
         "tolerance_m": _n(0.0, 1e-3, "m", help="error below which a sample has converged"),
         "tracking_frequency_rad_s": _n(_POS, 1e4, "rad/s", help="the catch-up loop's frequency"),
-        "null_acceleration_rad_s2": _n(_POS, 1e6, "rad/s^2", help="largest acceleration of the null-space pull"),
+        "null_acceleration_rad_s2": _n(
+            _POS, 1e6, "rad/s^2", help="largest acceleration of the null-space pull"
+        ),
         "tracking_acceleration_max": _n(_POS, 1e6, "m/s^2", help="largest acceleration the catch-up asks"),
         "residual_tol_mm": _n(_POS, 1e6, "mm", help="residual above which a sample is not reached"),
         "residual_tol_deg": _n(_POS, 180.0, "deg", help="the same for the orientation"),
         "torque_limits": Key("bool", help="the joint motion keeps the torque limits too"),
     },
     "dynamics": {
-        "stiffness": Key("numbers", _POS, 1e9, "N*m/rad", optional=True, unset="from natural_frequency_rad_s", help="impedance stiffness per joint"),
-        "damping": Key("numbers", 0.0, 1e9, "N*m*s/rad", optional=True, unset="from damping_ratio", help="impedance damping per joint"),
+        "stiffness": Key(
+            "numbers",
+            _POS,
+            1e9,
+            "N*m/rad",
+            optional=True,
+            unset="from natural_frequency_rad_s",
+            help="impedance stiffness per joint",
+        ),
+        "damping": Key(
+            "numbers",
+            0.0,
+            1e9,
+            "N*m*s/rad",
+            optional=True,
+            unset="from damping_ratio",
+            help="impedance damping per joint",
+        ),
         "natural_frequency_rad_s": _n(1e-3, 1e4, "rad/s", help="natural frequency of the default gains"),
         "damping_ratio": _n(1e-3, 100.0, help="damping ratio of the default damping"),
         "feedforward": Key("bool", help="add the motion's inverse-dynamics torque"),
-        "substeps": Key("integer", 1, 100, optional=True, unset="the fewest that are stable", help="integration substeps per sample"),
+        "substeps": Key(
+            "integer",
+            1,
+            100,
+            optional=True,
+            unset="the fewest that are stable",
+            help="integration substeps per sample",
+        ),
         "max_lag_s": _n(1e-3, 60.0, "s", help="longest time lag searched for"),
     },
     "checks": {
@@ -340,7 +395,7 @@ def _toml_value(text: str, spec: Key) -> Any:
     if any(k in {"text", "choice"} for k in spec.kind.split("|")):
         return text.strip()
     raise ConfigError(
-        f"not a TOML value: {text!r}", hint=f"it is {spec.describe()}, e.g. 0.2, true, [1, 2, 3], \"name\""
+        f"not a TOML value: {text!r}", hint=f'it is {spec.describe()}, e.g. 0.2, true, [1, 2, 3], "name"'
     )
 
 
@@ -371,7 +426,9 @@ def parse_set(items: Iterable[str], tables: Sequence[str] = tuple(KEYS)) -> dict
             raise ConfigError(
                 "unknown key",
                 where=name,
-                hint=("close ones: " + ", ".join(close)) if close else "the keys are in docs/cli.md, Config keys",
+                hint=("close ones: " + ", ".join(close))
+                if close
+                else "the keys are in docs/cli.md, Config keys",
             )
         if table not in tables:
             raise ConfigError(

@@ -866,8 +866,8 @@ def _check_size(stream: PoseStream, par: UpsampleParams) -> None:
         f"the output would hold up to {n:,} samples ({span_s:.6g} s at {par.rate_hz} Hz plus up to "
         f"{MAX_TAIL_S:g} s of tail), more than max_samples = {par.max_samples:,}",
         path=stream.source.path,
-        hint=f"cap it with {cap}a lower rate (--set upsample.rate_hz=N), or raise [upsample] max_samples (memory grows with it, "
-        "docs/cli.md)",
+        hint=f"cap it with {cap}a lower rate (--set upsample.rate_hz=N), or raise [upsample] max_samples "
+        "(memory grows with it, docs/cli.md)",
     )
 
 

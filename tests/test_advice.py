@@ -249,7 +249,7 @@ def test_a_near_singular_home_is_advised_the_well_conditioned_one(tmp_path: Path
     urdf.write_text(load_robot("panda").urdf_path.read_text())
     stretched = "0,0,0,-0.0698,0,0,0"
     args = (str(FIXTURES / "hand_nexus.csv"), "--subject", "Hand", "--config", str(FIXTURES / "demo.toml"))
-    args += ("--robot", str(urdf), "--ee-frame", "panda_hand_tcp")
+    args += ("--robot", str(urdf), "--set", "robot.ee_frame=panda_hand_tcp")
     code, err = _verify(*args, "--home", stretched, "--report", str(tmp_path / "r.json"))
     assert code == 1
     report = json.loads((tmp_path / "r.json").read_text())

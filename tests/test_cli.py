@@ -372,13 +372,14 @@ def test_set_is_over_the_config_file(tmp_path: Path) -> None:
         ("upsample", ("is not table.key=value",)),
     ],
 )
-def test_a_bad_set_is_a_usage_error_naming_the_key(tmp_path: Path, setting: str, fragments: tuple[str, ...]) -> None:
+def test_a_bad_set_is_a_usage_error_naming_the_key(
+    tmp_path: Path, setting: str, fragments: tuple[str, ...]
+) -> None:
     report = tmp_path / "r.json"
-    code, _, err = run("verify-limits", str(FIXTURES / "hand_nexus.csv"), "--set", setting, "--report", str(report))
-    assert code == 2, err
-    assert "Traceback" not in err and "--set" in err
-    for fragment in fragments:
-        assert fragment in err, err
+    code, _, err = run(
+        "verify-limits", str(FIXTURES / "hand_nexus.csv"), "--set", setting, "--report", str(report)
+    )
+    assert_one_line_error(code, err, 2, f"error: --set {setting.partition('=')[0]}", *fragments)
     assert not report.exists()
 
 
@@ -422,7 +423,17 @@ def test_a_moved_option_still_works_with_one_deprecation_line(
 def test_joints_out_is_a_flag_in_a_batch(tmp_path: Path) -> None:
     logs = [str(FIXTURES / "hand_nexus.csv"), str(FIXTURES / "hand_ros1.bag")]
     out = tmp_path / "out"
-    code, _, err = run("verify-limits", *logs, "--subject", "Hand", "--out-dir", str(out), "--no-advice", "-q", "--joints-out")
+    code, _, err = run(
+        "verify-limits",
+        *logs,
+        "--subject",
+        "Hand",
+        "--out-dir",
+        str(out),
+        "--no-advice",
+        "-q",
+        "--joints-out",
+    )
     assert code in (0, 1, 3), err
     assert sorted(p.name for p in out.glob("*.joints.csv")), list(out.iterdir())
     code, _, err = run("verify-limits", logs[0], "--subject", "Hand", "--joints-out")

@@ -334,7 +334,9 @@ def test_the_table_of_keys_in_docs_cli_md_is_the_one_made_from_keys() -> None:
 
     doc = (Path(__file__).resolve().parent.parent / "docs" / "cli.md").read_text(encoding="utf-8")
     assert keys_markdown() in doc
-    spec = importlib.util.spec_from_file_location("cli_keys", Path(__file__).parent.parent / "tools" / "cli_keys.py")
+    spec = importlib.util.spec_from_file_location(
+        "cli_keys", Path(__file__).parent.parent / "tools" / "cli_keys.py"
+    )
     assert spec is not None and spec.loader is not None
     tool = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(tool)
@@ -360,9 +362,9 @@ def test_the_python_api_goes_through_the_same_check_as_set() -> None:
     import mirrorkit
     from mirrorkit.config import parse_set
 
-    with pytest.raises(ConfigError, match="max_gap_s must be a number from 0.001"):
+    with pytest.raises(ConfigError, match=r"max_gap_s must be a number from 0\.001"):
         mirrorkit.load_config(max_gap_s=-1.0)
-    with pytest.raises(ConfigError, match="max_gap_s must be a number from 0.001"):
+    with pytest.raises(ConfigError, match=r"max_gap_s must be a number from 0\.001"):
         parse_set(["upsample.max_gap_s=-1"])
     assert parse_set(["upsample.max_gap_s=0.2", "ik.torque_limits=true", "upsample.method=slerp"]) == {
         "upsample": {"max_gap_s": 0.2, "method": "slerp"},

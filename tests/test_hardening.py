@@ -88,13 +88,16 @@ def wide_head(extra: int) -> str:
     [
         ("--v-max=1e-300", "v_max_m_s"),
         ("--omega-max=1e-12", "omega_max_rad_s"),
-        ("--a-max=1e-300", "a_max_m_s2"),
-        ("--alpha-max=1e-300", "alpha_max_rad_s2"),
+        ("--set=upsample.a_max_m_s2=1e-300", "a_max_m_s2"),
+        ("--set=upsample.alpha_max_rad_s2=1e-300", "alpha_max_rad_s2"),
     ],
 )
 def test_tiny_limits_are_refused_naming_the_option(tmp_path: Path, option: str, key: str) -> None:
     out = mirrorkit("upsample", NEXUS, "-o", tmp_path / "x.csv", option)
-    out.error(3, f"{option.split('=')[0]} must be a number from 1e-06")
+    if option.startswith("--set"):  # a usage error naming the key
+        out.error(2, f"--set upsample.{key}: {key} must be a number from 1e-06")
+    else:
+        out.error(3, f"{option.split('=')[0]} must be a number from 1e-06")
     # The same value from a config file names the file and the key.
     cfg = write(tmp_path / "c.toml", f"[upsample]\n{key} = {option.split('=')[1]}\n")
     out = mirrorkit("upsample", NEXUS, "-o", tmp_path / "x.csv", "--config", cfg)
@@ -114,8 +117,8 @@ def test_the_lowest_limits_end_the_tail_within_its_bound(tmp_path: Path) -> None
 
 @pytest.mark.parametrize("rate", ["1000000000", "2000000"])
 def test_huge_rates_are_refused_naming_the_option(tmp_path: Path, rate: str) -> None:
-    out = mirrorkit("upsample", NEXUS, "-o", tmp_path / "x.csv", "--rate", rate)
-    out.error(3, f"--rate must be a whole number from 1 to 100000 [Hz], got {rate}")
+    out = mirrorkit("upsample", NEXUS, "-o", tmp_path / "x.csv", "--set", f"upsample.rate_hz={rate}")
+    out.error(2, f"--set upsample.rate_hz: rate_hz must be a whole number from 1 to 100000 [Hz], got {rate}")
 
 
 def test_huge_grids_are_refused_with_their_size_and_how_to_cap_them(tmp_path: Path) -> None:
@@ -184,12 +187,13 @@ def test_no_input_of_ten_megabytes_takes_a_gigabyte(tmp_path: Path) -> None:
     deep = foxglove_mcap(tmp_path / "deep.mcap", [b"[" * 9_000_000])
     assert max(p.stat().st_size for p in (padded, wide, years, deep)) <= 10_000_000
     out = str(tmp_path / "x.csv")
+    rate = write(tmp_path / "rate.toml", "[upsample]\nrate_hz = 2000000\n")
     cases = [
         ["info", str(padded)],
         ["upsample", str(padded), "-o", out, "--force", "-q"],
         ["info", str(wide)],
         ["upsample", str(years), "-o", out, "--force", "-q"],
-        ["upsample", str(NEXUS), "-o", out, "--force", "-q", "--rate", "2000000"],
+        ["upsample", str(NEXUS), "-o", out, "--force", "-q", "--config", str(rate)],
         ["upsample", str(NEXUS), "-o", out, "--force", "-q", "--v-max", "1e-6"],
         ["info", str(deep)],
     ]
@@ -626,9 +630,14 @@ def test_a_toml_file_with_a_byte_order_mark_is_read(tmp_path: Path) -> None:
 
 def test_render_refuses_a_3d_rate_of_1e_300(tmp_path: Path) -> None:
     out = mirrorkit(
-        "render", tracker_csv(tmp_path / "t.csv"), "-o", tmp_path / "x.rrd", "--3d-rate", "1e-300"
+        "render",
+        tracker_csv(tmp_path / "t.csv"),
+        "-o",
+        tmp_path / "x.rrd",
+        "--set",
+        "render.rate_3d_hz=1e-300",
     )
-    out.error(3, "--3d-rate must be a number from 0.01 to 1e+06 [Hz], got 1e-300")
+    out.error(2, "--set render.rate_3d_hz: rate_3d_hz must be a number from 0.01 to 1e+06 [Hz], got 1e-300")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv"]
 
 
@@ -637,22 +646,26 @@ def test_render_refuses_a_3d_rate_of_1e_300(tmp_path: Path) -> None:
 
 def test_a_one_joint_arm_is_refused_with_the_reason(tmp_path: Path) -> None:
     urdf = chain_urdf(tmp_path / "one.urdf", joints=1)
-    out = mirrorkit("verify-limits", tracker_csv(tmp_path / "t.csv"), "--robot", urdf, "--ee-frame", "tool")
+    out = mirrorkit(
+        "verify-limits", tracker_csv(tmp_path / "t.csv"), "--robot", urdf, "--set", "robot.ee_frame=tool"
+    )
     out.error(3, f"{urdf}: 1 joint moves the frame 'tool' (j1)", "needs at least 6")
 
 
 def test_a_six_joint_urdf_is_checked(tmp_path: Path) -> None:
     urdf = chain_urdf(tmp_path / "six.urdf")
     report = tmp_path / "r.json"
-    out = mirrorkit("verify-limits", tracker_csv(tmp_path / "t.csv"), "--robot", urdf, "--ee-frame", "tool",
-                    "--report", report, "-q")  # fmt: skip
+    out = mirrorkit("verify-limits", tracker_csv(tmp_path / "t.csv"), "--robot", urdf,
+                    "--set", "robot.ee_frame=tool", "--report", report, "-q")  # fmt: skip
     assert out.code in (0, 1), out.stderr
     assert json.loads(report.read_text())["robot"]["joints"] == [f"j{j}" for j in range(1, 7)]
 
 
 def test_a_link_and_a_joint_of_one_name_select_the_link() -> None:
     urdf = example_robot_data_file("robots/so_arm_description/urdf/so100.urdf")
-    out = mirrorkit("verify-limits", FIXTURES / "hand_tracker.csv", "--robot", urdf, "--ee-frame", "gripper")
+    out = mirrorkit(
+        "verify-limits", FIXTURES / "hand_tracker.csv", "--robot", urdf, "--set", "robot.ee_frame=gripper"
+    )
     # The link 'gripper' is found (the joint of that name no longer trips Pinocchio); its arm is short.
     out.error(3, "5 joints move the frame 'gripper' (shoulder_pan, shoulder_lift", "needs at least 6")
 
@@ -660,8 +673,8 @@ def test_a_link_and_a_joint_of_one_name_select_the_link() -> None:
 def test_the_xarm7_urdf_gives_a_report_of_plain_json(tmp_path: Path) -> None:
     urdf = example_robot_data_file("robots/xarm_description/urdf/xarm7.urdf")
     report = tmp_path / "r.json"
-    out = mirrorkit("verify-limits", tracker_csv(tmp_path / "t.csv"), "--robot", urdf, "--ee-frame", "link7",
-                    "--report", report, "-q")  # fmt: skip
+    out = mirrorkit("verify-limits", tracker_csv(tmp_path / "t.csv"), "--robot", urdf,
+                    "--set", "robot.ee_frame=link7", "--report", report, "-q")  # fmt: skip
     assert out.code in (0, 1), out.stderr
     assert "inf" not in report.read_text().replace("info", "")
 
@@ -678,7 +691,7 @@ def test_a_zero_or_missing_urdf_limit_names_the_file_the_joint_and_the_fix(
 ) -> None:
     urdf = chain_urdf(tmp_path / "zero.urdf", limit=limit)
     log = tracker_csv(tmp_path / "t.csv")
-    out = mirrorkit("verify-limits", log, "--robot", urdf, "--ee-frame", "tool")
+    out = mirrorkit("verify-limits", log, "--robot", urdf, "--set", "robot.ee_frame=tool")
     key = {"velocity": "dq_max", "effort": "tau_max"}[attribute]
     out.error(
         3,
@@ -686,19 +699,25 @@ def test_a_zero_or_missing_urdf_limit_names_the_file_the_joint_and_the_fix(
         f'<limit {attribute}="..."/> > 0 in the URDF, or set [limits] {key}',
     )
     cfg = write(tmp_path / "c.toml", f"[limits]\n{key} = 2.0\n")
-    fixed = mirrorkit("verify-limits", log, "--robot", urdf, "--ee-frame", "tool", "--config", cfg, "-q")
+    fixed = mirrorkit(
+        "verify-limits", log, "--robot", urdf, "--set", "robot.ee_frame=tool", "--config", cfg, "-q"
+    )
     assert fixed.code in (0, 1), fixed.stderr
 
 
 def test_a_missing_urdf_limit_is_urdfdoms_reason_in_one_line(tmp_path: Path) -> None:
     urdf = chain_urdf(tmp_path / "none.urdf", limit='velocity="1"')
-    out = mirrorkit("verify-limits", tracker_csv(tmp_path / "t.csv"), "--robot", urdf, "--ee-frame", "tool")
+    out = mirrorkit(
+        "verify-limits", tracker_csv(tmp_path / "t.csv"), "--robot", urdf, "--set", "robot.ee_frame=tool"
+    )
     out.error(3, f"{urdf}: cannot parse the URDF", "joint [j1]: limit has no effort", "check the URDF's XML")
 
 
 def test_a_massless_arm_is_a_model_error(tmp_path: Path) -> None:
     urdf = chain_urdf(tmp_path / "light.urdf", mass="0")
-    out = mirrorkit("verify-limits", tracker_csv(tmp_path / "t.csv"), "--robot", urdf, "--ee-frame", "tool")
+    out = mirrorkit(
+        "verify-limits", tracker_csv(tmp_path / "t.csv"), "--robot", urdf, "--set", "robot.ee_frame=tool"
+    )
     out.error(3, str(urdf), "mass matrix is singular", "<inertial>")
 
 
@@ -713,8 +732,8 @@ def test_urdf_parse_errors_are_one_line(tmp_path: Path) -> None:
             str(FIXTURES / "hand_tracker.csv"),
             "--robot",
             str(urdf),
-            "--ee-frame",
-            "a",
+            "--set",
+            "robot.ee_frame=a",
         ],
         capture_output=True,
         text=True,
@@ -731,14 +750,18 @@ def test_srdf_errors_name_the_srdf(tmp_path: Path) -> None:
     urdf = chain_urdf(tmp_path / "six.urdf")
     log = tracker_csv(tmp_path / "t.csv")
     garbage = write(tmp_path / "bad.srdf", "garbage")
-    base = ("verify-limits", log, "--robot", urdf, "--ee-frame", "tool")
-    mirrorkit(*base, "--srdf", garbage).error(3, f"{garbage}:line 1, column 1: the SRDF is not well-formed")
+    base = ("verify-limits", log, "--robot", urdf, "--set", "robot.ee_frame=tool")
+    mirrorkit(*base, "--set", f"robot.srdf={garbage}").error(
+        3, f"{garbage}:line 1, column 1: the SRDF is not well-formed"
+    )
     states = write(tmp_path / "s.srdf", "<robot name='chain'><group_state name='up' group='g'>"
                    "<joint name='j1' value='0.5'/></group_state></robot>")  # fmt: skip
-    mirrorkit(*base, "--srdf", states, "--home", "nope").error(
+    mirrorkit(*base, "--set", f"robot.srdf={states}", "--home", "nope").error(
         3, f"{states}: no state 'nope' in the SRDF", "up"
     )
-    mirrorkit(*base, "--home", "nope").error(3, f"{urdf}: no SRDF, so no state 'nope'", "--srdf")
+    mirrorkit(*base, "--home", "nope").error(
+        3, f"{urdf}: no SRDF, so no state 'nope'", "--set robot.srdf=FILE"
+    )
 
 
 # --- messages --------------------------------------------------------------------------------------

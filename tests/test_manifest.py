@@ -306,9 +306,11 @@ def test_the_manifest_columns_are_the_long_options(tmp_path: Path) -> None:
     """Every column but ``log`` is an option of verify-limits (``_`` for ``-``)."""
     from click.testing import CliRunner
 
+    from mirrorkit.cli.main import MOVED
+
     text = CliRunner().invoke(cli, ["verify-limits", "--help"], terminal_width=200).stdout
-    for column in COLUMNS[1:]:
-        assert f"--{column.replace('_', '-')}" in text
+    for column in COLUMNS[1:]:  # or an option that moved to --set (mirror), still working
+        assert f"--{column.replace('_', '-')}" in text or f"--{column.replace('_', '-')}" in MOVED
 
 
 def test_upsample_takes_each_logs_config_and_selection_from_the_manifest(tmp_path: Path) -> None:

@@ -98,7 +98,16 @@ def failing(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     tool_z = quat.multiply(quat.multiply(r0, np.array([0.0, 0, 0, 1])), quat.conjugate(r0))[1:]
     turn = np.column_stack([np.cos(angle / 2), np.sin(angle / 2)[:, None] * tool_z[None, :]])
     cmd = _command(d / "fast.csv", np.tile(p0, (t.size, 1)), quat.multiply(turn, np.tile(q0, (t.size, 1))))
-    args = ["verify-limits", str(cmd), "--omega-max", "5", "--alpha-max", "50", "--quiet", "--no-advice"]
+    args = [
+        "verify-limits",
+        str(cmd),
+        "--omega-max",
+        "5",
+        "--set",
+        "upsample.alpha_max_rad_s2=50",
+        "--quiet",
+        "--no-advice",
+    ]
     out = {"cmd": cmd, "dir": d, "args": args}  # type: ignore[dict-item]
     outputs = {"--report": "r.json", "--markdown": "r.md", "--plots": "figures", "--html": "r.html"}
     result = CliRunner().invoke(cli, [*args, *(x for k, v in outputs.items() for x in (k, str(d / v)))])

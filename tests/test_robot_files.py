@@ -19,7 +19,15 @@ from mirrorkit.robot import example_robot_data_file, load_robot
 PANDA = example_robot_data_file("robots/panda_description/urdf/panda.urdf")
 PANDA_SRDF = example_robot_data_file("robots/panda_description/srdf/panda.srdf")
 LOG = FIXTURES / "hand_nexus.csv"
-VERIFY = ("verify-limits", str(LOG), "--subject", "Hand", "--ee-frame", "panda_hand_tcp", "--no-advice")
+VERIFY = (
+    "verify-limits",
+    str(LOG),
+    "--subject",
+    "Hand",
+    "--set",
+    "robot.ee_frame=panda_hand_tcp",
+    "--no-advice",
+)
 
 
 def _panda(tmp_path: Path, text: str | bytes, name: str = "panda.urdf") -> Path:

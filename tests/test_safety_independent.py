@@ -272,9 +272,9 @@ def run_cli(*args: str | Path) -> tuple[int, str, str]:
 def limit_args(spec: Spec) -> list[str]:
     args = ["--omega-max", repr(spec.omega_max), "--v-max", repr(spec.v_max)]
     if spec.alpha_max is not None:
-        args += ["--alpha-max", repr(spec.alpha_max)]
+        args += ["--set", f"upsample.alpha_max_rad_s2={spec.alpha_max!r}"]
     if spec.a_max is not None:
-        args += ["--a-max", repr(spec.a_max)]
+        args += ["--set", f"upsample.a_max_m_s2={spec.a_max!r}"]
     return args
 
 
@@ -710,7 +710,7 @@ REAL_LOGS = (
     ("nav2_turtlebot.mcap", ("--topic", "/odom")),
     ("nav2_turtlebot.mcap", ("--topic", "/amcl_pose")),
     # 889 s: at 200 Hz to keep the suite short (the joint motion's limits hold at any step).
-    ("ROS_example.bag", ("--topic", "groundtruth", "--rate", "200")),
+    ("ROS_example.bag", ("--topic", "groundtruth", "--set", "upsample.rate_hz=200")),
 )
 
 
@@ -727,7 +727,9 @@ def test_real_recordings_give_an_executable_joint_motion(
     )
     assert code in (0, 1), err
     t, q, _, tau = read_joints_csv(joints)
-    assert_executable(t, q, tau, panda, stride=97, period_ns=PERIOD_NS * (5 if "--rate" in select else 1))
+    assert_executable(
+        t, q, tau, panda, stride=97, period_ns=PERIOD_NS * (5 if "upsample.rate_hz=200" in select else 1)
+    )
     report = json.loads(report_path.read_text())
     checks = checks_by_id(report)
     for cid in ("joint_position", "joint_velocity", "joint_acceleration", "joint_jerk"):

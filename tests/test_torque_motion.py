@@ -143,7 +143,7 @@ REAL_LOGS = (
     ("tf_example.bag", ()),
     ("nav2_turtlebot.mcap", ("--topic", "/odom")),
     ("nav2_turtlebot.mcap", ("--topic", "/amcl_pose")),
-    ("ROS_example.bag", ("--topic", "groundtruth", "--rate", "200")),
+    ("ROS_example.bag", ("--topic", "groundtruth", "--set", "upsample.rate_hz=200")),
 )
 
 

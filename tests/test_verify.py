@@ -86,7 +86,15 @@ def test_too_fast_a_wrist_turn_is_followed_within_the_limits_and_its_demand_name
     tool_z = quat.multiply(quat.multiply(R0, np.array([0.0, 0, 0, 1])), quat.conjugate(R0))[1:]
     q = quat.multiply(_axis_angle(tool_z, angle), np.tile(q0, (t.size, 1)))
     cmd = _command(tmp_path, "fast.csv", np.tile(p0, (t.size, 1)), q)
-    code, _ = _run(str(cmd), "--omega-max", "5", "--alpha-max", "50", "--report", str(tmp_path / "r.json"))
+    code, _ = _run(
+        str(cmd),
+        "--omega-max",
+        "5",
+        "--set",
+        "upsample.alpha_max_rad_s2=50",
+        "--report",
+        str(tmp_path / "r.json"),
+    )
     assert code == 1
     report = _report(tmp_path / "r.json")
     # The executed joints stay within their velocity limit: the arm falls behind instead.
@@ -135,10 +143,10 @@ def test_joints_out_match_fk_and_rnea_recomputed_with_pinocchio(tmp_path: Path, 
         "1",
         "--v-max",
         "0.5",
-        "--alpha-max",
-        "10",
-        "--a-max",
-        "5",
+        "--set",
+        "upsample.alpha_max_rad_s2=10",
+        "--set",
+        "upsample.a_max_m_s2=5",
         "--report",
         str(tmp_path / "r.json"),
         "--joints-out",
@@ -208,7 +216,7 @@ def test_report_is_deterministic_and_outputs_are_not_overwritten(tmp_path: Path)
 
 
 def test_a_wrong_tool_frame_lists_the_frames() -> None:
-    code, err = _run(str(FIXTURES / "hand_ros1.bag"), "--ee-frame", "gripper")
+    code, err = _run(str(FIXTURES / "hand_ros1.bag"), "--set", "robot.ee_frame=gripper")
     assert code == 3
     assert "gripper" in err and "panda_hand_tcp" in err
     assert len(err.strip().splitlines()) == 1
