@@ -36,6 +36,7 @@ from mirrorkit.checks import SINGULARITY_FAIL, SINGULARITY_WARN
 from mirrorkit.errors import ConfigError
 from mirrorkit.limit_profiles import CARTESIAN_PROFILES, JOINT_PROFILES
 from mirrorkit.payload import Payload
+from mirrorkit.upsampling import METHODS
 
 if TYPE_CHECKING:
     from mirrorkit.dynamics import ImpedanceParams
@@ -126,7 +127,7 @@ KEYS: dict[str, dict[str, Key]] = {
         "a_max_m_s2": _n(_POS, 1e6, "m/s^2", optional=True, help="linear acceleration limit"),
         "method": Key(
             "choice",
-            choices=("filtered-slerp", "slerp", "filter"),
+            choices=METHODS,
             help="both stages, SLERP only, or the filter on the raw targets",
         ),
         "sync": Key("bool", help="position and orientation arrive together"),

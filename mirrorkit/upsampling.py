@@ -52,16 +52,6 @@ MAX_SAMPLES = 50_000_000
 MAX_TAIL_S = 60.0
 
 
-def _positive(name: str, value: Any, *, allow_inf: bool = False) -> None:
-    ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
-    if ok:
-        v = float(value)
-        ok = v > 0.0 and (math.isfinite(v) or (allow_inf and v == math.inf))
-    if not ok:
-        more = " (or inf to switch it off)" if allow_inf else ""
-        raise ConfigError(f"{name} must be a finite number > 0{more}, got {value!r}", where=name)
-
-
 @dataclass(frozen=True)
 class UpsampleParams:
     """Parameters of the up-sampler.
@@ -114,27 +104,8 @@ class UpsampleParams:
                 where="rate_hz",
                 hint="e.g. 1000, 500, 250, 200 or 100",
             )
-        for name in ("omega_max_rad_s", "v_max_m_s", "K", "tau", "D", "initial_period_s"):
-            _positive(name, getattr(self, name))
-        for name in ("alpha_max_rad_s2", "a_max_m_s2"):
-            if getattr(self, name) is not None:
-                _positive(name, getattr(self, name))
-        for name in ("outlier_speed_m_s", "outlier_rate_rad_s"):
-            _positive(name, getattr(self, name), allow_inf=True)
-        _positive("max_gap_s", self.max_gap_s)
-        if self.max_duration_s is not None:
-            _positive("max_duration_s", self.max_duration_s)
-        if isinstance(self.max_samples, bool) or not isinstance(self.max_samples, (int, np.integer)):
-            raise ConfigError(
-                f"max_samples must be a whole number, got {self.max_samples!r}", where="max_samples"
-            )
-        _positive("max_samples", self.max_samples)
-        if self.method not in METHODS:
-            raise ConfigError(
-                f"unknown method {self.method!r}", where="method", hint="use one of " + ", ".join(METHODS)
-            )
-        if not isinstance(self.sync, (bool, np.bool_)):
-            raise ConfigError(f"sync must be true or false, got {self.sync!r}", where="sync")
+        # Each key's type and range is checked once, by mirrorkit.config.KEYS, on every way in (the
+        # config file, --set, the options, mirrorkit.load_config); here only what spans keys.
         if self.omega_max_rad_s * self.period_ns * 1e-9 >= math.pi / 2:
             raise ConfigError(
                 f"omega_max_rad_s = {self.omega_max_rad_s!r} turns more than π/2 per output tick at "

@@ -99,7 +99,7 @@ def test_tiny_limits_are_refused_naming_the_option(tmp_path: Path, option: str, 
     else:
         out.error(3, f"{option.split('=')[0]} must be a number from 1e-06")
     # The same value from a config file names the file and the key.
-    cfg = write(tmp_path / "c.toml", f"[upsample]\n{key} = {option.split('=')[1]}\n")
+    cfg = write(tmp_path / "c.toml", f"[upsample]\n{key} = {option.rpartition('=')[2]}\n")
     out = mirrorkit("upsample", NEXUS, "-o", tmp_path / "x.csv", "--config", cfg)
     out.error(3, f"c.toml: [upsample] {key} must be a number from 1e-06")
     assert not (tmp_path / "x.csv").exists() and leftovers(tmp_path) == []

@@ -104,9 +104,13 @@ def test_defaults_are_critically_damped() -> None:
     ],
 )
 def test_invalid_parameters_raise_config_error(kwargs: dict[str, object]) -> None:
+    """Every way in checks them: the config's keys (one home, config.KEYS), then what spans keys."""
+    from mirrorkit.config import load_upsample
+
     with pytest.raises(ConfigError) as info:
-        UpsampleParams(**kwargs)  # type: ignore[arg-type]
-    assert info.value.where is not None and info.value.where in str(info.value)
+        load_upsample(None, kwargs)
+    named = info.value.where or info.value.what  # the key given, or D for the filter's bound on K, tau
+    assert any(key in named for key in (*kwargs, "D")), info.value
 
 
 def test_damping_below_critical_names_the_bound() -> None:
