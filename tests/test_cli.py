@@ -438,3 +438,32 @@ def test_joints_out_is_a_flag_in_a_batch(tmp_path: Path) -> None:
     assert sorted(p.name for p in out.glob("*.joints.csv")), list(out.iterdir())
     code, _, err = run("verify-limits", logs[0], "--subject", "Hand", "--joints-out")
     assert code == 2 and "--joints-out names the output for one log" in err
+
+
+def _documented_command_lines() -> list[tuple[str, str, list[str]]]:
+    """Every ``mirrorkit COMMAND ...`` line of README.md and docs/*.md (with its continuation
+    lines): (file, command, its ``--options``)."""
+    import re
+
+    root = Path(__file__).resolve().parent.parent
+    found = []
+    for doc in [root / "README.md", *sorted((root / "docs").glob("*.md"))]:
+        text = re.sub(r"\\\n\s*", " ", doc.read_text(encoding="utf-8"))
+        for match in re.finditer(r"mirrorkit (info|upsample|verify-limits|render|warmup)\b([^\n`|]*)", text):
+            options = re.findall(r"(?<![\w-])(--[a-z0-9][a-z0-9-]*)", match.group(2))
+            found.append((doc.name, match.group(1), options))
+    return found
+
+
+def test_every_documented_command_line_uses_options_the_command_has() -> None:
+    """README.md and docs/*.md: each option of each command line shown is one of the command's,
+    and not one of the spellings that moved to --set (those are in docs/cli.md's table only)."""
+    lines = _documented_command_lines()
+    assert len(lines) > 30
+    for doc, command, options in lines:
+        params = cli.commands[command].params  # type: ignore[attr-defined]
+        known = {o for p in params for o in (*p.opts, *p.secondary_opts)} | {"--help"}
+        hidden = {o for p in params if getattr(p, "hidden", False) for o in (*p.opts, *p.secondary_opts)}
+        for option in options:
+            assert option in known, f"{doc}: mirrorkit {command} ... {option}: no such option"
+            assert option not in hidden, f"{doc}: mirrorkit {command} ... {option}: moved, use --set"
