@@ -467,3 +467,24 @@ def test_every_documented_command_line_uses_options_the_command_has() -> None:
         for option in options:
             assert option in known, f"{doc}: mirrorkit {command} ... {option}: no such option"
             assert option not in hidden, f"{doc}: mirrorkit {command} ... {option}: moved, use --set"
+
+
+def test_the_advice_repeats_set_and_writes_a_moved_option_as_its_set() -> None:
+    """The command lines the advice prints (cli.main._command_line) repeat each --set and give a
+    moved option as its --set replacement, so that they run without a deprecation line."""
+    from mirrorkit.cli.main import VERIFY_OUTPUT_OPTIONS, _command_line
+
+    command = cli.commands["verify-limits"]  # type: ignore[attr-defined]
+    args = ["log.csv", "--set", "ik.torque_limits=true", "--max-gap", "5", "--no-sync", "--scale", "0.5"]
+    args += ["--report", "r.json"]
+    runner = CliRunner()
+    with runner.isolation():
+        ctx = command.make_context("verify-limits", args)
+        argv = _command_line(ctx, drop=VERIFY_OUTPUT_OPTIONS)
+    assert argv[:3] == ["mirrorkit", "verify-limits", "log.csv"]
+    assert "--max-gap" not in argv and "--no-sync" not in argv and "--report" not in argv
+    pairs = {(argv[i], argv[i + 1]) for i in range(len(argv) - 1)}
+    assert ("--set", "ik.torque_limits=true") in pairs
+    assert ("--set", "upsample.max_gap_s=5") in pairs
+    assert ("--set", "upsample.sync=false") in pairs
+    assert ("--scale", "0.5") in pairs
