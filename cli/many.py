@@ -29,7 +29,11 @@ def logs_argument(func: F) -> F:
 BATCH_PARAMETERS = ("out_dir", "jobs", "scheduler", "skip_existing", "manifest")
 
 
-def many_options(*extra: Callable[[F], F]) -> Callable[[F], F]:
+#: A decorator that adds options to a command.
+Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
+
+
+def many_options(*extra: Decorator) -> Decorator:
     """The MANY options (docs/cli.md), declared here once: one "Batch" group in each command's
     help, with the command's own batch-only options ``extra`` (``--format``) after them."""
     return option_group(
