@@ -173,6 +173,21 @@ def _moved(*decls: str, **attrs: Any) -> Callable[[F], F]:
     return click.option(*decls, hidden=True, callback=_warn_moved, **attrs)
 
 
+#: ``--force`` and ``--quiet``, in each command's Outputs group.
+OUTPUT_HANDLING = (
+    click.option("--force", is_flag=True, help="Overwrite existing outputs."),
+    click.option("--quiet", "-q", is_flag=True, help="No progress bar or summary on stderr."),
+)
+
+
+def _path_or_flag(option: str, name: str, help_text: str) -> many.Decorator:
+    """An output of one log (``--html OUT.html``) that is a flag in a batch (``--html``: per log in
+    --out-dir, :func:`many.per_log_flag`)."""
+    return click.option(
+        option, name, is_flag=False, flag_value=many.PER_LOG, type=click.Path(path_type=Path), help=help_text
+    )
+
+
 def select_options(func: F) -> F:
     """The SELECT options (docs/cli.md), shared by every command that reads a log."""
     return option_group(
@@ -499,8 +514,7 @@ def _print_upsample_summary(run: UpsampleRun[UpsampleSummary], params: UpsampleP
 @option_group(
     "Outputs",
     click.option("-o", "--output", type=click.Path(path_type=Path), help="OUT.csv, OUT.npz or OUT.mcap."),
-    click.option("--force", is_flag=True, help="Overwrite existing outputs."),
-    click.option("--quiet", "-q", is_flag=True, help="No progress bar or summary on stderr."),
+    *OUTPUT_HANDLING,
 )
 @many.many_options(
     click.option(
@@ -608,38 +622,28 @@ def _inputs(log: Path, config_path: Path | None, config: VerifyConfig) -> tuple[
     click.option(
         "--markdown", "markdown_path", type=click.Path(path_type=Path), help="Write a Markdown report here."
     ),
-    click.option(
+    _path_or_flag(
         "--html",
         "html_path",
-        is_flag=False,
-        flag_value=many.PER_LOG,
-        type=click.Path(path_type=Path),
-        help="Write the report as one self-contained HTML file, figures inline; in a batch a flag: "
+        "Write the report as one self-contained HTML file, figures inline; in a batch a flag: "
         "DIR/<log>.report.html.",
     ),
-    click.option(
+    _path_or_flag(
         "--plots",
         "plots_dir",
-        is_flag=False,
-        flag_value=many.PER_LOG,
-        type=click.Path(path_type=Path),
-        help="Write SVG figures into this folder (made if missing), linked from --markdown; in a batch a "
+        "Write SVG figures into this folder (made if missing), linked from --markdown; in a batch a "
         "flag: DIR/<log>.figures/.",
     ),
-    click.option(
+    _path_or_flag(
         "--joints-out",
         "joints_path",
-        is_flag=False,
-        flag_value=many.PER_LOG,
-        type=click.Path(path_type=Path),
-        help="Write the joint trajectory: OUT.csv, or OUT.mcap (sensor_msgs/JointState on /joint_states); "
+        "Write the joint trajectory: OUT.csv, or OUT.mcap (sensor_msgs/JointState on /joint_states); "
         "in a batch a flag: DIR/<log>.joints.csv.",
     ),
     click.option(
         "--no-advice", "no_advice", is_flag=True, help="On failure, do not search for settings that pass."
     ),
-    click.option("--force", is_flag=True, help="Overwrite existing outputs."),
-    click.option("--quiet", "-q", is_flag=True, help="No progress bar or summary on stderr."),
+    *OUTPUT_HANDLING,
     click.option("--joints", "with_joints", is_flag=True, hidden=True, callback=_warn_joints),
 )
 @many.many_options()
@@ -776,8 +780,7 @@ def verify_limits(
 @option_group(
     "Outputs",
     click.option("-o", "--output", type=click.Path(path_type=Path), help="OUT.rrd"),
-    click.option("--force", is_flag=True, help="Overwrite existing outputs."),
-    click.option("--quiet", "-q", is_flag=True, help="No progress bar or summary on stderr."),
+    *OUTPUT_HANDLING,
     _moved("--3d-rate", "rate_3d_hz", type=float),
 )
 @many.many_options()
