@@ -207,7 +207,15 @@ def test_a_log_of_a_batch_gets_the_bytes_of_a_single_run(tmp_path: Path, strict:
     out = tmp_path / "out"
     out.mkdir()
     code, _, err = run(
-        "verify-limits", log, "--config", str(config), "--out-dir", str(out), "--joints", "--no-advice", "-q"
+        "verify-limits",
+        log,
+        "--config",
+        str(config),
+        "--out-dir",
+        str(out),
+        "--joints-out",
+        "--no-advice",
+        "-q",
     )
     assert code == (1 if strict else 0), err
     for name, path in one.items():

@@ -562,7 +562,9 @@ def test_render_on_the_command_line_streams_and_says_what_it_wrote(tmp_path: Pat
     from hostile import mirrorkit
 
     out = tmp_path / "x.rrd"
-    done = mirrorkit("render", LOG, "--subject", "Hand", "--scale", "0.5", "--mirror", "-o", out)
+    done = mirrorkit(
+        "render", LOG, "--subject", "Hand", "--scale", "0.5", "--set", "retarget.mirror=true", "-o", out
+    )
     assert done.code in (0, 1), done.stderr  # 1: a check failed, the recording is written
     assert done.stderr.startswith(f"wrote {out} (") and "checks " in done.stderr
     assert "/arm/joints/panda_joint1" in Recording(out).temporal

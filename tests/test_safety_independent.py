@@ -703,7 +703,14 @@ REAL_LOGS = (
     ("pyomeca_markers.csv", ("--markers", "Daphnee:STYLr,Daphnee:INDEX,Daphnee:LATH")),
     (
         "pyomeca_markers.csv",
-        ("--markers", "Daphnee:STYLr,Daphnee:INDEX,Daphnee:LATH", "--mirror", "--scale", "0.3"),
+        (
+            "--markers",
+            "Daphnee:STYLr,Daphnee:INDEX,Daphnee:LATH",
+            "--set",
+            "retarget.mirror=true",
+            "--scale",
+            "0.3",
+        ),
     ),
     ("tf_example.bag", ()),
     ("tf_example_ros2", ()),

@@ -136,7 +136,8 @@ def test_joints_out_match_fk_and_rnea_recomputed_with_pinocchio(tmp_path: Path, 
         str(FIXTURES / "hand_nexus.csv"),
         "--subject",
         "Hand",
-        "--mirror",
+        "--set",
+        "retarget.mirror=true",
         "--scale",
         "0.5",
         "--omega-max",
@@ -207,7 +208,7 @@ def test_fk_of_the_joints_reproduces_the_command_within_the_reported_residual(
 
 
 def test_report_is_deterministic_and_outputs_are_not_overwritten(tmp_path: Path) -> None:
-    args = [str(FIXTURES / "hand_ros1.bag"), "--mirror", "--scale", "0.3"]
+    args = [str(FIXTURES / "hand_ros1.bag"), "--set", "retarget.mirror=true", "--scale", "0.3"]
     _run(*args, "--report", str(tmp_path / "a.json"))
     _run(*args, "--report", str(tmp_path / "b.json"))
     assert (tmp_path / "a.json").read_bytes() == (tmp_path / "b.json").read_bytes()
