@@ -1,9 +1,9 @@
-"""Parameters: one TOML file holds them all; command-line options override it.
+"""Parameters: one TOML file holds them all; ``--set TABLE.KEY=VALUE`` and options override it.
 
 :func:`load_upsample` (``mirrorkit upsample``) and :func:`load_verify` (``verify-limits``,
-``render``) own the precedence, key by key: an option given > the config file > a profile
-(``--limits franka``) > the dataclass's default. The command line passes only the options the user
-gave.
+``render``) own the precedence, key by key: the overrides > the config file > a profile
+(``--limits franka``) > the dataclass's default. The command line passes as overrides the options
+the user gave over the ``--set`` values (:func:`parse_set`): an option > ``--set`` > the file.
 
 The file has one table per stage, whose keys are the fields of that stage's parameter dataclass::
 
@@ -14,8 +14,11 @@ The file has one table per stage, whose keys are the fields of that stage's para
     [robot]               # robot name/URDF, ee_frame, home, limits overrides (verify-limits)
 
 Unknown tables or keys are errors (a typo must not silently fall back to a default). Every key has a
-type and a range (:data:`KEYS`, listed in docs/cli.md); a value outside it is an error naming the
-key, whichever command reads the file and whether the value comes from the file or an option.
+type, a range, a unit and a meaning in one place (:data:`KEYS`; its default is its dataclass
+field's, :func:`default`), from which the check, the options' help (:func:`option_help`) and the
+table of docs/cli.md (:func:`keys_markdown`) are made; a value outside it is an error naming the
+key, whichever command reads the file and whether the value comes from the file, ``--set``, an
+option or :func:`mirrorkit.load_config`.
 """
 
 from __future__ import annotations
