@@ -488,3 +488,22 @@ def test_the_advice_repeats_set_and_writes_a_moved_option_as_its_set() -> None:
     assert ("--set", "upsample.max_gap_s=5") in pairs
     assert ("--set", "upsample.sync=false") in pairs
     assert ("--scale", "0.5") in pairs
+
+
+def test_set_reaches_every_log_of_a_batch_under_a_manifest_row(tmp_path: Path) -> None:
+    """--set is part of the command line each log's parameters are made from; a manifest row's own
+    setting still wins over it."""
+    manifest = tmp_path / "m.csv"
+    nexus, bag = FIXTURES / "hand_nexus.csv", FIXTURES / "hand_ros1.bag"
+    manifest.write_text(f"log,subject,scale\n{nexus},Hand,0.25\n{bag},,\n")
+    out = tmp_path / "out"
+    code, _, err = run(
+        "verify-limits", "--manifest", str(manifest), "--out-dir", str(out), "--no-advice", "-q", "--jobs", "1",
+        "--set", "retarget.scale=0.2", "--set", "ik.torque_limits=true",
+    )  # fmt: skip
+    assert code in (0, 1), err
+    configs = {p.name: json.loads(p.read_text())["config"] for p in out.glob("*.report.json")}
+    assert len(configs) == 2, list(out.iterdir())
+    scales = sorted(c["retarget"]["scale"] for c in configs.values())
+    assert scales == [0.2, 0.25]
+    assert all(c["ik"]["torque_limits"] is True for c in configs.values())
