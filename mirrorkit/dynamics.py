@@ -73,7 +73,8 @@ def inverse_dynamics(robot: Robot, q: npt.ArrayLike, dq: npt.ArrayLike, ddq: npt
 
 @dataclass(frozen=True)
 class ImpedanceParams:
-    """Joint impedance controller of the rollout.
+    """Joint impedance controller of the rollout (the ``[dynamics]`` table; each field's type and
+    range is checked once, by :data:`mirrorkit.config.KEYS`, on every way in).
 
     Attributes:
         stiffness: K per joint [N·m/rad], or None: K_i = m_i ω_n², with m_i = 1/(M⁻¹)_ii the smallest
@@ -97,12 +98,6 @@ class ImpedanceParams:
     feedforward: bool = True
     substeps: int | None = None
     max_lag_s: float = 1.0
-
-    def __post_init__(self) -> None:
-        if not (self.natural_frequency_rad_s > 0.0 and self.damping_ratio > 0.0 and self.max_lag_s > 0.0):
-            raise ConfigError("impedance natural frequency, damping ratio and max lag must be positive")
-        if self.substeps is not None and self.substeps < 1:
-            raise ConfigError(f"substeps must be at least 1, got {self.substeps}")
 
 
 @dataclass(frozen=True, eq=False)

@@ -55,7 +55,8 @@ IntArray = npt.NDArray[np.int64]
 
 @dataclass(frozen=True)
 class IKParams:
-    """Parameters of the solver.
+    """Parameters of the solver (the ``[ik]`` table; each field's type and range is checked once,
+    by :data:`mirrorkit.config.KEYS`, on every way in).
 
     Attributes:
         iterations: Gauss–Newton steps per sample (warm-started; 2 converge to < 1 µm at 1 kHz).
@@ -97,26 +98,6 @@ class IKParams:
     residual_tol_mm: float = 1.0
     residual_tol_deg: float = 1.0
     torque_limits: bool = False
-
-    def __post_init__(self) -> None:
-        if self.iterations < 1 or self.static_iterations < 1:
-            raise ConfigError("IK iterations must be at least 1")
-        for name in (
-            "rotation_weight_m_per_rad",
-            "damping_max_m",
-            "tracking_frequency_rad_s",
-            "tracking_acceleration_max",
-            "null_acceleration_rad_s2",
-            "singular_region_m",
-            "static_step_rad",
-            "residual_tol_mm",
-            "residual_tol_deg",
-        ):
-            if not getattr(self, name) > 0.0:
-                raise ConfigError(f"IK parameter {name} must be positive, got {getattr(self, name)}")
-        for name in ("null_gain_per_s", "limit_gain_per_s", "limit_margin_rad", "tolerance_m"):
-            if not getattr(self, name) >= 0.0:
-                raise ConfigError(f"IK parameter {name} must be non-negative, got {getattr(self, name)}")
 
     def kernel_params(self) -> _ik_kernel.SolverParams:
         """The parameters as the kernel takes them (the tracking loop's gains from its frequency)."""

@@ -498,8 +498,8 @@ def test_set_reaches_every_log_of_a_batch_under_a_manifest_row(tmp_path: Path) -
     manifest.write_text(f"log,subject,scale\n{nexus},Hand,0.25\n{bag},,\n")
     out = tmp_path / "out"
     code, _, err = run(
-        "verify-limits", "--manifest", str(manifest), "--out-dir", str(out), "--no-advice", "-q", "--jobs", "1",
-        "--set", "retarget.scale=0.2", "--set", "ik.torque_limits=true",
+        "verify-limits", "--manifest", str(manifest), "--out-dir", str(out), "--no-advice", "-q",
+        "--jobs", "1", "--set", "retarget.scale=0.2", "--set", "ik.torque_limits=true",
     )  # fmt: skip
     assert code in (0, 1), err
     configs = {p.name: json.loads(p.read_text())["config"] for p in out.glob("*.report.json")}

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from mirrorkit import _kinematics_kernel
 from mirrorkit._joint_limits_kernel import BY_POSITION
+from mirrorkit.config import load_verify
 from mirrorkit.errors import ConfigError, InputError, NotWithinLimits
 from mirrorkit.ik import IKParams, JointTrajectory, solve_ik
 from mirrorkit.robot import Robot, forward_kinematics, load_robot
@@ -288,8 +289,8 @@ def test_bad_inputs_are_input_errors(panda: Robot) -> None:
         solve_ik(panda, [0], [p0, p0], [w0])
     with pytest.raises(InputError, match="unit"):
         solve_ik(panda, [0], [p0], [2 * w0])
-    with pytest.raises(ConfigError):
-        IKParams(iterations=0)
+    with pytest.raises(ConfigError, match="iterations must be a whole number from 1"):
+        load_verify(None, {"ik": {"iterations": 0}})  # each key's range has one home: config.KEYS
     with pytest.raises(NotWithinLimits, match="outside the joint limits") as outside:
         solve_ik(panda, [0], [p0], [w0], q_init=np.zeros(7))
     # Joint 4 of the Panda cannot be straight: its range is -3.07..-0.07 rad.
