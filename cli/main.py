@@ -819,7 +819,9 @@ def render(
     config_for = _verify_config(kwargs, config_path, sets)
     config = config_for({})
     selection = make_selection(kwargs)
-    given_3d = render_set.get("rate_3d_hz") if rate_3d_hz is None else rate_3d_hz  # option > --set
+    # [render] rate_3d_hz: the option > --set > the file, for one log and for a batch alike.
+    given_3d = render_set.get("rate_3d_hz") if rate_3d_hz is None else rate_3d_hz
+    render_config = section("render", load_config(config_path), {"rate_3d_hz": given_3d}, path=config_path)
     if many.is_batch(logs, out_dir, scheduler, manifest):
         many.refuse(**{"-o/--output": output})
         if out_dir is None:
@@ -827,14 +829,13 @@ def render(
         many.run(
             "render", logs, selection=selection, params=config, out_dir=out_dir, jobs=jobs,
             scheduler=scheduler, skip_existing=skip_existing, force=force, quiet=quiet,
-            options={"rate_3d_hz": given_3d}, manifest=manifest, params_for=config_for,
+            options={"rate_3d_hz": render_config.get("rate_3d_hz")}, manifest=manifest, params_for=config_for,
         )  # fmt: skip
         return
     many.refuse_batch_options()
     if output is None:
         raise click.UsageError("Missing option '-o' / '--output'.")
     log = logs[0]
-    render_config = section("render", load_config(config_path), {"rate_3d_hz": given_3d}, path=config_path)
     rate_3d = check_rate_3d(render_config.get("rate_3d_hz"))
     with Outputs(inputs=_inputs(log, config_path, config), force=force) as outs:
         outs.add(output, "-o", suffixes=(".rrd",))

@@ -507,3 +507,31 @@ def test_set_reaches_every_log_of_a_batch_under_a_manifest_row(tmp_path: Path) -
     scales = sorted(c["retarget"]["scale"] for c in configs.values())
     assert scales == [0.2, 0.25]
     assert all(c["ik"]["torque_limits"] is True for c in configs.values())
+
+
+def test_render_takes_its_3d_rate_from_set_and_a_batch_from_the_file(tmp_path: Path) -> None:
+    """[render] rate_3d_hz: --set for one log (the deprecated --3d-rate the same), the config file's
+    for a batch too (a batch read only the option before)."""
+    log = str(FIXTURES / "hand_nexus.csv")
+    sizes = {}
+    for name, args in {
+        "default": (),
+        "set": ("--set", "render.rate_3d_hz=5"),
+        "moved": ("--3d-rate", "5"),
+    }.items():
+        code, _, err = run(
+            "render", log, "--subject", "Hand", "-o", str(tmp_path / f"{name}.rrd"), "-q", *args
+        )
+        assert code in (0, 1), err
+        sizes[name] = (tmp_path / f"{name}.rrd").stat().st_size
+    # The arm's transforms at 5 Hz instead of 100 Hz: some 0.3 MB less (the plots keep every sample).
+    assert abs(sizes["set"] - sizes["moved"]) < 20_000 < 100_000 < sizes["default"] - sizes["set"], sizes
+    cfg = tmp_path / "slow.toml"
+    cfg.write_text("[render]\nrate_3d_hz = 5.0\n")
+    for name, args in {"plain": (), "file": ("--config", str(cfg))}.items():
+        code, _, err = run(
+            "render", log, "--subject", "Hand", "--out-dir", str(tmp_path / name), "-q", "--jobs", "1", *args
+        )
+        assert code in (0, 1), err
+    (plain,), (slow,) = (list((tmp_path / n).glob("*.rrd")) for n in ("plain", "file"))
+    assert plain.stat().st_size - slow.stat().st_size > 100_000
