@@ -138,12 +138,19 @@ REAL_LOGS = (
     ("pyomeca_markers.csv", ("--markers", "Daphnee:STYLr,Daphnee:INDEX,Daphnee:LATH")),
     (
         "pyomeca_markers.csv",
-        ("--markers", "Daphnee:STYLr,Daphnee:INDEX,Daphnee:LATH", "--mirror", "--scale", "0.3"),
+        (
+            "--markers",
+            "Daphnee:STYLr,Daphnee:INDEX,Daphnee:LATH",
+            "--set",
+            "retarget.mirror=true",
+            "--scale",
+            "0.3",
+        ),
     ),
     ("tf_example.bag", ()),
     ("nav2_turtlebot.mcap", ("--topic", "/odom")),
     ("nav2_turtlebot.mcap", ("--topic", "/amcl_pose")),
-    ("ROS_example.bag", ("--topic", "groundtruth", "--rate", "200")),
+    ("ROS_example.bag", ("--topic", "groundtruth", "--set", "upsample.rate_hz=200")),
 )
 
 

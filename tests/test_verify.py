@@ -86,7 +86,15 @@ def test_too_fast_a_wrist_turn_is_followed_within_the_limits_and_its_demand_name
     tool_z = quat.multiply(quat.multiply(R0, np.array([0.0, 0, 0, 1])), quat.conjugate(R0))[1:]
     q = quat.multiply(_axis_angle(tool_z, angle), np.tile(q0, (t.size, 1)))
     cmd = _command(tmp_path, "fast.csv", np.tile(p0, (t.size, 1)), q)
-    code, _ = _run(str(cmd), "--omega-max", "5", "--alpha-max", "50", "--report", str(tmp_path / "r.json"))
+    code, _ = _run(
+        str(cmd),
+        "--omega-max",
+        "5",
+        "--set",
+        "upsample.alpha_max_rad_s2=50",
+        "--report",
+        str(tmp_path / "r.json"),
+    )
     assert code == 1
     report = _report(tmp_path / "r.json")
     # The executed joints stay within their velocity limit: the arm falls behind instead.
@@ -128,17 +136,18 @@ def test_joints_out_match_fk_and_rnea_recomputed_with_pinocchio(tmp_path: Path, 
         str(FIXTURES / "hand_nexus.csv"),
         "--subject",
         "Hand",
-        "--mirror",
+        "--set",
+        "retarget.mirror=true",
         "--scale",
         "0.5",
         "--omega-max",
         "1",
         "--v-max",
         "0.5",
-        "--alpha-max",
-        "10",
-        "--a-max",
-        "5",
+        "--set",
+        "upsample.alpha_max_rad_s2=10",
+        "--set",
+        "upsample.a_max_m_s2=5",
         "--report",
         str(tmp_path / "r.json"),
         "--joints-out",
@@ -199,7 +208,7 @@ def test_fk_of_the_joints_reproduces_the_command_within_the_reported_residual(
 
 
 def test_report_is_deterministic_and_outputs_are_not_overwritten(tmp_path: Path) -> None:
-    args = [str(FIXTURES / "hand_ros1.bag"), "--mirror", "--scale", "0.3"]
+    args = [str(FIXTURES / "hand_ros1.bag"), "--set", "retarget.mirror=true", "--scale", "0.3"]
     _run(*args, "--report", str(tmp_path / "a.json"))
     _run(*args, "--report", str(tmp_path / "b.json"))
     assert (tmp_path / "a.json").read_bytes() == (tmp_path / "b.json").read_bytes()
@@ -208,7 +217,7 @@ def test_report_is_deterministic_and_outputs_are_not_overwritten(tmp_path: Path)
 
 
 def test_a_wrong_tool_frame_lists_the_frames() -> None:
-    code, err = _run(str(FIXTURES / "hand_ros1.bag"), "--ee-frame", "gripper")
+    code, err = _run(str(FIXTURES / "hand_ros1.bag"), "--set", "robot.ee_frame=gripper")
     assert code == 3
     assert "gripper" in err and "panda_hand_tcp" in err
     assert len(err.strip().splitlines()) == 1
@@ -315,7 +324,7 @@ def test_limits_the_motion_holds_say_where_the_arm_ran_at_them(tmp_path: Path, p
     """joint_position/velocity/acceleration/jerk are held by construction: the report says so, with
     the share of the duration and the stretches where the arm ran at the limit (the joints file
     shows it there), not a margin of 0.1 %; the batch's worst margins leave them out."""
-    from mirrorkit.batch import row_from_report
+    from mirrorkit.batch.jobs import row_from_report
 
     code, _ = _run(
         str(FIXTURES / "hand_nexus.csv"),

@@ -17,12 +17,28 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
+import cloup
+from cloup import option_group
 
 from mirrorkit.core.errors import ConfigError, Interrupted, MirrorkitError
-from mirrorkit.core.limit_profiles import CARTESIAN_PROFILES, FRANKA_CARTESIAN_LIMITS
 from mirrorkit.core.signals import stop_on_signals
 
 from . import many
+from .options import (
+    MOVED,
+    OUTPUT_HANDLING,
+    config_options,
+    key_value,
+    limit_options,
+    make_selection,
+    moved,
+    parse_settings,
+    path_or_flag,
+    robot_options,
+    select_options,
+    upsample_overrides,
+    verify_config,
+)
 from .progress import progress_bar
 
 if TYPE_CHECKING:
@@ -94,49 +110,7 @@ def handle_errors(func: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
-def select_options(func: F) -> F:
-    """The SELECT options (docs/cli.md), shared by every command that reads a log."""
-    options = [
-        click.option("--topic", help="Bag or MCAP topic."),
-        click.option("--frame", help="TF child frame (with /tf or /tf_static)."),
-        click.option("--parent", help="TF parent frame, with --frame."),
-        click.option(
-            "--subject",
-            help="VICON subject or segment, OptiTrack rigid body (Subject:Segment or either part).",
-        ),
-        click.option(
-            "--markers", help="Comma-separated VICON or OptiTrack markers to fit a rigid body to (3 or more)."
-        ),
-        click.option(
-            "--time",
-            "time_source",
-            type=click.Choice(["header", "log"]),
-            default="header",
-            show_default=True,
-            help="Stamps from message headers (log time where zero) or the bag's log time.",
-        ),
-    ]
-    for option in reversed(options):
-        func = option(func)
-    return func
-
-
-def make_selection(kwargs: dict[str, Any]) -> Any:
-    """Pop the SELECT options from a command's kwargs into a :class:`mirrorkit.core.stream.Selection`."""
-    from mirrorkit.core.stream import Selection
-
-    markers = kwargs.pop("markers")
-    return Selection(
-        topic=kwargs.pop("topic"),
-        frame=kwargs.pop("frame"),
-        parent=kwargs.pop("parent"),
-        subject=kwargs.pop("subject"),
-        markers=tuple(m.strip() for m in markers.split(",") if m.strip()) if markers else (),
-        time=kwargs.pop("time_source"),
-    )
-
-
-@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
+@cloup.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
 @click.option("--debug", is_flag=True, help="Show tracebacks of errors.")
 @click.version_option(package_name="mirrorkit")
 def cli(debug: bool) -> None:
@@ -150,8 +124,10 @@ def cli(debug: bool) -> None:
 @cli.command()
 @many.logs_argument
 @select_options
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text.")
-@many.many_options
+@option_group(
+    "Outputs", click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of text.")
+)
+@many.many_options()
 @handle_errors
 def info(
     logs: tuple[Path, ...],
@@ -164,6 +140,10 @@ def info(
     **kwargs: Any,
 ) -> None:
     """Show the streams of LOG and the timing, gaps and findings of the selected one.
+
+    \b
+    Example:
+      mirrorkit info fixtures/hand_nexus.csv --subject Hand
 
     With --json, a failure prints {"error": {...}} on stdout (the fields of the error line) as well.
     With several logs (or --out-dir): a summary of each (and DIR/<log>.info.json); with --json, the
@@ -191,186 +171,6 @@ def info(
         click.echo(json.dumps(inspection.to_json(), indent=2))
     else:
         click.echo(format_info(inspection.to_json()))
-
-
-def upsample_options(func: F) -> F:
-    """Options of the up-sampler (docs/cli.md); None means "from the config file or the default"."""
-    franka = FRANKA_CARTESIAN_LIMITS
-    options = [
-        click.option("--rate", "rate_hz", type=int, help="Output rate [Hz], must divide 1e9 (default 1000)."),
-        click.option(
-            "--omega-max", "omega_max_rad_s", type=float, help="Angular speed limit [rad/s] (default 2)."
-        ),
-        click.option("--v-max", "v_max_m_s", type=float, help="Linear speed limit [m/s] (default 1)."),
-        click.option(
-            "--alpha-max", "alpha_max_rad_s2", type=float, help="Angular acceleration limit [rad/s^2]."
-        ),
-        click.option("--a-max", "a_max_m_s2", type=float, help="Linear acceleration limit [m/s^2]."),
-        click.option(
-            "--limits",
-            "limits_profile",
-            type=click.Choice(list(CARTESIAN_PROFILES)),
-            help=f"libfranka's published limits: Cartesian {franka['v_max_m_s']:g} m/s, "
-            f"{franka['a_max_m_s2']:g} m/s^2, {franka['omega_max_rad_s']:g} rad/s, "
-            f"{franka['alpha_max_rad_s2']:g} rad/s^2 (and, for verify-limits, its joint limits).",
-        ),
-        click.option(
-            "--method",
-            type=click.Choice(["filtered-slerp", "slerp", "filter"]),
-            help="filtered-slerp (default), slerp (stage 1 only) or filter (stage 2 on the raw signal).",
-        ),
-        click.option(
-            "--no-sync", "no_sync", is_flag=True, help="Position and orientation take their own time."
-        ),
-        click.option(
-            "--max-gap",
-            "max_gap_s",
-            type=float,
-            help="Longest stretch without data that is filled [s] (default 300); a longer one is an error.",
-        ),
-        click.option(
-            "--max-duration",
-            "max_duration_s",
-            type=float,
-            help="Up-sample only the first this many seconds of the log [s].",
-        ),
-        click.option(
-            "--config", "config_path", type=click.Path(path_type=Path), help="TOML file of parameters."
-        ),
-        click.option("--force", is_flag=True, help="Overwrite existing outputs."),
-        click.option("--quiet", "-q", is_flag=True, help="No progress bar or summary on stderr."),
-    ]
-    for option in reversed(options):
-        func = option(func)
-    return func
-
-
-def robot_options(func: F) -> F:
-    """Options of the robot and the retargeting (verify-limits, render)."""
-    options = [
-        click.option("--robot", help="panda (default), xarm7, ur5, or a URDF file."),
-        click.option("--ee-frame", help="Tool frame of the URDF (default per built-in robot)."),
-        click.option("--srdf", type=click.Path(path_type=Path), help="SRDF with the named home state."),
-        click.option("--home", help="Home: an SRDF state name or comma-separated joint values [rad]."),
-        click.option(
-            "--payload-mass", "payload_mass_kg", type=float, help="Mass the tool carries [kg] (default none)."
-        ),
-        click.option(
-            "--payload-com",
-            "payload_com_m",
-            help="Its centre of mass in the tool frame: x,y,z [m] (default the tool's origin).",
-        ),
-        click.option(
-            "--payload-inertia",
-            "payload_inertia_kg_m2",
-            help="Its inertia about the centre of mass, tool axes: 9 values, column-major [kg*m^2] "
-            "(default a point mass).",
-        ),
-        click.option(
-            "--mirror/--no-mirror", default=None, help="Mirror the motion (operator facing the robot)."
-        ),
-        click.option("--scale", type=float, help="Scale of the hand's displacements (default 1)."),
-        click.option("--up", type=click.Choice(["z", "y"]), help="The tracker's vertical axis (default z)."),
-        click.option(
-            "--anchor",
-            type=click.Choice(["first", "center"]),
-            help="Hand position put at the tool's home: the first sample (default) or the motion's centre.",
-        ),
-        click.option(
-            "--place",
-            type=click.Choice(["none", "auto"]),
-            help="auto: choose the offset and the turn about the vertical where the arm is best conditioned.",
-        ),
-        click.option(
-            "--orientation",
-            type=click.Choice(["full", "scaled", "yaw", "off"]),
-            help="Hand rotation: all of it (default), scaled, only about the vertical, or none.",
-        ),
-        click.option(
-            "--rotation-scale",
-            type=float,
-            help="Factor on the rotation angle, 0-1 (implies --orientation scaled when not given).",
-        ),
-        click.option("--time-scale", type=float, help="Replay the log this many times slower, 1-100."),
-    ]
-    for option in reversed(options):
-        func = option(func)
-    return func
-
-
-#: The up-sampler's options, under their ``[upsample]`` keys (``--no-sync`` is ``sync = false``).
-UPSAMPLE_KEYS = (
-    "rate_hz",
-    "omega_max_rad_s",
-    "v_max_m_s",
-    "alpha_max_rad_s2",
-    "a_max_m_s2",
-    "method",
-    "max_gap_s",
-    "max_duration_s",
-)
-#: The retargeting options, under their ``[retarget]`` keys.
-RETARGET_KEYS = ("mirror", "scale", "up", "anchor", "place", "orientation", "rotation_scale", "time_scale")
-
-
-def _given(values: dict[str, Any]) -> dict[str, Any]:
-    """The options the user gave (Click leaves the others None)."""
-    return {k: v for k, v in values.items() if v is not None}
-
-
-def _upsample_overrides(kwargs: dict[str, Any]) -> tuple[dict[str, Any], str | None]:
-    """Pop the up-sampler's options from a command's kwargs: those given, and the ``--limits``
-    profile."""
-    given = _given({k: kwargs.pop(k) for k in UPSAMPLE_KEYS})
-    if kwargs.pop("no_sync"):
-        given["sync"] = False
-    return given, kwargs.pop("limits_profile")
-
-
-def _numbers(text: str | None, option: str) -> tuple[float, ...] | None:
-    """Comma-separated numbers of an option, or None when it was not given."""
-    if text is None:
-        return None
-    try:
-        return tuple(float(x) for x in text.split(","))
-    except ValueError:
-        raise click.BadParameter(f"not a list of numbers: {text}", param_hint=option) from None
-
-
-def _verify_config(
-    kwargs: dict[str, Any], config_path: Path | None
-) -> Callable[[Mapping[str, Any]], VerifyConfig]:
-    """Pop the options of verify-limits and render from a command's kwargs; return the parameters
-    in force (:func:`mirrorkit.config.load_verify`) for a log's own settings (a manifest row's:
-    ``config``, the retargeting keys, ``robot``; ``{}`` for none), which override the options."""
-    from mirrorkit.config import load_verify
-
-    upsample, profile = _upsample_overrides(kwargs)
-    home = kwargs.pop("home")
-    if home is not None and "," in home:
-        home = _numbers(home, "--home")
-    srdf = kwargs.pop("srdf")
-    robot = {
-        "name": kwargs.pop("robot"),
-        "ee_frame": kwargs.pop("ee_frame"),
-        "srdf": None if srdf is None else str(srdf),
-        "home": home,
-        "payload_mass_kg": kwargs.pop("payload_mass_kg"),
-        "payload_com_m": _numbers(kwargs.pop("payload_com_m"), "--payload-com"),
-        "payload_inertia_kg_m2": _numbers(kwargs.pop("payload_inertia_kg_m2"), "--payload-inertia"),
-    }
-    retarget = {key: kwargs.pop(key) for key in RETARGET_KEYS}
-
-    def config_for(settings: Mapping[str, Any]) -> VerifyConfig:
-        own = {key: settings[key] for key in RETARGET_KEYS if key in settings}
-        overrides = {
-            "upsample": upsample,
-            "robot": _given({**robot, "name": settings.get("robot", robot["name"])}),
-            "retarget": _given({**retarget, **own}),
-        }
-        return load_verify(settings.get("config", config_path), overrides, profile=profile)
-
-    return config_for
 
 
 def _delay_text(st: UpsampleStats, params: UpsampleParams) -> str:
@@ -410,17 +210,23 @@ def _print_upsample_summary(run: UpsampleRun[UpsampleSummary], params: UpsampleP
 @cli.command()
 @many.logs_argument
 @select_options
-@click.option("-o", "--output", type=click.Path(path_type=Path), help="OUT.csv, OUT.npz or OUT.mcap.")
-@click.option(
-    "--format",
-    "fmt",
-    type=click.Choice(["csv", "npz", "mcap"]),
-    default="csv",
-    show_default=True,
-    help="With --out-dir: the type of DIR/<log>.<format>.",
+@limit_options
+@config_options
+@option_group(
+    "Outputs",
+    click.option("-o", "--output", type=click.Path(path_type=Path), help="OUT.csv, OUT.npz or OUT.mcap."),
+    *OUTPUT_HANDLING,
 )
-@upsample_options
-@many.many_options
+@many.many_options(
+    click.option(
+        "--format",
+        "fmt",
+        type=click.Choice(["csv", "npz", "mcap"]),
+        default="csv",
+        show_default=True,
+        help="With --out-dir: the type of DIR/<log>.<format>.",
+    )
+)
 @handle_errors
 def upsample(
     logs: tuple[Path, ...],
@@ -438,12 +244,16 @@ def upsample(
 ) -> None:
     """Up-sample LOG to a smooth, velocity-limited command (filtered SLERP) and write it to OUT.
 
+    \b
+    Example:
+      mirrorkit upsample fixtures/hand_nexus.csv --subject Hand -o hand_1khz.csv --omega-max 2
+
     Several logs (or folders of logs) go to --out-dir DIR, as DIR/<log>.<format>.
     """
     from mirrorkit import pipeline
     from mirrorkit.config import load_upsample
 
-    overrides, profile = _upsample_overrides(kwargs)
+    overrides, profile = upsample_overrides(kwargs, parse_settings("upsample", kwargs.pop("settings")))
     params = load_upsample(config_path, overrides, profile=profile)
     selection = make_selection(kwargs)
     if many.is_batch(logs, out_dir, scheduler, manifest):
@@ -477,6 +287,17 @@ def upsample(
         click.echo(f"wrote {output}", err=True)
 
 
+def _warn_joints(ctx: click.Context, param: click.Parameter, value: bool) -> bool:
+    """``--joints`` (a batch's DIR/<log>.joints.csv) is ``--joints-out`` given as a flag now."""
+    if value:
+        click.echo(
+            "mirrorkit: warning: --joints is deprecated and will be removed in the next release; use "
+            "--joints-out (as a flag in a batch: DIR/<log>.joints.csv)",
+            err=True,
+        )
+    return value
+
+
 def _inputs(log: Path, config_path: Path | None, config: VerifyConfig) -> tuple[str | Path | None, ...]:
     """Every file a verify run reads: no output may be one of them."""
     return (log, config_path, config.robot.name, config.robot.srdf)
@@ -486,55 +307,54 @@ def _inputs(log: Path, config_path: Path | None, config: VerifyConfig) -> tuple[
 @many.logs_argument
 @select_options
 @robot_options
-@upsample_options
-@click.option(
-    "--report",
-    "report_path",
-    type=click.Path(path_type=Path),
-    help="Write the JSON report here (- : stdout).",
+@limit_options
+@config_options
+@option_group(
+    "Outputs",
+    click.option(
+        "--report",
+        "report_path",
+        type=click.Path(path_type=Path),
+        help="Write the JSON report here (- : stdout).",
+    ),
+    click.option(
+        "--json", "json_report", is_flag=True, help="Print the JSON report to stdout (as --report -)."
+    ),
+    click.option(
+        "--markdown", "markdown_path", type=click.Path(path_type=Path), help="Write a Markdown report here."
+    ),
+    path_or_flag(
+        "--html",
+        "html_path",
+        "Write the report as one self-contained HTML file, figures inline; in a batch a flag: "
+        "DIR/<log>.report.html.",
+    ),
+    path_or_flag(
+        "--plots",
+        "plots_dir",
+        "Write SVG figures into this folder (made if missing), linked from --markdown; in a batch a "
+        "flag: DIR/<log>.figures/.",
+    ),
+    path_or_flag(
+        "--joints-out",
+        "joints_path",
+        "Write the joint trajectory: OUT.csv, or OUT.mcap (sensor_msgs/JointState on /joint_states); "
+        "in a batch a flag: DIR/<log>.joints.csv.",
+    ),
+    click.option(
+        "--foxglove",
+        "foxglove_path",
+        type=click.Path(path_type=Path),
+        help="Write OUT.mcap for Foxglove's 3D panel: /robot_description, /tf, /tf_static, /joint_states, "
+        "the command and the input.",
+    ),
+    click.option(
+        "--no-advice", "no_advice", is_flag=True, help="On failure, do not search for settings that pass."
+    ),
+    *OUTPUT_HANDLING,
+    click.option("--joints", "with_joints", is_flag=True, hidden=True, callback=_warn_joints),
 )
-@click.option("--json", "json_report", is_flag=True, help="Print the JSON report to stdout (as --report -).")
-@click.option(
-    "--markdown", "markdown_path", type=click.Path(path_type=Path), help="Write a Markdown report here."
-)
-@click.option(
-    "--plots",
-    "plots_dir",
-    is_flag=False,
-    flag_value=many.PER_LOG,
-    type=click.Path(path_type=Path),
-    help="Write SVG figures into this folder (made if missing), linked from --markdown; in a batch a "
-    "flag: DIR/<log>.figures/.",
-)
-@click.option(
-    "--html",
-    "html_path",
-    is_flag=False,
-    flag_value=many.PER_LOG,
-    type=click.Path(path_type=Path),
-    help="Write the report as one self-contained HTML file, figures inline; in a batch a flag: "
-    "DIR/<log>.report.html.",
-)
-@click.option(
-    "--joints-out",
-    "joints_path",
-    type=click.Path(path_type=Path),
-    help="Write the joint trajectory: OUT.csv, or OUT.mcap (sensor_msgs/JointState on /joint_states).",
-)
-@click.option(
-    "--foxglove",
-    "foxglove_path",
-    type=click.Path(path_type=Path),
-    help="Write OUT.mcap for Foxglove's 3D panel: /robot_description, /tf, /tf_static, /joint_states, "
-    "the command and the input.",
-)
-@click.option(
-    "--no-advice", "no_advice", is_flag=True, help="On failure, do not search for settings that pass."
-)
-@click.option(
-    "--joints", "with_joints", is_flag=True, help="With --out-dir: also write DIR/<log>.joints.csv."
-)
-@many.many_options
+@many.many_options()
 @handle_errors
 def verify_limits(
     logs: tuple[Path, ...],
@@ -559,6 +379,11 @@ def verify_limits(
 ) -> None:
     """Check that a robot arm can follow LOG within its limits; exit 1 when a check fails.
 
+    \b
+    Example:
+      mirrorkit verify-limits fixtures/hand_nexus.csv --subject Hand --scale 0.47 --report r.json
+      mirrorkit verify-limits logs/ --out-dir out/ --html --set ik.torque_limits=true
+
     LOG is a tracker log (retargeted to the robot and up-sampled first) or a CSV written by
     `mirrorkit upsample` (taken as the command as it is). Several logs (or folders of logs) give a
     summary, and with --out-dir DIR/<log>.report.json and .report.md for each.
@@ -567,7 +392,15 @@ def verify_limits(
     from mirrorkit.reporting import plots
     from mirrorkit.reporting.report import summary_text
 
-    if joints_path is not None and joints_path.suffix.lower() not in (".csv", ".mcap"):
+    if (
+        joints_path is not None
+        and str(joints_path) != many.PER_LOG
+        and joints_path.suffix.lower()
+        not in (
+            ".csv",
+            ".mcap",
+        )
+    ):
         raise click.BadParameter(
             f"{joints_path}: unknown suffix {joints_path.suffix or '(none)'}; use OUT.csv or OUT.mcap",
             param_hint="--joints-out",
@@ -577,7 +410,7 @@ def verify_limits(
             f"{foxglove_path}: unknown suffix {foxglove_path.suffix or '(none)'}; use OUT.mcap",
             param_hint="--foxglove",
         )
-    config_for = _verify_config(kwargs, config_path)
+    config_for = verify_config(kwargs, config_path, parse_settings("verify-limits", kwargs.pop("settings")))
     config = config_for({})
     selection = make_selection(kwargs)
     if many.is_batch(logs, out_dir, scheduler, manifest):
@@ -586,9 +419,11 @@ def verify_limits(
                 "--report": report_path,
                 "--json": json_report or None,
                 "--markdown": markdown_path,
-                "--joints-out": joints_path,
                 "--foxglove": foxglove_path,
             }
+        )
+        joints = with_joints or many.per_log_flag(
+            "--joints-out", joints_path, out_dir, "joint trajectory (DIR/<log>.joints.csv)"
         )
         html = many.per_log_flag("--html", html_path, out_dir, "HTML report (DIR/<log>.report.html)")
         figures = many.per_log_flag("--plots", plots_dir, out_dir, "figures (DIR/<log>.figures/)")
@@ -600,13 +435,14 @@ def verify_limits(
         drop = (*VERIFY_OUTPUT_OPTIONS, *many.BATCH_PARAMETERS, "logs", "with_joints")
         many.run(
             "verify-limits", logs, selection=selection, params=config, out_dir=out_dir, jobs=jobs,
-            scheduler=scheduler, skip_existing=skip_existing, force=force, quiet=quiet, joints=with_joints,
+            scheduler=scheduler, skip_existing=skip_existing, force=force, quiet=quiet, joints=joints,
             manifest=manifest, params_for=config_for, html=html, figures=figures,
             command_line=None if no_advice else lambda own: _command_line(ctx, drop=(*drop, *own)),
         )  # fmt: skip
         return
     html_path = many.single_path("--html", html_path, "OUT.html")
     plots_dir = many.single_path("--plots", plots_dir, "DIR")
+    joints_path = many.single_path("--joints-out", joints_path, "OUT.csv")
     many.refuse_batch_options(
         with_joints="--joints writes DIR/<log>.joints.csv with --out-dir; "
         "for one log use --joints-out OUT.csv"
@@ -654,16 +490,16 @@ def verify_limits(
 @cli.command()
 @many.logs_argument
 @select_options
-@click.option("-o", "--output", type=click.Path(path_type=Path), help="OUT.rrd")
 @robot_options
-@upsample_options
-@click.option(
-    "--3d-rate",
-    "rate_3d_hz",
-    type=float,
-    help="Rate of the 3D transforms [Hz] (default 100; plots keep every sample).",
+@limit_options
+@config_options
+@option_group(
+    "Outputs",
+    click.option("-o", "--output", type=click.Path(path_type=Path), help="OUT.rrd"),
+    *OUTPUT_HANDLING,
+    moved("--3d-rate", "rate_3d_hz", type=float),
 )
-@many.many_options
+@many.many_options()
 @handle_errors
 def render(
     logs: tuple[Path, ...],
@@ -681,6 +517,10 @@ def render(
 ) -> None:
     """Write a rerun recording of LOG: the hand, the 1 kHz command, the arm following it, and plots.
 
+    \b
+    Example:
+      mirrorkit render fixtures/hand_nexus.csv --subject Hand --config fixtures/demo.toml -o demo.rrd
+
     Open it with `rerun OUT.rrd`. Several logs (or folders of logs) go to --out-dir DIR, as
     DIR/<log>.rrd.
     """
@@ -690,9 +530,14 @@ def render(
     from mirrorkit.reporting.recording import check_rate_3d
     from mirrorkit.reporting.report import checked_part
 
-    config_for = _verify_config(kwargs, config_path)
+    sets = parse_settings("render", kwargs.pop("settings"))
+    render_set = sets.get("render", {})
+    config_for = verify_config(kwargs, config_path, sets)
     config = config_for({})
     selection = make_selection(kwargs)
+    # [render] rate_3d_hz: the option > --set > the file, for one log and for a batch alike.
+    given_3d = render_set.get("rate_3d_hz") if rate_3d_hz is None else rate_3d_hz
+    render_config = section("render", load_config(config_path), {"rate_3d_hz": given_3d}, path=config_path)
     if many.is_batch(logs, out_dir, scheduler, manifest):
         many.refuse(**{"-o/--output": output})
         if out_dir is None:
@@ -700,14 +545,13 @@ def render(
         many.run(
             "render", logs, selection=selection, params=config, out_dir=out_dir, jobs=jobs,
             scheduler=scheduler, skip_existing=skip_existing, force=force, quiet=quiet,
-            options={"rate_3d_hz": rate_3d_hz}, manifest=manifest, params_for=config_for,
+            options={"rate_3d_hz": render_config.get("rate_3d_hz")}, manifest=manifest, params_for=config_for,
         )  # fmt: skip
         return
     many.refuse_batch_options()
     if output is None:
         raise click.UsageError("Missing option '-o' / '--output'.")
     log = logs[0]
-    render_config = section("render", load_config(config_path), {"rate_3d_hz": rate_3d_hz}, path=config_path)
     rate_3d = check_rate_3d(render_config.get("rate_3d_hz"))
     with Outputs(inputs=_inputs(log, config_path, config), force=force) as outs:
         outs.add(output, "-o", suffixes=(".rrd",))
@@ -787,7 +631,11 @@ def _command_line(ctx: click.Context, drop: tuple[str, ...]) -> list[str]:
         elif (
             isinstance(param, click.Option) and ctx.get_parameter_source(name) is ParameterSource.COMMANDLINE
         ):
-            if param.is_flag:
+            if name == "settings":
+                argv += [token for item in value for token in ("--set", item)]
+            elif param.opts[0] in MOVED:  # as its replacement, not the deprecated spelling
+                argv += _set_tokens({MOVED[param.opts[0]]: key_value(param.opts[0], value)})
+            elif param.is_flag:
                 if value:
                     argv.append(param.opts[0])
                 elif param.secondary_opts:
@@ -795,6 +643,13 @@ def _command_line(ctx: click.Context, drop: tuple[str, ...]) -> list[str]:
             else:
                 argv += [param.opts[0], _token(value)]
     return argv
+
+
+def _set_tokens(settings: Mapping[str, Any]) -> list[str]:
+    """``--set`` tokens of ``{"table.key": value}``."""
+    from mirrorkit.config import value_text
+
+    return [token for name, value in settings.items() for token in ("--set", f"{name}={value_text(value)}")]
 
 
 def _token(value: Any) -> str:
