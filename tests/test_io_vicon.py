@@ -17,7 +17,7 @@ from scipy.spatial.transform import Rotation
 from mirrorkit.core.errors import InputError, SelectionError
 from mirrorkit.core.stream import LogContents, Selection
 from mirrorkit.io import read_log
-from mirrorkit.io.vicon import helical_to_quat
+from mirrorkit.io.vicon_columns import helical_to_quat
 
 sys.path.insert(0, str(FIXTURES))
 from writers_vicon import (

@@ -38,7 +38,7 @@ from mcap_ros2._vendor.rosidl_adapter.parser import InvalidSpecification
 
 from mirrorkit.core.errors import InputError
 from mirrorkit.core.stream import T_NS_LIMIT, IntArray, LogContents, Selection
-from mirrorkit.io import bounds, damage, rosmsg
+from mirrorkit.io import bounds, damage, rosmsg, rostopics
 
 FOXGLOVE_KINDS = {
     "foxglove.PoseInFrame": "pose",
@@ -126,7 +126,7 @@ def read(path: Path, selection: Selection) -> LogContents:
             ) from None
         log = _Log(path, f, reader, summary)
         groups = {g.topic: g for g in log.groups()}
-        contents = rosmsg.contents(path, "mcap", list(groups), lambda t: log.decode(groups[t]), selection)
+        contents = rostopics.contents(path, "mcap", list(groups), lambda t: log.decode(groups[t]), selection)
         return _as_command(contents, reader, summary)
 
 

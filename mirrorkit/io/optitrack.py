@@ -56,7 +56,8 @@ from mirrorkit.core.stream import (
 )
 from mirrorkit.io.csvtext import CHUNK_CELLS, Cursor, Mark, TextFile, parse_numbers
 from mirrorkit.io.selection import capped, choose, part_matcher, split_name
-from mirrorkit.io.vicon import _show, helical_to_quat
+from mirrorkit.io.vicon_columns import helical_to_quat
+from mirrorkit.io.vicon_layout import show as _show
 from mirrorkit.prepare.rigid import RigidFitError, fit_findings, fit_rigid_body
 
 FORMAT = "optitrack-motive-csv"

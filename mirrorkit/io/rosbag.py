@@ -36,7 +36,7 @@ from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typest
 
 from mirrorkit.core.errors import InputError
 from mirrorkit.core.stream import IntArray, LogContents, Selection
-from mirrorkit.io import bounds, damage, rosmsg
+from mirrorkit.io import bounds, damage, rosmsg, rostopics
 
 _ROS1_MAGIC = b"#ROSBAG V"
 _ROS1_LINE = b"#ROSBAG V2.0\n"
@@ -109,7 +109,7 @@ def read(path: Path, selection: Selection) -> LogContents:
             def load(topic: rosmsg.Topic) -> rosmsg.Decoded:
                 return _load(reader, path, topic, groups[(topic.name, topic.type)], ros1)
 
-            return rosmsg.contents(path, fmt, list(topics.values()), load, selection)
+            return rostopics.contents(path, fmt, list(topics.values()), load, selection)
         finally:
             reader.close()
 
