@@ -115,7 +115,7 @@ def test_unknown_error_is_exit_4_without_traceback(monkeypatch: pytest.MonkeyPat
 def test_a_broken_contract_inside_the_pipeline_is_exit_4(monkeypatch: pytest.MonkeyPatch) -> None:
     # Wrong shapes handed to a stage are a bug of its caller: ValueError, so exit 4 (not 3, which
     # would blame the input).
-    from mirrorkit.robot.model import dynamics
+    from mirrorkit.robot import dynamics
 
     real = dynamics.inverse_dynamics
 
