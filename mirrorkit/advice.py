@@ -58,9 +58,11 @@ from mirrorkit.pipeline import (
     UPSAMPLED_FORMATS,
     Inspection,
     Progress,
+    Stretch,
     VerifyRun,
     VerifySummary,
     verify_inspection_streamed,
+    verify_stretches,
 )
 from mirrorkit.retarget import vertical_axis_finding
 
@@ -82,6 +84,16 @@ TIME_SCALE_MAX = 10.0
 #: Bisection stops when hi/lo (scale, slow-down) or hi − lo (rotation scale) is at most this.
 RATIO_TOLERANCE = 1.15
 ROTATION_TOLERANCE = 0.05
+#: A preview of a long log runs the stretches where it fails only: each judged from
+#: STRETCH_BEFORE_S before a failing check's first and worst samples to STRETCH_AFTER_S after
+#: them, after a run-up of RUN_UP_S (the log's own seconds); where these cover more than
+#: STRETCHES_MAX_SHARE of the log, the preview runs it whole.
+STRETCH_BEFORE_S = 1.0
+STRETCH_AFTER_S = 3.0
+RUN_UP_S = 3.0
+STRETCHES_MAX_SHARE = 0.5
+#: Safer values previewed, after a full-rate run failed, before the next full-rate run.
+PREVIEW_RETRIES = 3
 
 
 @dataclass(frozen=True)
@@ -205,8 +217,17 @@ def _failing(trial: _Trial) -> str:
     more = len(failing) - _NAMED_CHECKS
     text = ", ".join(parts) + (f" and {more} more" if more > 0 else "")
     # A preview's numbers are those of the coarser grid (accelerations, residuals and condition
-    # numbers differ from a full-rate run's): say so.
-    return f"{text} (on the {PREVIEW_RATE_HZ} Hz preview)" if trial.preview else text
+    # numbers differ from a full-rate run's), maybe of some stretches of the log only; a run that
+    # stopped at its first failure has the numbers of the command up to there: say so.
+    where = f"{trial.stretches} stretches of the log" if trial.stretches else ""
+    if trial.preview:
+        return f"{text} (on the {PREVIEW_RATE_HZ} Hz preview{' of ' + where if where else ''})"
+    if where:
+        return f"{text} (on {where})"
+    if trial.run.stopped_ns is not None and trial.run.command.t0_ns is not None:
+        at = (trial.run.stopped_ns - trial.run.command.t0_ns) * 1e-9
+        return f"{text} (in the command's first {at:.3g} s: the run stops at its first failure)"
+    return text
 
 
 def advise(
@@ -234,6 +255,7 @@ def advise(
     search = _Search(run.inspection, run.robot, config, progress)
     if run.upsampled is not None:
         search.speed_m_s = float(run.upsampled.stats.input_max_v_m_s)
+    search.learn(run.checks, config.calibration.time_scale)
     coverage = next((c for c in run.checks if c.id == "input_coverage" and not c.passed), None)
     if coverage is not None:
         problem = (coverage.details or {}).get("problem") or "the accepted samples do not cover the log"
@@ -294,6 +316,40 @@ class _Search:
         #: The input's peak speed as the report gives it (``input_max_v_m_s``, the up-sampler's
         #: accepted targets; :func:`advise` sets it from the run) [m/s].
         self.speed_m_s = 0.0
+        #: Where the runs failed (the log's own times [ns]): the stretches a preview runs.
+        self.failures: set[int] = set()
+
+    def learn(self, failed: Sequence[Check], time_scale: float) -> None:
+        """Note where the failing checks of a run (with this ``time_scale``) failed, first and
+        worst, for the previews to run there."""
+        t = self.inspection.stream.t_ns
+        if t.size == 0:
+            return
+        t0 = int(t[0])  # retarget.stretch_time stretches about the log's first stamp
+        for c in failed:
+            if c.passed or c.id == "input_coverage":
+                continue
+            for when in (c.first_violation_t_ns, c.t_ns):
+                if when is not None:
+                    self.failures.add(t0 + round((when - t0) / time_scale))
+
+    def stretches(self) -> tuple[Stretch, ...] | None:
+        """The stretches a preview runs (around :attr:`failures`, merged), or None for the whole
+        log (no failure noted, or the stretches would cover more than STRETCHES_MAX_SHARE of it)."""
+        t = self.inspection.stream.t_ns
+        if not self.failures or t.size < 2:
+            return None
+        before, after, run_up = (round(x * 1e9) for x in (STRETCH_BEFORE_S, STRETCH_AFTER_S, RUN_UP_S))
+        spans: list[list[int]] = []
+        for when in sorted(self.failures):
+            a, b = max(int(t[0]), when - before), min(int(t[-1]), when + after)
+            if spans and a <= spans[-1][1]:
+                spans[-1][1] = max(spans[-1][1], b)
+            else:
+                spans.append([a, b])
+        out = tuple(Stretch(max(int(t[0]), a - run_up), a, b) for a, b in spans)
+        covered = sum(s.end_ns - s.start_ns for s in out)
+        return None if covered > STRETCHES_MAX_SHARE * (int(t[-1]) - int(t[0])) else out
 
     def reread(self, **calibration: Any) -> None:
         """Search from now on with these calibration settings in force (``up="y"``)."""
@@ -311,14 +367,25 @@ class _Search:
             self.previews += 1
         else:
             self.full_runs += 1
-        # Streamed, as verify-limits runs a log: memory bounded whatever the log's length (the
-        # checks are the same bits as the whole run's).
-        run = verify_inspection_streamed(self.inspection, arm or self.robot, config)
+        ignored = RATE_BOUND_CHECKS if preview else ()
+        stretches = self.stretches() if preview else None
+        if stretches is not None and self.inspection.contents.format not in UPSAMPLED_FORMATS:
+            run = verify_stretches(self.inspection, arm or self.robot, config, stretches, not_judged=ignored)
+        else:
+            stretches = None
+            # Streamed, as verify-limits runs a log: memory bounded whatever the log's length (the
+            # checks are the same bits as the whole run's); judged pass or fail, it stops at the
+            # first failure.
+            run = verify_inspection_streamed(
+                self.inspection, arm or self.robot, config, stop_at_failure=True, not_judged=ignored
+            )
         if self.progress is not None:
             done = self.previews + self.full_runs
             self.progress("advice", min(done / _EXPECTED_RUNS, 0.99))
-        judged = tuple(c for c in run.checks if not (preview and c.id in RATE_BOUND_CHECKS))
-        return _Trial(run, judged, preview and up.rate_hz != self.config.upsample.rate_hz)
+        judged = tuple(c for c in run.checks if c.id not in ignored)
+        return _Trial(
+            run, judged, preview and up.rate_hz != self.config.upsample.rate_hz, len(stretches or ())
+        )
 
     def nearest(
         self,
@@ -352,7 +419,16 @@ class _Search:
         previewed = value = good
         run = self.run(False, **changes(value))
         for _ in range(FULL_RATE_RETRIES):
-            step = None if run.passed else safer(value)
+            if run.passed:
+                break
+            # Where the full-rate run failed, the previews run from now on too; the next safer
+            # value that passes them (or the last tried) is run at full rate.
+            self.learn(run.checks, run.run.config.calibration.time_scale)
+            step = safer(value)
+            for _ in range(PREVIEW_RETRIES):
+                if step is None or self.run(True, **changes(step)).passed:
+                    break
+                step = safer(step)
             if step is None:
                 break
             value = step
@@ -562,11 +638,12 @@ class _Search:
 @dataclass(frozen=True)
 class _Trial:
     """One run of the search and the checks it is judged on (a preview: all but
-    :data:`RATE_BOUND_CHECKS`)."""
+    :data:`RATE_BOUND_CHECKS`), and how many stretches of the log it ran (0: all of it)."""
 
     run: VerifySummary
     checks: tuple[Check, ...]
     preview: bool = False
+    stretches: int = 0
 
     @property
     def passed(self) -> bool:

@@ -7,7 +7,7 @@ from __future__ import annotations
 import collections
 import concurrent.futures
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Generic, Protocol, TypeVar
@@ -29,7 +29,7 @@ if TYPE_CHECKING:
     from mirrorkit.io.outputs import TrajectoryLike
     from mirrorkit.recording import RecordingInfo
     from mirrorkit.robot import Robot
-    from mirrorkit.upsampling import UpsampleParams, UpsampleResult, UpsampleSummary
+    from mirrorkit.upsampling import Trajectory, UpsampleParams, UpsampleResult, UpsampleSummary
 
 
 #: :func:`verify_streamed` follows the command this many samples at a time (two pieces in flight:
@@ -297,7 +297,9 @@ class VerifySummary:
 
     Attributes: as :class:`VerifyRun` where they share a name; ``command`` the command's span,
     ``lag_s`` the simulated arm's lag [s], ``torque_saturated_samples`` the samples where one of
-    its torques was clipped, ``ik_findings`` what the IK noticed.
+    its torques was clipped, ``ik_findings`` what the IK noticed, ``stopped_ns`` the command time
+    where a run asked to stop at its first failure did (the end of the piece where a check first
+    failed; the checks are those of the command up to there), None when it ran through.
     """
 
     inspection: Inspection
@@ -310,6 +312,7 @@ class VerifySummary:
     command: CommandSpan
     lag_s: float
     torque_saturated_samples: int
+    stopped_ns: int | None = None
 
     @property
     def passed(self) -> bool:
@@ -469,11 +472,20 @@ def verify_inspection_streamed(
     recording: PieceSink | None = None,
     keep_stage1: bool = False,
     chunk_samples: int | None = None,
+    stop_at_failure: bool = False,
+    not_judged: Collection[str] = (),
     progress: Progress | None = None,
 ) -> VerifySummary:
     """:func:`verify_streamed` of a log already read and cleaned, on a loaded arm (the advice
     search runs it again and again with other settings, in bounded memory); ``inspection`` is left
-    as it is."""
+    as it is.
+
+    Args:
+        stop_at_failure: Stop after the first piece where a check (but those ``not_judged``) has
+            failed, for a run that is only judged pass or fail (the advice's): a failed check
+            stays failed, so the verdict is the whole run's; the values are those of the command
+            up to there (:attr:`VerifySummary.stopped_ns`).
+    """
     from mirrorkit.upsampling import STREAM_MAX_TICKS, StreamedUpsample, Trajectory
     from mirrorkit.verdict import Verdict
 
@@ -489,6 +501,7 @@ def verify_inspection_streamed(
     motion = JointMotion(robot, config, fitted.step_s)
     verdict = Verdict(robot, config)
     samples, first, last = 0, None, None
+    stopped: int | None = None
 
     def output(piece: TrajectoryLike, joints: JointTrajectory, tau: FloatArray) -> None:
         """The third stage of a piece: the joints file and the recording."""
@@ -499,9 +512,13 @@ def verify_inspection_streamed(
 
     def finish(piece: TrajectoryLike, joints: JointTrajectory) -> None:
         """The second stage of a piece: dynamics and checks; then its output, in the third."""
-        nonlocal samples, first, last
+        nonlocal samples, first, last, stopped
+        if stopped is not None:  # the pieces in flight when the run stopped: not checked
+            return
         tau, sim = motion.simulate(joints)
         verdict.add(piece, joints, tau, sim)
+        if stop_at_failure and verdict.failed(not_judged):
+            stopped = int(piece.t_ns[-1])
         if joints_out is not None or recording is not None:
             written.append(out_pool.submit(output, piece, joints, tau))
             while len(written) > 1:
@@ -533,17 +550,9 @@ def verify_inspection_streamed(
 
     def take(piece: TrajectoryLike) -> None:
         for a in range(0, int(piece.t_ns.size), VERIFY_PIECE):
-            sl = slice(a, a + VERIFY_PIECE)
-            p_slerp, q_slerp = getattr(piece, "p_slerp", None), getattr(piece, "q_slerp", None)
-            part = Trajectory(
-                piece.t_ns[sl],
-                piece.p[sl],
-                piece.q[sl],
-                piece.v[sl],
-                piece.w[sl],
-                None if p_slerp is None else p_slerp[sl],
-                None if q_slerp is None else q_slerp[sl],
-            )
+            if stopped is not None:
+                raise _Stopped
+            part = _slice(piece, slice(a, a + VERIFY_PIECE))
             joints = motion.solve(part)
             pending.append(pool.submit(finish, part, joints))
             while len(pending) > 1:
@@ -556,6 +565,8 @@ def verify_inspection_streamed(
             for a in range(0, int(tr.t_ns.size), STREAM_MAX_TICKS):
                 sl = slice(a, a + STREAM_MAX_TICKS)
                 take(Trajectory(tr.t_ns[sl], tr.p[sl], tr.q[sl], tr.v[sl], tr.w[sl]))
+        except _Stopped:
+            pass
         finally:
             drain()
     else:
@@ -566,6 +577,8 @@ def verify_inspection_streamed(
         streamed.measure(progress=lambda f: report("upsample", 0.05 * f))
         try:
             upsampled = streamed.run(take, progress=lambda f: report("verify", 0.05 + 0.9 * f))
+        except _Stopped:
+            pass  # the up-sampler's summary is the whole command's: there is none
         finally:
             drain()
     report("checks", 0.95)
@@ -580,10 +593,120 @@ def verify_inspection_streamed(
         checks,
         config,
         fitted.findings,
-        motion.findings.findings(),
+        # A stopped run solved a piece or two beyond the stop: what the IK noticed is not said.
+        motion.findings.findings() if stopped is None else (),
         CommandSpan(samples, first, last),
         lag,
         motion.saturated,
+        stopped,
+    )
+
+
+@dataclass(frozen=True)
+class Stretch:
+    """A stretch of a log to run alone (:func:`verify_stretches`): from ``start_ns`` (the run-up:
+    the arm starts there, at rest), judged from ``judged_ns`` to ``end_ns``; times of the log as
+    read [ns]."""
+
+    start_ns: int
+    judged_ns: int
+    end_ns: int
+
+
+def verify_stretches(
+    inspection: Inspection,
+    robot: Robot,
+    config: VerifyConfig,
+    stretches: Sequence[Stretch],
+    *,
+    not_judged: Collection[str] = (),
+) -> VerifySummary:
+    """The checks of the command of some stretches of a log only, each run alone: the log is
+    fitted to the arm whole (the anchor, the placement and the time scale are the whole run's),
+    then each stretch's targets are up-sampled, and the arm starts at the stretch's first target
+    at rest (a static IK solve from home), and follows it through the run-up, unjudged, and the
+    judged part. A run-up of a few seconds brings the up-sampler and the arm to where the whole
+    run has them, as far as the command decides it (not in the arm's null space): an estimate
+    of the whole run on those stretches, at a small part of its cost, for the advice's search.
+
+    Judged pass or fail: it stops at the first stretch where a check (but those ``not_judged``)
+    fails, and its checks are that stretch's (those of the last stretch when all pass);
+    ``input_coverage`` is the whole log's. The up-sampler's summary is not kept (``upsampled`` is
+    None). Not for a log that is already a command (``UPSAMPLED_FORMATS``).
+    """
+    from mirrorkit.upsampling import upsample
+    from mirrorkit.verdict import Verdict
+
+    fitted = fit(inspection, robot, config)
+    config = fitted.config
+    if fitted.targets is None:
+        raise ValueError("verify_stretches runs the up-sampler: give it a tracker log, not a command")
+    log_t, targets = fitted.log.t_ns, fitted.targets
+    checks_of: tuple[Check, ...] = ()
+    samples, first, last, lag, saturated, stopped = 0, None, None, 0.0, 0, None
+    for stretch in stretches:
+        inside = (log_t >= stretch.start_ns) & (log_t <= stretch.end_ns)
+        part = targets.take(inside)
+        if np.count_nonzero(part.valid) < 2:
+            continue
+        # The judged part in the command's time (stretched by the time scale as the targets are).
+        judged = int(part.t_ns[min(int(np.searchsorted(log_t[inside], stretch.judged_ns)), len(part) - 1)])
+        command = upsample(part, fitted.upsample).trajectory
+        motion = JointMotion(robot, config, fitted.step_s)
+        verdict = Verdict(robot, config)
+        split = int(np.searchsorted(command.t_ns, judged))
+        edges = sorted({0, split, *range(0, int(command.t_ns.size), VERIFY_PIECE), int(command.t_ns.size)})
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            piece = _slice(command, slice(a, b))
+            joints, tau, sim = motion.follow(piece)
+            if a < split:
+                continue
+            verdict.add(piece, joints, tau, sim)
+            samples += b - a
+            first = int(piece.t_ns[0]) if first is None else first
+            last = int(piece.t_ns[-1])
+            if verdict.failed(not_judged):
+                stopped = last
+                break
+        lag, saturated = motion.lag_s(), motion.saturated
+        checks_of = verdict.checks(lag)
+        if stopped is not None:
+            break
+    if not checks_of:
+        raise ValueError("verify_stretches: no stretch holds two valid samples of the log")
+    coverage = input_coverage(inspection, None, fitted)
+    return VerifySummary(
+        inspection,
+        None,
+        robot,
+        (coverage, *checks_of),
+        config,
+        fitted.findings,
+        (),
+        CommandSpan(samples, first, last),
+        lag,
+        saturated,
+        stopped,
+    )
+
+
+class _Stopped(Exception):
+    """A run that stops at its first failure did (``stop_at_failure``)."""
+
+
+def _slice(piece: TrajectoryLike, sl: slice) -> Trajectory:
+    """The samples ``sl`` of a piece of the command (with its SLERP stage, if it has one)."""
+    from mirrorkit.upsampling import Trajectory
+
+    p_slerp, q_slerp = getattr(piece, "p_slerp", None), getattr(piece, "q_slerp", None)
+    return Trajectory(
+        piece.t_ns[sl],
+        piece.p[sl],
+        piece.q[sl],
+        piece.v[sl],
+        piece.w[sl],
+        None if p_slerp is None else p_slerp[sl],
+        None if q_slerp is None else q_slerp[sl],
     )
 
 

@@ -10,6 +10,7 @@ checks are the same bits, so a log of any length is checked in bounded memory.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Collection
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -129,6 +130,28 @@ class Verdict:
             evidence,
         )
         self.demand.add(t, joints.dq_demand, joints.ddq_demand, ~singular & ~evidence.beyond_reach)
+
+    def failed(self, ignore: Collection[str] = ()) -> tuple[str, ...]:
+        """The checks (but those in ``ignore``) that failed on what was added so far: a check
+        that failed stays failed whatever comes after (each counts its samples beyond the limit),
+        so a run judged only pass or fail can stop there."""
+        every = (
+            self.omega,
+            self.speed,
+            self.alpha,
+            self.accel,
+            self.position,
+            self.velocity,
+            self.acceleration,
+            self.jerk,
+            self.torque,
+            self.torque_rate,
+            self.residual,
+            self.singular,
+            self.tracking,
+        )
+        results = (c.result() for c in every)
+        return tuple(r.id for r in results if r.id not in ignore and not r.passed)
 
     def checks(self, lag_s: float) -> tuple[Check, ...]:
         """The checks of everything added, in the report's order (``input_coverage`` aside);
