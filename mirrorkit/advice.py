@@ -20,16 +20,25 @@ combined                  only when none passes alone: scale, rotation scale    
 
 **Bounded search.** Each range is first tried at its safe end, then bisected — geometrically for
 the scale and the slow-down (to a ratio of 1.15 between the bounds), linearly for the rotation
-scale (to 0.05) — on a *preview*: :func:`mirrorkit.pipeline.verify_inspection_streamed` of the
-log already read, with the command at :data:`PREVIEW_RATE_HZ` instead of 1 kHz (a tenth of the IK,
-dynamics and checks), judged on every check but :data:`RATE_BOUND_CHECKS`. Every run streams, as
-``verify-limits`` does, so the search's memory is that of one streamed run whatever the log's
-length (its time is not bounded yet: about ten plain runs). The best candidate is then
-verified at the run's own rate; if it fails there, at most :data:`FULL_RATE_RETRIES` safer values
-are tried at full rate. The number of runs is fixed (about 5 previews and 1 to 3 full runs per
-setting), which keeps the whole search near ten plain runs (docs/performance.md; a slow-down F
-costs F plain runs to verify) and the report deterministic. Values are rounded to two significant
-digits (the rotation scale to 0.05) before they are tried, so the printed value is the tested one.
+scale (to 0.05) — on a *preview*: the log already read, with the command at
+:data:`PREVIEW_RATE_HZ` instead of 1 kHz, judged on every check but :data:`RATE_BOUND_CHECKS`. On a
+long log a preview runs only the *stretches where runs failed*
+(:func:`mirrorkit.pipeline.verify_stretches`): around the first and the worst failing sample of
+each failing check of the run advised (and of every full-rate run of the search that failed), each
+after a run-up of :data:`RUN_UP_S` in which the arm, started at rest on the stretch's first
+target, comes to follow the command as the whole run does; where these would cover more than
+:data:`STRETCHES_MAX_SHARE` of the log, the preview runs it whole
+(:func:`mirrorkit.pipeline.verify_inspection_streamed`). So a preview costs a few seconds of the
+log whatever its length. The best candidate is then verified at the run's own rate over the whole
+log (streamed, as ``verify-limits`` runs it: memory bounded whatever the log's length); if it fails
+there, where it failed joins the stretches, and at most :data:`FULL_RATE_RETRIES` safer values
+(each first previewed there) are tried at full rate. A run that is only judged pass or fail — every
+one of the search — stops at its first failing sample, so the only runs that go through the whole
+log are the previews of short logs and the full-rate runs of the values that pass. The search then
+costs about one plain run per setting that passes (docs/performance.md; a slow-down F costs F
+plain runs to verify, the command being F times longer), and the report is deterministic. Values
+are rounded to two significant digits (the rotation scale to 0.05) before they are tried, so the
+printed value is the tested one.
 
 The search assumes that a smaller scale, a smaller rotation scale and a slower replay are no harder
 for the arm; a suggestion is only made once its value has passed at full rate, so a wrong
@@ -138,12 +147,16 @@ class Advice:
         previews: Runs made at the preview rate.
         full_runs: Runs made at the full rate.
         preview_rate_hz: The preview rate [Hz].
+        preview_stretches: The stretches of the log the previews ran at the end of the search,
+            ``(start_s, judged_s, end_s)`` from the log's first stamp [s] (the run-up from start,
+            judged from judged_s); empty when they ran the whole log.
     """
 
     suggestions: tuple[Suggestion, ...]
     previews: int
     full_runs: int
     preview_rate_hz: int
+    preview_stretches: tuple[tuple[float, float, float], ...] = ()
 
     @property
     def passing(self) -> tuple[Suggestion, ...]:
@@ -155,6 +168,7 @@ class Advice:
             "previews": self.previews,
             "full_runs": self.full_runs,
             "preview_rate_hz": self.preview_rate_hz,
+            "preview_stretches": [list(x) for x in self.preview_stretches],
         }
 
 
@@ -219,7 +233,9 @@ def _failing(trial: _Trial) -> str:
     # A preview's numbers are those of the coarser grid (accelerations, residuals and condition
     # numbers differ from a full-rate run's), maybe of some stretches of the log only; a run that
     # stopped at its first failure has the numbers of the command up to there: say so.
-    where = f"{trial.stretches} stretches of the log" if trial.stretches else ""
+    where = ""
+    if trial.stretches:
+        where = f"{trial.stretches} stretch{'es' if trial.stretches > 1 else ''} of the log"
     if trial.preview:
         return f"{text} (on the {PREVIEW_RATE_HZ} Hz preview{' of ' + where if where else ''})"
     if where:
@@ -280,7 +296,16 @@ def advise(
     ]
     if not any(s.passed for s in suggestions):
         suggestions.append(search.combined(argv))
-    return Advice(tuple(suggestions), search.previews, search.full_runs, PREVIEW_RATE_HZ)
+    t0 = int(run.inspection.stream.t_ns[0])
+    stretches = tuple(
+        (
+            round((x.start_ns - t0) * 1e-9, 3),
+            round((x.judged_ns - t0) * 1e-9, 3),
+            round((x.end_ns - t0) * 1e-9, 3),
+        )
+        for x in search.stretches() or ()
+    )
+    return Advice(tuple(suggestions), search.previews, search.full_runs, PREVIEW_RATE_HZ, stretches)
 
 
 #: Runs expected per search, for the progress fraction.
@@ -337,8 +362,8 @@ class _Search:
         """The stretches a preview runs (around :attr:`failures`, merged), or None for the whole
         log (no failure noted, or the stretches would cover more than STRETCHES_MAX_SHARE of it)."""
         t = self.inspection.stream.t_ns
-        if not self.failures or t.size < 2:
-            return None
+        if not self.failures or t.size < 2 or self.inspection.contents.format in UPSAMPLED_FORMATS:
+            return None  # (a command already up-sampled runs whole: verify_stretches up-samples)
         before, after, run_up = (round(x * 1e9) for x in (STRETCH_BEFORE_S, STRETCH_AFTER_S, RUN_UP_S))
         spans: list[list[int]] = []
         for when in sorted(self.failures):
@@ -369,10 +394,9 @@ class _Search:
             self.full_runs += 1
         ignored = RATE_BOUND_CHECKS if preview else ()
         stretches = self.stretches() if preview else None
-        if stretches is not None and self.inspection.contents.format not in UPSAMPLED_FORMATS:
+        if stretches is not None:
             run = verify_stretches(self.inspection, arm or self.robot, config, stretches, not_judged=ignored)
         else:
-            stretches = None
             # Streamed, as verify-limits runs a log: memory bounded whatever the log's length (the
             # checks are the same bits as the whole run's); judged pass or fail, it stops at the
             # first failure.

@@ -303,3 +303,125 @@ def test_a_room_sized_motion_is_advised_a_scale_below_a_tenth(tmp_path: Path) ->
     assert 0.01 <= value < 0.1
     code, rerun_err = _rerun(scale["command"])
     assert code == 0, rerun_err
+
+
+def _excursion_log(path: Path, seconds: float = 60.0, at_s: float = 30.0, reach_m: float = 0.7) -> Path:
+    """A 100 Hz VICON Tracker log: the hand moves a few centimetres about its start, except once,
+    from ``at_s``, when it reaches ``reach_m`` along x and back in 4 s (beyond the arm's reach
+    at scale 1): the log fails in that stretch only."""
+    n = int(seconds * 100)
+    t = np.arange(n) / 100.0
+    p = np.column_stack([0.3 + 0.02 * np.sin(0.5 * t), 0.02 * np.sin(0.3 * t), np.full(n, 1.0)])
+    s = np.clip((t - at_s) / 2.0, 0.0, 2.0)
+    p[:, 0] += reach_m * np.where(s <= 1.0, s * s * (3 - 2 * s), (2 - s) ** 2 * (3 - 2 * (2 - s)))
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    return writers_vicon.write_tracker_csv(path, None, p, q, np.ones(n, dtype=bool), rate_hz=100)
+
+
+def _default_config(**calibration: object) -> object:
+    from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig
+    from mirrorkit.dynamics import ImpedanceParams
+    from mirrorkit.ik import IKParams
+    from mirrorkit.retarget import Calibration
+    from mirrorkit.upsampling import UpsampleParams
+
+    return VerifyConfig(
+        UpsampleParams(),
+        Calibration(**calibration),  # type: ignore[arg-type]
+        RobotSpec(),
+        {},
+        IKParams(),
+        ImpedanceParams(),
+        CheckParams(),
+    )
+
+
+def test_a_run_judged_pass_or_fail_stops_at_its_first_failure_with_the_whole_runs_verdict(
+    tmp_path: Path,
+) -> None:
+    """stop_at_failure: the same verdict as the whole run, each check it finds failing failing
+    first where the whole run's does, and it stops long before the end; a passing run is not
+    changed by it (the same checks, not stopped)."""
+    from mirrorkit import pipeline
+    from mirrorkit.stream import Selection
+
+    log = _excursion_log(tmp_path / "once.csv", seconds=90.0, at_s=20.0)
+    inspection = pipeline.inspect(log, Selection())
+    robot = load_robot("panda")
+    config = _default_config()
+    whole = pipeline.verify_inspection_streamed(inspection, robot, config)
+    stopped = pipeline.verify_inspection_streamed(inspection, robot, config, stop_at_failure=True)
+    assert not whole.passed and whole.stopped_ns is None
+    assert not stopped.passed and stopped.stopped_ns is not None
+    failing = {c.id: c for c in whole.checks if not c.passed}
+    found = [c for c in stopped.checks if not c.passed]
+    assert found and {c.id for c in found} <= set(failing)
+    for c in found:
+        assert c.first_violation_t_ns == failing[c.id].first_violation_t_ns
+        assert c.first_violation_t_ns is not None and c.first_violation_t_ns <= stopped.stopped_ns
+    assert whole.command.t_end_ns is not None and whole.command.t0_ns is not None
+    # It stopped within a piece or two of the first failure, some 20 s into 90.
+    assert (stopped.stopped_ns - whole.command.t0_ns) * 1e-9 < 45.0
+    assert stopped.command.samples < whole.command.samples / 2
+    # The checks it skipped: a check judged pass or fail need not be judged (the preview's).
+    rate_bound = ("tracking_error", "torque_rate")
+    unjudged = pipeline.verify_inspection_streamed(
+        inspection, robot, config, stop_at_failure=True, not_judged=[c.id for c in whole.checks]
+    )
+    assert unjudged.stopped_ns is None and unjudged.checks == whole.checks
+    small = _default_config(scale=0.3)
+    passing = pipeline.verify_inspection_streamed(inspection, robot, small)
+    assert passing.passed, [c for c in passing.checks if not c.passed]
+    again = pipeline.verify_inspection_streamed(
+        inspection, robot, small, stop_at_failure=True, not_judged=rate_bound
+    )
+    assert again.stopped_ns is None and again.checks == passing.checks
+
+
+def test_a_stretch_run_alone_after_its_run_up_fails_as_the_whole_run_does_there(tmp_path: Path) -> None:
+    """verify_stretches at full rate: the stretch around the excursion fails the checks the whole
+    run fails, a quiet stretch passes, and at a scale where the whole run passes, it passes."""
+    from mirrorkit import pipeline
+    from mirrorkit.stream import Selection
+
+    log = _excursion_log(tmp_path / "once.csv")
+    inspection = pipeline.inspect(log, Selection())
+    robot = load_robot("panda")
+    t0 = int(inspection.stream.t_ns[0])
+    s = 1_000_000_000
+    bad = pipeline.Stretch(t0 + 26 * s, t0 + 29 * s, t0 + 36 * s)
+    quiet = pipeline.Stretch(t0 + 5 * s, t0 + 8 * s, t0 + 20 * s)
+    config = _default_config()
+    whole = pipeline.verify_inspection_streamed(inspection, robot, config)
+    failing = {c.id for c in whole.checks if not c.passed}
+    assert {"ik_residual", "singularity"} <= failing
+    alone = pipeline.verify_stretches(inspection, robot, config, [quiet, bad])
+    assert not alone.passed and alone.stopped_ns is not None
+    found = {c.id for c in alone.checks if not c.passed}
+    assert found and found <= failing
+    # The quiet stretch alone passes, as the whole run does there.
+    assert pipeline.verify_stretches(inspection, robot, config, [quiet]).passed
+    small = _default_config(scale=0.3)
+    assert pipeline.verify_inspection_streamed(inspection, robot, small).passed
+    assert pipeline.verify_stretches(inspection, robot, small, [quiet, bad]).passed
+
+
+def test_the_advice_on_a_long_log_previews_the_failing_stretch_and_its_commands_pass_in_full(
+    tmp_path: Path,
+) -> None:
+    """A minute of log failing in 4 s of it: the previews run that stretch only (after a run-up),
+    the report says which; every command it prints passes when run in full; deterministic."""
+    log = _excursion_log(tmp_path / "once.csv")
+    code, err = _verify(str(log), "--report", str(tmp_path / "r.json"))
+    assert code == 1
+    report = json.loads((tmp_path / "r.json").read_text())
+    advice = report["advice"]
+    (stretch,) = advice["preview_stretches"]
+    start, judged, end = stretch
+    assert start < judged < 31.0 < 34.0 < end < 40.0 and judged - start == 3.0
+    passing = _assert_suggestions_pass(report, err)
+    assert "--scale" in {s["option"] for s in passing}
+    slower = next(s for s in advice["suggestions"] if s["option"] == "--time-scale")
+    assert not slower["passed"] and "(on the 100 Hz preview of 1 stretch of the log)" in slower["message"]
+    _verify(str(log), "--report", str(tmp_path / "again.json"))
+    assert (tmp_path / "again.json").read_text() == (tmp_path / "r.json").read_text()
