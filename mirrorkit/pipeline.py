@@ -7,6 +7,7 @@ from __future__ import annotations
 import collections
 import concurrent.futures
 import dataclasses
+import itertools
 from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -489,6 +490,8 @@ def verify_inspection_streamed(
     from mirrorkit.upsampling import STREAM_MAX_TICKS, StreamedUpsample, Trajectory
     from mirrorkit.verdict import Verdict
 
+    if stop_at_failure and (joints_out is not None or recording is not None):
+        raise ValueError("a run that stops at its first failure writes no joints file nor recording")
     report = progress or _no_progress
     fitted = fit(inspection, robot, config)
     config = fitted.config
@@ -632,11 +635,14 @@ def verify_stretches(
     Judged pass or fail: it stops at the first stretch where a check (but those ``not_judged``)
     fails, and its checks are that stretch's (those of the last stretch when all pass);
     ``input_coverage`` is the whole log's. The up-sampler's summary is not kept (``upsampled`` is
-    None). Not for a log that is already a command (``UPSAMPLED_FORMATS``).
+    None). Where no stretch holds a sample to judge, the whole log is run
+    (:func:`verify_inspection_streamed`, stopping at its first failure). Not for a log that is
+    already a command (``UPSAMPLED_FORMATS``).
     """
     from mirrorkit.upsampling import upsample
     from mirrorkit.verdict import Verdict
 
+    given = config
     fitted = fit(inspection, robot, config)
     config = fitted.config
     if fitted.targets is None:
@@ -655,8 +661,10 @@ def verify_stretches(
         motion = JointMotion(robot, config, fitted.step_s)
         verdict = Verdict(robot, config)
         split = int(np.searchsorted(command.t_ns, judged))
+        if split >= command.t_ns.size:
+            continue
         edges = sorted({0, split, *range(0, int(command.t_ns.size), VERIFY_PIECE), int(command.t_ns.size)})
-        for a, b in zip(edges[:-1], edges[1:], strict=True):
+        for a, b in itertools.pairwise(edges):
             piece = _slice(command, slice(a, b))
             joints, tau, sim = motion.follow(piece)
             if a < split:
@@ -672,8 +680,10 @@ def verify_stretches(
         checks_of = verdict.checks(lag)
         if stopped is not None:
             break
-    if not checks_of:
-        raise ValueError("verify_stretches: no stretch holds two valid samples of the log")
+    if not checks_of:  # no stretch held a judged sample: the whole log, then
+        return verify_inspection_streamed(
+            inspection, robot, given, stop_at_failure=True, not_judged=not_judged
+        )
     coverage = input_coverage(inspection, None, fitted)
     return VerifySummary(
         inspection,

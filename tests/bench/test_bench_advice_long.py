@@ -2,9 +2,12 @@
 the advice (the default) against ``--no-advice``, each measured by ``/usr/bin/time -f "%e %M"``.
 
 The search streams every run (``pipeline.verify_inspection_streamed``), so its memory stays that of
-one streamed run whatever the log's length; its time is still about ten plain runs (not bounded
-yet: the issue's target is 1.5×, reported here, not asserted). ``BENCH_ADVICE_MINUTES`` (default
-``20,60``) names the lengths; ``make bench`` runs them.
+one streamed run whatever the log's length; its previews run only the stretches where runs failed
+(``pipeline.verify_stretches``) and every run stops at its first failure, so its time is about one
+plain run per setting that passes (the full-rate verification of its value over the whole log).
+The issue's target, 1.5x, is reported here, not asserted (the bench log fails throughout, so the
+one passing setting's verification alone costs about one plain run). ``BENCH_ADVICE_MINUTES``
+(default ``20,60``) names the lengths; ``make bench`` runs them.
 """
 
 from __future__ import annotations
@@ -58,6 +61,7 @@ def test_advice_on_a_long_failing_log(tmp_path: Path, minutes: float) -> None:
         previews=float(advice["previews"]),
         full_runs=float(advice["full_runs"]),
         passing=float(sum(s["passed"] for s in advice["suggestions"])),
+        preview_stretches=float(len(advice["preview_stretches"])),
     )
     assert advice_mib <= MAX_RSS_MIB
     # What it suggests passes when run in full.
