@@ -305,16 +305,31 @@ def test_a_room_sized_motion_is_advised_a_scale_below_a_tenth(tmp_path: Path) ->
     assert code == 0, rerun_err
 
 
-def _excursion_log(path: Path, seconds: float = 60.0, at_s: float = 30.0, reach_m: float = 0.7) -> Path:
+def _there_and_back(t: np.ndarray, at_s: float, half_s: float) -> np.ndarray:
+    """0 → 1 → 0 (smoothstep up and down), from ``at_s``, ``half_s`` each way."""
+    s = np.clip((t - at_s) / half_s, 0.0, 2.0)
+    return np.where(s <= 1.0, s * s * (3 - 2 * s), (2 - s) ** 2 * (3 - 2 * (2 - s)))
+
+
+def _excursion_log(
+    path: Path,
+    seconds: float = 60.0,
+    at_s: float = 30.0,
+    reach_m: float = 0.7,
+    turn_at_s: float | None = None,
+) -> Path:
     """A 100 Hz VICON Tracker log: the hand moves a few centimetres about its start, except once,
     from ``at_s``, when it reaches ``reach_m`` along x and back in 4 s (beyond the arm's reach
-    at scale 1): the log fails in that stretch only."""
+    at scale 1): the log fails in that stretch only. With ``turn_at_s``, the hand also turns
+    150 deg about x and back in 6 s from then (which passes at scale 1)."""
     n = int(seconds * 100)
     t = np.arange(n) / 100.0
     p = np.column_stack([0.3 + 0.02 * np.sin(0.5 * t), 0.02 * np.sin(0.3 * t), np.full(n, 1.0)])
-    s = np.clip((t - at_s) / 2.0, 0.0, 2.0)
-    p[:, 0] += reach_m * np.where(s <= 1.0, s * s * (3 - 2 * s), (2 - s) ** 2 * (3 - 2 * (2 - s)))
+    p[:, 0] += reach_m * _there_and_back(t, at_s, 2.0)
     q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    if turn_at_s is not None:
+        half = np.radians(150.0) / 2 * _there_and_back(t, turn_at_s, 3.0)
+        q = np.column_stack([np.cos(half), np.sin(half), 0 * half, 0 * half])
     return writers_vicon.write_tracker_csv(path, None, p, q, np.ones(n, dtype=bool), rate_hz=100)
 
 
@@ -425,3 +440,23 @@ def test_the_advice_on_a_long_log_previews_the_failing_stretch_and_its_commands_
     assert not slower["passed"] and "(on the 100 Hz preview of 1 stretch of the log)" in slower["message"]
     _verify(str(log), "--report", str(tmp_path / "again.json"))
     assert (tmp_path / "again.json").read_text() == (tmp_path / "r.json").read_text()
+
+
+def test_where_a_full_rate_run_fails_outside_the_stretches_the_previews_learn_it(tmp_path: Path) -> None:
+    """The reach fails at 11-14 s only; the turn at 40 s passes at scale 1 but not at the scale
+    the previews of the reach's stretch choose: the full-rate run fails there, that stretch joins
+    the previews, and the scale finally printed passes in full (so does every printed command)."""
+    log = _excursion_log(tmp_path / "two.csv", at_s=10.0, turn_at_s=40.0)
+    code, err = _verify(str(log), "--report", str(tmp_path / "r.json"))
+    assert code == 1
+    report = json.loads((tmp_path / "r.json").read_text())
+    for c in report["checks"]:
+        if not c["passed"]:  # the run advised fails at the reach only
+            assert c["t_ns"] * 1e-9 < 20.0 and c["first_violation_t_ns"] * 1e-9 < 20.0, c
+    advice = report["advice"]
+    reach, turn = advice["preview_stretches"]
+    assert reach[1] < 11.0 < 14.0 < reach[2] < 20.0
+    assert 30.0 < turn[0] < turn[1] < turn[2]  # learnt from a full-rate run
+    passing = _assert_suggestions_pass(report, err)
+    assert "--scale" in {s["option"] for s in passing}
+    assert advice["full_runs"] >= 3  # the scale's first value failed at full rate
