@@ -184,7 +184,9 @@ class VerifySummary:
 
     Attributes: as :class:`VerifyRun` where they share a name; ``command`` the command's span,
     ``lag_s`` the simulated arm's lag [s], ``torque_saturated_samples`` the samples where one of
-    its torques was clipped, ``ik_findings`` what the IK noticed.
+    its torques was clipped, ``ik_findings`` what the IK noticed, ``stopped_ns`` the command time
+    where a run asked to stop at its first failure did (the end of the piece where a check first
+    failed; the checks are those of the command up to there), None when it ran through.
     """
 
     inspection: Inspection
@@ -197,6 +199,7 @@ class VerifySummary:
     command: CommandSpan
     lag_s: float
     torque_saturated_samples: int
+    stopped_ns: int | None = None
 
     @property
     def passed(self) -> bool:
@@ -270,12 +273,16 @@ class Advice:
         previews: Runs made at the preview rate.
         full_runs: Runs made at the full rate.
         preview_rate_hz: The preview rate [Hz].
+        preview_stretches: The stretches of the log the previews ran at the end of the search,
+            ``(start_s, judged_s, end_s)`` from the log's first stamp [s] (the run-up from start,
+            judged from judged_s); empty when they ran the whole log.
     """
 
     suggestions: tuple[Suggestion, ...]
     previews: int
     full_runs: int
     preview_rate_hz: int
+    preview_stretches: tuple[tuple[float, float, float], ...] = ()
 
     @property
     def passing(self) -> tuple[Suggestion, ...]:
@@ -287,4 +294,5 @@ class Advice:
             "previews": self.previews,
             "full_runs": self.full_runs,
             "preview_rate_hz": self.preview_rate_hz,
+            "preview_stretches": [list(x) for x in self.preview_stretches],
         }
