@@ -228,7 +228,14 @@ def rollout(
     if m:
         stamps = np.concatenate([[state.t_ns if state is not None else t[0]], t])
         h = np.diff(stamps) * 1e-9 / substeps
-        _dk.rollout(robot.chain, h, substeps, _dk.Command(Qd, Vd, Ad), params.feedforward, gains, at, rows)
+        # At most KERNEL_STEPS integration steps a call (the kernel carries its state in ``at``, so
+        # the calls give the bits of one): a stop signal waits for one call, whatever the substeps.
+        every = max(1, KERNEL_STEPS // substeps)
+        for a in range(0, m, every):
+            sl = slice(a, a + every)
+            cmd = _dk.Command(Qd[sl], Vd[sl], Ad[sl])
+            part = _dk.RolloutRows(*(x[sl] for x in rows))
+            _dk.rollout(robot.chain, h[sl], substeps, cmd, params.feedforward, gains, at, part)
     Q, V = rows.q, rows.dq
 
     err = Qd - Q
@@ -297,6 +304,10 @@ def _gains(robot: Robot, params: ImpedanceParams) -> tuple[FloatArray, FloatArra
             raise ConfigError(f"impedance {name} needs {n} non-negative values, got {gain.tolist()}")
     return K, D, m_eff
 
+
+#: The most integration steps (samples × substeps) of one call of the rollout's kernel: some tens
+#: of milliseconds.
+KERNEL_STEPS = 8192
 
 #: The most substeps per command sample (the range of ``[dynamics] substeps``): gains that need
 #: more would make the simulation take hours.

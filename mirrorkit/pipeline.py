@@ -36,6 +36,11 @@ if TYPE_CHECKING:
 #: some 30 MB of working arrays, whatever the log's length).
 VERIFY_PIECE = 8192
 
+#: :func:`verify` follows the command this many samples at a time (8 s of it, some 0.1 s of
+#: compiled work, in calls of tens of milliseconds): a stop signal is honoured between two calls
+#: (docs/reliability.md, "Signals"); the pieces give the bits of one.
+FOLLOW_PIECE = 8192
+
 #: Formats of commands already up-sampled by ``mirrorkit upsample`` (taken as the command).
 UPSAMPLED_FORMATS = ("mirrorkit-csv", "mirrorkit-npz", "mirrorkit-mcap")
 
@@ -394,10 +399,18 @@ def verify_inspection(
     # the rollout ~45 %, the rest small.
     report("ik", 0.2)
     motion = JointMotion(robot, config, fitted.step_s)
-    joints, tau, sim = motion.follow(trajectory)
-    report("checks", 0.95)
     verdict = Verdict(robot, config)
-    verdict.add(trajectory, joints, tau, sim)
+    # Followed and checked a piece at a time (a stop signal waits for one piece at most), the
+    # pieces gathered whole for the report's figures and the recording.
+    whole = WholeMotion(int(trajectory.t_ns.size))
+    m = max(int(trajectory.t_ns.size), 1)  # an empty command is one empty piece
+    for a in range(0, m, FOLLOW_PIECE):
+        piece = _piece(trajectory, slice(a, a + FOLLOW_PIECE))
+        joints, tau, sim = motion.follow(piece)
+        verdict.add(piece, joints, tau, sim)
+        whole.add(joints, tau, sim)
+        report("ik", 0.2 + 0.75 * min(a + FOLLOW_PIECE, m) / m)
+    joints, tau, sim = whole.result(motion)
     coverage = input_coverage(inspection, upsampled, fitted)
     lag = motion.lag_s()
     checks = (coverage, *verdict.checks(lag))
@@ -778,6 +791,66 @@ class JointMotion:
     def lag_s(self) -> float:
         """The simulated arm's lag behind the joint motion over everything followed [s]."""
         return self._lag.result() if self._m >= 3 else 0.0
+
+
+def _piece(traj: TrajectoryLike, sl: slice) -> TrajectoryLike:
+    """The samples ``sl`` of a command, as the IK and the checks take them (views, no copy)."""
+    from mirrorkit.upsampling import Trajectory
+
+    return Trajectory(traj.t_ns[sl], traj.p[sl], traj.q[sl], traj.v[sl], traj.w[sl])
+
+
+class WholeMotion:
+    """The joint motion, torques and simulated arm of a whole command, from the pieces
+    :meth:`JointMotion.follow` gave in order: each piece is copied into arrays of the whole as it
+    comes, so that the whole and one piece are in memory, never the pieces and their concatenation.
+
+    Args:
+        samples: The command's samples, M.
+    """
+
+    #: The fields of a :class:`~mirrorkit.ik.JointTrajectory` that do not hold one row per sample.
+    JOINTS_NOT_ROWS = ("findings", "state")
+    #: The fields of a :class:`~mirrorkit.dynamics.Rollout` that hold one row per sample.
+    ROLLOUT_ROWS = ("t_ns", "q", "dq", "tau", "tracking_error_rad", "tracking_error_mm", "tracking_error_deg")
+
+    def __init__(self, samples: int) -> None:
+        self.samples = samples
+        self._rows: dict[tuple[str, str], np.ndarray] = {}  # (part, field): the whole's rows
+        self._at = 0
+        self._saturated = 0
+        self._last: tuple[JointTrajectory, Rollout] | None = None
+
+    def add(self, joints: JointTrajectory, tau: FloatArray, sim: Rollout) -> None:
+        """The next piece."""
+        a, b = self._at, self._at + len(joints)
+        pieces = [(("tau", "tau"), tau)]
+        pieces += [
+            (("joints", f.name), getattr(joints, f.name))
+            for f in dataclasses.fields(joints)
+            if f.name not in self.JOINTS_NOT_ROWS
+        ]
+        pieces += [(("sim", name), getattr(sim, name)) for name in self.ROLLOUT_ROWS]
+        for key, x in pieces:
+            if key not in self._rows:
+                self._rows[key] = np.empty((self.samples, *x.shape[1:]), dtype=x.dtype)
+            self._rows[key][a:b] = x
+        self._at, self._saturated, self._last = b, self._saturated + sim.saturated_samples, (joints, sim)
+
+    def result(self, motion: JointMotion) -> tuple[JointTrajectory, FloatArray, Rollout]:
+        """The whole: joint motion (with the findings of ``motion``), torques (M, n) [N·m] and
+        simulated arm, as :meth:`JointMotion.follow` of the command in one piece gives them."""
+        assert self._last is not None and self._at == self.samples, "the pieces do not make the command"
+        joints, sim = self._last
+
+        def part(name: str) -> dict[str, Any]:
+            return {field: x for (of, field), x in self._rows.items() if of == name}
+
+        return (
+            dataclasses.replace(joints, **part("joints"), findings=motion.findings.findings()),
+            self._rows["tau", "tau"],
+            dataclasses.replace(sim, **part("sim"), saturated_samples=self._saturated),
+        )
 
 
 def input_coverage(
