@@ -16,11 +16,15 @@ instant. Everything else is internal: the journey of a log is told in :mod:`mirr
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
 
+# Not typing's: the console script takes SIGINT once this package and mirrorkit.cli are imported,
+# so they import nothing they do not need (typing alone is some 10 ms). mypy reads it as typing's.
+TYPE_CHECKING = False
 if TYPE_CHECKING:
+    from typing import Any
+
     from mirrorkit.api import Result, inspect, load_config, render, upsample, verify
     from mirrorkit.checks import Check
     from mirrorkit.config import VerifyConfig

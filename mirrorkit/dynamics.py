@@ -234,7 +234,7 @@ def rollout(
         for a in range(0, m, every):
             sl = slice(a, a + every)
             cmd = _dk.Command(Qd[sl], Vd[sl], Ad[sl])
-            part = _dk.RolloutRows(*(x[sl] for x in rows))
+            part = _dk.RolloutRows(rows.q[sl], rows.dq[sl], rows.tau[sl], rows.saturated[sl])
             _dk.rollout(robot.chain, h[sl], substeps, cmd, params.feedforward, gains, at, part)
     Q, V = rows.q, rows.dq
 

@@ -21,9 +21,11 @@ STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
 
 _holding = 0  # critical sections open
 _pending: list[int] = []
+_received: list[int] = []  # the stop signals that came within stop_on_signals
 
 
 def _on_signal(signum: int, frame: object) -> None:
+    _received.append(signum)
     if _holding:
         _pending.append(signum)
         return
@@ -36,6 +38,11 @@ def stop_on_signals() -> Iterator[None]:
 
     Signals that are ignored when the block starts (``nohup``) stay ignored. Outside the main
     thread this does nothing (Python runs signal handlers in the main thread only).
+
+    An error that ends the block after a stop signal came is the signal's doing, whatever its type:
+    raised inside a library, :class:`~mirrorkit.errors.Interrupted` can come out as that library's
+    error (a Ctrl-C while numpy is imported is numpy's ImportError), or as a reader's message about
+    a damaged file; so it is raised as :class:`~mirrorkit.errors.Interrupted` (exit 128 + signum).
     """
     if threading.current_thread() is not threading.main_thread():
         yield
@@ -45,8 +52,13 @@ def stop_on_signals() -> Iterator[None]:
         signum = getattr(signal, name, None)
         if signum is not None and signal.getsignal(signum) is not signal.SIG_IGN:
             previous[signum] = signal.signal(signum, _on_signal)
+    _received.clear()
     try:
         yield
+    except Exception as exc:  # re-raised: as the signal that caused it, if one came
+        if _received:
+            raise Interrupted(_received[0]) from exc
+        raise
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, signal.SIG_DFL if handler is None else handler)

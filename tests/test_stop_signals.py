@@ -1,11 +1,13 @@
-"""A stop signal honoured promptly inside the long compiled work of a run held in memory
-(``verify-limits --html``, issues 24 and 25): the IK, the dynamics and the checks run a bounded piece
-at a time, so SIGTERM waits for one piece, not for the whole log's kernels; and the pieces give the
-bits of one.
+"""Stop signals honoured promptly, where they used to wait or print a traceback (issues 24 and 25):
 
-The signal test runs the real command line in its own process with its stderr on a pseudo-terminal,
-so that its progress bar says when the kernels are running (on a loaded machine a fixed delay would
-land anywhere); the signal is sent in that phase."""
+- inside the long compiled work of a run held in memory (``verify-limits --html``): the IK, the
+  dynamics and the checks run a bounded piece at a time, so SIGTERM waits for one piece, not for the
+  whole log's kernels; and the pieces give the bits of one. The signal test runs the real command
+  line with its stderr on a pseudo-terminal, so that its progress bar says when the kernels are
+  running (on a loaded machine a fixed delay would land anywhere); the signal is sent in that phase.
+- in the first few tenths of a second of any command, while click and the command line load: a
+  Ctrl-C is exit 130 and one line, never a KeyboardInterrupt traceback.
+"""
 
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ import dataclasses
 import json
 import os
 import pty
+import re
 import select
 import signal
 import subprocess
@@ -87,7 +90,9 @@ def test_the_run_in_memory_in_pieces_gives_the_bits_of_one_piece(
         assert not one.passed and '"intervals"' in report_json(build_report(one))
 
 
-def test_the_rollout_kernel_in_calls_of_few_steps_gives_the_bits_of_one(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_rollout_kernel_in_calls_of_few_steps_gives_the_bits_of_one(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     """With many substeps a call of the kernel covers few samples; the state carries across calls."""
     run = pipeline.verify(FIXTURES / "hand_nexus.csv", Selection(subject="Hand"), _config(1.0, substeps=7))
     j = run.joints
@@ -180,3 +185,96 @@ def test_sigterm_inside_the_kernels_of_a_long_log_stops_the_run_within_a_second(
     assert term.lines() == ["mirrorkit: error: interrupted by SIGTERM; no partial output is left"]
     assert list(out.iterdir()) == []  # nothing partial, no temporary file
     assert json.dumps(term.text).count("Traceback") == 0
+
+
+# --- a Ctrl-C while the command line loads ------------------------------------------------------
+
+INTERRUPTED = "mirrorkit: error: interrupted by SIGINT; no partial output is left"
+
+
+def _finding_the_entry_point(err: str) -> bool:
+    """A KeyboardInterrupt raised in the script setuptools wrote before it calls mirrorkit (its
+    lines 0-3, up to ``from mirrorkit.cli import main``): while Python finds and runs the two light
+    packages it imports first, ``mirrorkit`` and ``mirrorkit.cli`` (a few milliseconds in Python's
+    import system, pip's finder of an editable install and their few lines), never in what they
+    import after (click, the command line)."""
+    frames = re.findall(r'^  File "([^"]+)", line (\d+)', err, flags=re.M)
+    first = {str(ROOT / "mirrorkit" / "__init__.py"), str(ROOT / "cli" / "__init__.py")}
+    return (
+        err.rstrip().endswith("KeyboardInterrupt")
+        and bool(frames)
+        and frames[0][0] == MIRRORKIT
+        and int(frames[0][1]) <= 3
+        and all(f.startswith("<frozen ") or "__editable__" in f or f in first for f, _ in frames[1:])
+    )
+
+
+def _ctrl_c_after(delay_s: float, *, ignored: bool = False) -> tuple[int, str]:
+    """``mirrorkit info`` of a small log given SIGINT ``delay_s`` after it started: exit code, stderr."""
+    args = [MIRRORKIT, "info", str(FIXTURES / "hand_nexus.csv")]
+
+    def ignore() -> None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    proc = subprocess.Popen(
+        args,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=ignore if ignored else None,
+    )
+    time.sleep(delay_s)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    return proc.returncode, err
+
+
+def test_ctrl_c_while_the_command_line_loads_is_exit_130_and_one_line() -> None:
+    """SIGINT every 5 ms over the first 0.4 s: before, the imports of click and the command line
+    (0.05-0.2 s on an idle machine) printed a KeyboardInterrupt traceback and died by the signal."""
+    seen: dict[str, int] = {}
+    for k in range(80):
+        code, err = _ctrl_c_after(0.005 * k)
+        if code == -signal.SIGINT and not err:
+            kind = "before Python took SIGINT"  # the interpreter's first milliseconds: silent
+        elif "init_import_site" in err:
+            # Python's own start-up (the site module; in an editable install, pip's finder of the
+            # project), before the console script runs: no program can take the signal there.
+            kind = "site"
+        elif _finding_the_entry_point(err):
+            kind = "finding the entry point"
+        elif code == 0:
+            kind = "done"
+        else:
+            assert code == 130, (0.005 * k, code, err)
+            assert err.strip() == INTERRUPTED, (0.005 * k, err)
+            kind = "interrupted"
+        seen[kind] = seen.get(kind, 0) + 1
+    assert seen.get("interrupted", 0) >= 5, seen  # the loading and the run were reached
+
+
+def test_ctrl_c_ignored_by_the_caller_stays_ignored() -> None:
+    """A command started with SIGINT ignored (``nohup``, a background job) runs to its end."""
+    for delay_s in (0.1, 0.3):
+        code, err = _ctrl_c_after(delay_s, ignored=True)
+        assert code == 0, err
+
+
+def test_an_error_that_carries_a_stop_out_of_a_library_is_the_stop() -> None:
+    """Interrupted raised inside a library can come out as the library's error (a Ctrl-C while
+    numpy was imported was numpy's ImportError, and exit 4): after a stop signal, it is the stop."""
+    from mirrorkit.errors import InputError, Interrupted
+    from mirrorkit.signals import stop_on_signals
+
+    with pytest.raises(Interrupted) as stopped, stop_on_signals():
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(10)  # the handler raises Interrupted here
+        except Interrupted as exc:  # as numpy's import does with whatever its init raised
+            raise ImportError("numpy.core.multiarray failed to import") from exc
+    assert stopped.value.signum == signal.SIGTERM
+    assert isinstance(stopped.value.__cause__, ImportError)
+    # Without a stop signal an error is itself, in the next block too.
+    with pytest.raises(InputError), stop_on_signals():
+        raise InputError("a damaged file")
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
