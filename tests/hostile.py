@@ -192,6 +192,8 @@ class McapPlan:
         statistics: Write a Statistics record (message counts) in the summary.
         tamper: Change a digit of one message after its chunk's CRC was computed.
         indexes: Write message and chunk indexes (without them a reader walks the records).
+        ros2: ROS 2 ``geometry_msgs/msg/PoseStamped`` in CDR under the ``ros2`` profile (a ROS 2
+            bag's storage, :func:`ros2_bag`) instead of Foxglove JSON.
     """
 
     channels: int = 1
@@ -203,6 +205,47 @@ class McapPlan:
     statistics: bool = True
     tamper: bool = False
     indexes: bool = True
+    ros2: bool = False
+
+
+def _pose_cdr(i: int) -> bytes:
+    """A valid ROS 2 PoseStamped in CDR, sample ``i`` at 100 Hz."""
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    t = ts.types
+    msg = t["geometry_msgs/msg/PoseStamped"](
+        header=t["std_msgs/msg/Header"](
+            stamp=t["builtin_interfaces/msg/Time"](sec=1 + i // 100, nanosec=(i % 100) * 10_000_000),
+            frame_id="world",
+        ),
+        pose=t["geometry_msgs/msg/Pose"](
+            position=t["geometry_msgs/msg/Point"](x=0.3 + 0.001 * i, y=0.0, z=1.0),
+            orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+        ),
+    )
+    return bytes(ts.serialize_cdr(msg, "geometry_msgs/msg/PoseStamped"))
+
+
+def ros2_bag(folder: Path, plan: McapPlan) -> Path:
+    """A ROS 2 bag folder (``metadata.yaml`` + ``bag.mcap``) whose storage is ``plan`` with ROS 2
+    messages."""
+    from dataclasses import replace
+
+    folder.mkdir()
+    mcap_file(folder / "bag.mcap", replace(plan, ros2=True))
+    (folder / "metadata.yaml").write_text(
+        "rosbag2_bagfile_information:\n"
+        "  version: 9\n  storage_identifier: mcap\n  relative_file_paths: [bag.mcap]\n"
+        "  duration: {nanoseconds: 2000000000}\n  starting_time: {nanoseconds_since_epoch: 1000000000}\n"
+        f"  message_count: {plan.messages}\n  compression_format: ''\n  compression_mode: ''\n"
+        "  topics_with_message_count:\n"
+        f"  - message_count: {plan.messages}\n"
+        "    topic_metadata: {name: /hand, type: geometry_msgs/msg/PoseStamped, serialization_format: cdr,\n"
+        "                     offered_qos_profiles: ''}\n"
+        "  files: []\n  custom_data: null\n  ros_distro: rosbags\n"
+    )
+    return folder
 
 
 def mcap_file(path: Path, plan: McapPlan) -> Path:
@@ -227,9 +270,16 @@ def mcap_file(path: Path, plan: McapPlan) -> Path:
         return b.end()
 
     topics = ["/hand"] if plan.channels == 1 else [f"/hand{c}" for c in range(plan.channels)]
-    schema = Schema(id=1, name="foxglove.PoseInFrame", encoding="jsonschema", data=b"{}")
+    if plan.ros2:
+        from rosbags.typesys import Stores, get_typestore
+
+        msgdef = get_typestore(Stores.ROS2_HUMBLE).generate_msgdef("geometry_msgs/msg/PoseStamped")[0]
+        schema = Schema(id=1, name="geometry_msgs/msg/PoseStamped", encoding="ros2msg", data=msgdef.encode())
+    else:
+        schema = Schema(id=1, name="foxglove.PoseInFrame", encoding="jsonschema", data=b"{}")
+    encoding, payload = ("cdr", _pose_cdr) if plan.ros2 else ("json", pose_json)
     channels = [
-        Channel(id=c + 1, topic=t, message_encoding="json", metadata={}, schema_id=1)
+        Channel(id=c + 1, topic=t, message_encoding=encoding, metadata={}, schema_id=1)
         for c, t in enumerate(topics)
     ]
     pad = Channel(id=len(topics) + 1, topic="/padding", message_encoding="raw", metadata={}, schema_id=0)
@@ -238,7 +288,11 @@ def mcap_file(path: Path, plan: McapPlan) -> Path:
     t_of = [1_000_000_000 + 10_000_000 * i for i in range(plan.messages)]
     with path.open("wb") as f:
         f.write(
-            MAGIC_MCAP + record(Header(profile="", library="mirrorkit tests/hostile.py"), *summary_records)
+            MAGIC_MCAP
+            + record(
+                Header(profile="ros2" if plan.ros2 else "", library="mirrorkit tests/hostile.py"),
+                *summary_records,
+            )
         )
         for k in range(plan.chunks):
             ids = [i for i in range(plan.messages) if i * plan.chunks // plan.messages == k]
@@ -250,7 +304,7 @@ def mcap_file(path: Path, plan: McapPlan) -> Path:
                         Message(
                             channel_id=c.id,
                             log_time=t_of[i],
-                            data=pose_json(i),
+                            data=payload(i),
                             publish_time=t_of[i],
                             sequence=i,
                         )

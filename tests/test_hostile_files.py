@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import FIXTURES
-from hostile import McapPlan, mcap_file, mirrorkit, npz_member, ros1_bomb, ros1_nsec
+from hostile import McapPlan, mcap_file, mirrorkit, npz_member, ros1_bomb, ros1_nsec, ros2_bag
 
 from mirrorkit.errors import InputError
 from mirrorkit.io import bounds
@@ -70,8 +70,17 @@ BOMBS = {
     "ros1-lz4-lying": lambda p: ros1_bomb(p, "lz4", padding=100 * MIB, declare=70_000),
     # an NPZ member deflated from 300 MiB of zeros
     "npz-member": lambda p: npz_member(p, inflate=300 * MIB),
+    # ROS 2 bags whose MCAP storage rosbags reads (its decompressors inflate what a chunk holds)
+    "ros2mcap-zstd-big-chunk": lambda p: ros2_bag(p, McapPlan(padding=300 * MIB)),
+    "ros2mcap-lz4-many-chunks": lambda p: ros2_bag(
+        p, McapPlan(compression="lz4", chunks=3, padding=40 * MIB)
+    ),
+    "ros2mcap-zstd-lying": lambda p: ros2_bag(p, McapPlan(padding=100 * MIB, declare=200_000)),
+    "ros2mcap-lz4-lying-unindexed": lambda p: ros2_bag(
+        p, McapPlan(compression="lz4", padding=100 * MIB, declare=200_000, indexes=False, statistics=False)
+    ),
 }
-SUFFIX = {"mcap": ".mcap", "ros1": ".bag", "npz": ".npz"}
+SUFFIX = {"mcap": ".mcap", "ros1": ".bag", "npz": ".npz", "ros2mcap": ""}
 REFUSAL = {
     "mcap-zstd-big-chunk": "beyond the 256 MiB a chunk may inflate to",
     "mcap-lz4-many-chunks": "its chunks inflate to more than",
@@ -80,13 +89,17 @@ REFUSAL = {
     "ros1-bz2-chunk": "its chunks inflate to more than",
     "ros1-lz4-lying": "a lz4 chunk inflates to more than the 70,000 bytes its header declares",
     "npz-member": "beyond the 256 MiB a member may inflate to",
+    "ros2mcap-zstd-big-chunk": "bag.mcap:chunk at byte 817: a chunk declares 314,5",
+    "ros2mcap-lz4-many-chunks": "bag.mcap:chunk at byte ",
+    "ros2mcap-zstd-lying": "bag.mcap:chunk at byte 817: a zstd chunk inflates to more than the 200,000 bytes",
+    "ros2mcap-lz4-lying-unindexed": "bag.mcap:chunk at byte 817: a lz4 chunk inflates to more than the 200,0",
 }
 
 
 @pytest.mark.parametrize("name", list(BOMBS))
 def test_a_compression_bomb_is_refused_before_it_inflates(tmp_path: Path, name: str) -> None:
     bomb = BOMBS[name](tmp_path / f"bomb{SUFFIX[name.split('-')[0]]}")
-    assert bomb.stat().st_size < 2 * MIB
+    assert sum(p.stat().st_size for p in [bomb, *(bomb.iterdir() if bomb.is_dir() else ())]) < 2 * MIB
     began = time.monotonic()
     one_line(limited("info", bomb), 3, REFUSAL[name], "a compression bomb or a damaged file")
     assert time.monotonic() - began < 60
@@ -109,6 +122,8 @@ def test_every_command_meets_the_bound_not_only_info(tmp_path: Path) -> None:
         ),
         lambda p: ros1_bomb(p / "b.bag", "bz2", padding=2 * MIB),
         lambda p: ros1_bomb(p / "l.bag", "lz4"),
+        lambda p: ros2_bag(p / "z2", McapPlan(chunks=4, padding=4 * MIB)),
+        lambda p: ros2_bag(p / "l2", McapPlan(compression="lz4", chunks=4, indexes=False, statistics=False)),
     ],
 )
 def test_compressed_logs_within_the_bounds_read_as_before(tmp_path: Path, make: object) -> None:
@@ -117,6 +132,19 @@ def test_compressed_logs_within_the_bounds_read_as_before(tmp_path: Path, make: 
     assert out.code == 0, out.stderr
     expected = 255 if log.suffix == ".bag" else 200
     assert json.loads(out.stdout)["samples"] == expected
+
+
+def test_a_zstd_chunk_is_one_frame() -> None:
+    """zstd's own decompress inflates every frame of the data (rosbags' for a ROS 2 bag's MCAP):
+    frames after the first one, whose size the chunk declares, are refused, not inflated."""
+    import zstandard
+
+    one = zstandard.compress(b"a" * 1000)
+    assert bounds.decompress("zstd", one, 1000) == b"a" * 1000
+    assert bounds.decompress("zstd", one + zstandard.compress(b"b" * 1000), 1000) is None
+    streamed = zstandard.ZstdCompressor(write_content_size=False).compress(b"a" * 1000)
+    assert bounds.decompress("zstd", streamed + streamed, 1000) is None
+    assert bounds.decompress("zstd", streamed, 1000) == b"a" * 1000
 
 
 def test_the_bound_of_a_file_grows_with_it_up_to_the_cap() -> None:

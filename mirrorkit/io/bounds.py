@@ -104,7 +104,7 @@ class Inflation:
         """
         if compression not in _STORED:
             self.claim(key, declared, where)
-        out = _decompress(compression, data, declared)
+        out = decompress(compression, data, declared)
         if out is None or len(out) != declared:
             got = (
                 f"more than the {declared:,}" if out is None else f"{len(out):,} bytes, not the {declared:,}"
@@ -118,8 +118,9 @@ class Inflation:
         return out
 
 
-def _decompress(compression: str, data: bytes, limit: int) -> bytes | None:
-    """At most ``limit`` bytes of ``data`` decompressed; None when it holds more.
+def decompress(compression: str, data: bytes, limit: int) -> bytes | None:
+    """At most ``limit`` bytes of ``data`` decompressed; None when it holds more (a zstd chunk is
+    one frame: the frames after it, which zstd's own ``decompress`` inflates too, count as more).
 
     Raises:
         ValueError, RuntimeError, OSError, EOFError: a damaged stream (each library's own errors).
@@ -134,8 +135,13 @@ def _decompress(compression: str, data: bytes, limit: int) -> bytes | None:
             claimed = zstandard.frame_content_size(data)
             if claimed > limit:
                 return None
-            d = zstandard.ZstdDecompressor().decompressobj()
-            out = d.decompress(data) if claimed >= 0 else _zstd_bounded(data, limit)
+            if claimed < 0:
+                out = _zstd_bounded(data, limit)
+            else:
+                d = zstandard.ZstdDecompressor().decompressobj()
+                out = d.decompress(data)
+                if d.unused_data:  # more frames
+                    return None
         except zstandard.ZstdError as exc:
             raise ValueError(f"damaged zstd frame ({exc})") from None
         return out if len(out) <= limit else None
@@ -161,10 +167,11 @@ def _decompress(compression: str, data: bytes, limit: int) -> bytes | None:
 
 
 def _zstd_bounded(data: bytes, limit: int) -> bytes:
-    """A zstd frame without a content size, decompressed in pieces up to ``limit`` + 1 bytes."""
+    """A zstd frame without a content size (and any frames after it), decompressed in pieces up to
+    ``limit`` + 1 bytes."""
     import zstandard
 
-    reader = zstandard.ZstdDecompressor().stream_reader(data)
+    reader = zstandard.ZstdDecompressor().stream_reader(data, read_across_frames=True)
     parts, total = [], 0
     while total <= limit:
         piece = reader.read(min(1 << 20, limit + 1 - total))

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+import os
 import stat
 import struct
 import tempfile
@@ -26,11 +27,15 @@ from typing import Any
 import apsw
 import numpy as np
 import numpy.typing as npt
+from mcap.exceptions import McapError
+from mcap.records import Chunk
+from mcap.stream_reader import StreamReader
 from rosbags.interfaces import Connection, MessageDefinitionFormat
 from rosbags.rosbag1 import Reader as Reader1
 from rosbags.rosbag1 import ReaderError as ReaderError1
 from rosbags.rosbag2 import Reader as Reader2
 from rosbags.rosbag2 import ReaderError as ReaderError2
+from rosbags.rosbag2 import storage_mcap
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 
@@ -53,6 +58,7 @@ _DAMAGE: tuple[type[BaseException], ...] = (
     AssertionError,
     apsw.Error,  # sqlite3 storage
 )
+_MCAP_DAMAGE: tuple[type[BaseException], ...] = (McapError, *damage.DAMAGE)
 _HINT_ROS1 = "copy the bag again if it was cut short; `rosbag reindex` rebuilds the index of an unclosed bag"
 _HINT_ROS2 = "copy the bag again if it was cut short; `ros2 bag reindex` rebuilds a lost metadata.yaml"
 _TFMESSAGE_MSG = "geometry_msgs/TransformStamped[] transforms\n"
@@ -74,6 +80,7 @@ def read(path: Path, selection: Selection) -> LogContents:
     """
     with _located(path) as (target, ros1):
         fmt = "ros1-bag" if ros1 else "ros2-bag"
+        unwalked = None if ros1 else _bound_mcap_storage(target, path)
         try:
             reader: Reader1 | Reader2 = Reader1(target) if ros1 else Reader2(target)
             reader.open()
@@ -86,6 +93,9 @@ def read(path: Path, selection: Selection) -> LogContents:
                 where=where,
                 hint=_HINT_ROS1 if ros1 else _HINT_ROS2,
             ) from None
+        if unwalked is not None:  # rosbags read what mirrorkit could not check: refused all the same
+            reader.close()
+            raise unwalked
         if isinstance(reader, Reader1):
             _bound_chunks(reader, path)
         try:
@@ -181,6 +191,68 @@ def _bound_chunks(reader: Reader1, path: Path) -> None:
                 inflation.inflate, pos, compression, declared=size, where=f"chunk at byte {pos}"
             )
         )
+
+
+def _bound_mcap_storage(target: Path, path: Path) -> InputError | None:
+    """Check every compressed chunk of a ROS 2 bag's MCAP storage against :mod:`mirrorkit.io.bounds`
+    before rosbags reads it (its decompressors inflate whatever a chunk holds, several chunks at once
+    where their times overlap): each inflates to the size its header declares, at most
+    ``MAX_CHUNK_BYTES``, and a file's chunks together within its bound. Each chunk is inflated once
+    here, one at a time, and let go.
+
+    Args:
+        target: What rosbags opens: the bag folder (its MCAP files are checked) or a storage file.
+        path: The path given (named in errors for a storage file given on its own).
+
+    Returns:
+        None, or the error to raise when the records of a storage file cannot be walked, if
+        rosbags opens the bag all the same (else rosbags' own error for the damage is the one shown).
+
+    Raises:
+        InputError: a chunk beyond its bound, naming the file and the chunk's byte.
+    """
+    files = sorted(p for p in target.iterdir() if p.is_file()) if target.is_dir() else [target]
+    for storage in files:
+        name = storage if target.is_dir() else path
+        with storage.open("rb") as bio:
+            if bio.read(len(_MCAP_MAGIC)) != _MCAP_MAGIC:
+                continue  # sqlite3 storage, metadata, or a storage compressed as a whole file
+            size = os.fstat(bio.fileno()).st_size
+            inflation = bounds.Inflation(name, size)
+            bio.seek(0)
+            try:
+                for record in StreamReader(bio, emit_chunks=True, record_size_limit=size).records:
+                    if isinstance(record, Chunk):
+                        # opcode, length, times, size, CRC, compression, records' length, records
+                        at = bio.tell() - (9 + 40 + len(record.compression.encode()) + len(record.data))
+                        size_declared, where = record.uncompressed_size, f"chunk at byte {at}"
+                        inflation.inflate(at, record.compression, record.data, size_declared, where)
+            except _MCAP_DAMAGE as exc:
+                return damage.error(
+                    "cannot read the MCAP storage's records", exc, path=name, where=None, hint=_HINT_ROS2
+                )
+    return None
+
+
+def _bounded_decompressor(compression: str) -> Callable[[bytes, int], bytes]:
+    """rosbags' MCAP decompressor of ``compression`` (called with a chunk's bytes and the size its
+    header declares), bounded as :func:`_bound_mcap_storage` checks: never beyond that size nor
+    ``MAX_CHUNK_BYTES``, whatever the chunk holds (a bag whose storage rosbags unpacks first, as
+    ``compression_mode: file`` has it, is not checked before)."""
+
+    def inflate(data: bytes, size: int) -> bytes:
+        out = bounds.decompress(compression, data, size) if 0 <= size <= bounds.MAX_CHUNK_BYTES else None
+        if out is None:
+            raise ReaderError2(
+                f"a {compression} chunk inflates to more than the {size:,} bytes its header declares "
+                f"or the {bounds.MAX_CHUNK_BYTES >> 20} MiB a chunk may"
+            )
+        return out
+
+    return inflate
+
+
+storage_mcap.DECOMPRESSORS.update(lz4=_bounded_decompressor("lz4"), zstd=_bounded_decompressor("zstd"))
 
 
 def _chunk_header(bio: Any, path: Path, pos: int) -> tuple[str, int]:
