@@ -52,7 +52,8 @@ class Key:
     """The type and range of one config key.
 
     Attributes:
-        kind: ``"number"`` (finite, int or float), ``"integer"``, ``"bool"``, ``"text"``,
+        kind: ``"number"`` (finite, int or float), ``"integer"``, ``"bool"``, ``"text"``, ``"texts"``
+            (a list of texts),
             ``"numbers"`` (a list of numbers), ``"number|numbers"`` (one for every joint or one per
             joint), ``"text|numbers"``, or ``"choice"``.
         low, high: The range of each number (inclusive).
@@ -91,6 +92,7 @@ _WORDS = {
     "bool": "true or false",
     "text": "a name",
     "numbers": "a list of {n} numbers",
+    "texts": "a list of names",
 }
 
 
@@ -156,6 +158,7 @@ KEYS: dict[str, dict[str, Key]] = {
         "payload_mass_kg": _n(_POS, 1e3, "kg", optional=True),
         "payload_com_m": Key("numbers", -10.0, 10.0, "m", optional=True, length=3),
         "payload_inertia_kg_m2": Key("numbers", -1e3, 1e3, "kg*m^2", optional=True, length=9),
+        "mesh_dirs": Key("texts", optional=True),
     },
     "limits": {
         "q_min": Key("number|numbers", -1e3, 1e3, "rad or m"),
@@ -286,6 +289,9 @@ def _as(kind: str, value: Any, spec: Key) -> tuple[bool, Any]:
         return isinstance(value, str) and 0 < len(value) <= MAX_TEXT and value.isprintable(), value
     if kind == "choice":
         return value in spec.choices, value
+    if kind == "texts":
+        ok = isinstance(value, (list, tuple)) and 1 <= len(value) <= MAX_LIST
+        return ok and all(_as("text", x, spec)[0] for x in value), tuple(value) if ok else value
     if kind == "numbers":
         if not isinstance(value, (list, tuple)) or not 1 <= len(value) <= MAX_LIST:
             return False, value
@@ -361,6 +367,8 @@ class RobotSpec:
             ``setLoad`` takes it but in the tool frame (:class:`mirrorkit.payload.Payload`): mass
             [kg], centre of mass (3,) [m], inertia about it (9,), column-major [kg·m²]; no mass,
             no payload.
+        mesh_dirs: Folders the URDF's meshes may come from too, for ``render`` (besides the URDF's
+            folder and package: docs/reliability.md); a relative one from the working directory.
     """
 
     name: str = "panda"
@@ -371,6 +379,7 @@ class RobotSpec:
     payload_mass_kg: float | None = None
     payload_com_m: tuple[float, ...] | None = None
     payload_inertia_kg_m2: tuple[float, ...] | None = None
+    mesh_dirs: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         self.payload  # noqa: B018 -- checks the payload's values now, where the config is named
@@ -424,7 +433,12 @@ class VerifyConfig:
             {
                 "upsample": dataclasses.asdict(self.upsample),
                 "retarget": dataclasses.asdict(self.calibration),
-                "robot": dataclasses.asdict(self.robot),
+                # mesh_dirs only where given: it changes no number of the report.
+                "robot": {
+                    k: v
+                    for k, v in dataclasses.asdict(self.robot).items()
+                    if v is not None or k != "mesh_dirs"
+                },
                 "limits": self.limit_overrides,
                 "ik": dataclasses.asdict(self.ik),
                 "dynamics": dataclasses.asdict(self.impedance),

@@ -281,7 +281,7 @@ class RecordingWriter:
         self.rr, self.robot, self.config, self._source = rr, robot, config, source
         tmp_dir = self._stack.enter_context(tempfile.TemporaryDirectory(prefix="mirrorkit-render-"))
         urdf = Path(tmp_dir) / robot.urdf_path.name
-        urdf.write_text(resolved_urdf(robot), encoding="utf-8")
+        urdf.write_text(resolved_urdf(robot, config.robot.mesh_dirs or ()), encoding="utf-8")
         tree = UrdfTree.from_file_path(
             urdf,
             # One path part: "/arm" would become the escaped part "\\/arm".
@@ -724,7 +724,7 @@ def thin(t_ns: IntArray, rate_hz: float) -> IntArray:
     return keep.astype(np.int64)
 
 
-def resolved_urdf(robot: Robot) -> str:
+def resolved_urdf(robot: Robot, mesh_dirs: Sequence[str | Path] = ()) -> str:
     """The robot's URDF with every mesh ``filename`` an absolute path, for reading from elsewhere,
     and without the meshes that may not go into a recording (:func:`_refusal`): a recording is
     shared, and rerun copies each mesh file into it.
@@ -733,16 +733,26 @@ def resolved_urdf(robot: Robot) -> str:
     ``PKG``) for each ``DIR`` of ``robot.package_dirs``, and as ``PKG/REST`` in a folder named
     ``PKG`` that holds the URDF or, if it is a ROS package (it has a ``package.xml``), lies beside
     one of the URDF's parent folders; ``file://`` and other names are taken from the URDF's folder.
-    A mesh that resolves elsewhere, is no mesh, or is too large, is left out (its ``<visual>`` or
-    ``<collision>``) with one warning line on stderr.
+    ``mesh_dirs`` (``[robot] mesh_dirs``) are folders the user names: ``package://`` is looked up
+    there as in ``robot.package_dirs``, a relative name there after the URDF's folder, and a mesh
+    may resolve inside them. A mesh that resolves elsewhere, is no mesh, or is too large, is left
+    out (its ``<visual>`` or ``<collision>``) with one warning line on stderr.
 
     Raises:
         ModelError: A mesh file does not exist, or the URDF does not read (:func:`read_robot_xml`).
+        ConfigError: A folder of ``mesh_dirs`` is not one.
     """
     import xml.etree.ElementTree as ET
 
     from mirrorkit.robot_xml import read_robot_xml
 
+    named = tuple(Path(d) for d in mesh_dirs)
+    for folder in named:
+        if not folder.is_dir():
+            raise ConfigError(
+                f"[robot] mesh_dirs names {str(folder)!r}, which is not a folder",
+                hint="name folders that hold the URDF's meshes, or leave mesh_dirs out",
+            )
     checked = read_robot_xml(robot.urdf_path, "URDF")
     root = ET.fromstring(checked.text)
     lines = {id(element): e.line for element, e in zip(root.iter(), checked.elements, strict=True)}
@@ -753,7 +763,7 @@ def resolved_urdf(robot: Robot) -> str:
             if mesh is None:
                 continue
             uri = mesh.get("filename", "")
-            path, refusal = _mesh_file(robot, uri, budget)
+            path, refusal = _mesh_file(robot, uri, budget, named)
             if refusal is not None:
                 where = f"{robot.urdf_path}:line {lines[id(mesh)]}"
                 _warn(f"{where}: mesh {uri!r} {refusal}; left out of the recording")
@@ -777,21 +787,25 @@ def _warn(message: str) -> None:
     print(f"mirrorkit: warning: {message}", file=sys.stderr, flush=True)
 
 
-def _mesh_file(robot: Robot, uri: str, budget: list[int]) -> tuple[Path, str | None]:
+def _mesh_file(
+    robot: Robot, uri: str, budget: list[int], mesh_dirs: tuple[Path, ...] = ()
+) -> tuple[Path, str | None]:
     """The mesh file a URDF names, resolved, and why it may not be loaded (None: it may).
 
     Raises:
         ModelError: no file by that name, anywhere it is looked for.
     """
     urdf = robot.urdf_path
-    allowed = [Path(d).resolve() for d in robot.package_dirs] + [urdf.parent.resolve()]
+    dirs = [*map(Path, robot.package_dirs), *mesh_dirs]
+    allowed = [d.resolve() for d in dirs] + [urdf.parent.resolve()]
     if uri.startswith("package://"):
         package, _, rest = uri.removeprefix("package://").partition("/")
         candidates: list[Path] = []
         if package in ("", ".", "..") or "\\" in package:
             return Path(uri), "names no package"
-        for d in map(Path, robot.package_dirs):
+        for d in dirs:
             candidates += [d / package / rest, *([d / rest] if d.name == package else [])]
+        candidates += [d / rest for d in mesh_dirs if d.name != package]
         for parent in urdf.resolve().parents:
             # The URDF's own package (a folder of that name above it), or a ROS package beside one.
             for folder in (parent, parent / package):
@@ -799,7 +813,8 @@ def _mesh_file(robot: Robot, uri: str, budget: list[int]) -> tuple[Path, str | N
                     allowed.append(folder)
                     candidates.append(folder / rest)
     else:
-        candidates = [urdf.parent / uri.removeprefix("file://")]
+        name = uri.removeprefix("file://")
+        candidates = [urdf.parent / name, *(d / name for d in mesh_dirs if not Path(name).is_absolute())]
     existing = [c for c in candidates if c.is_file()]
     if not existing:
         if any(c.exists() for c in candidates):
@@ -811,7 +826,7 @@ def _mesh_file(robot: Robot, uri: str, budget: list[int]) -> tuple[Path, str | N
         )
     path = existing[0].resolve()
     if not any(path.is_relative_to(folder) for folder in allowed):
-        return path, "lies outside the URDF's folder and package (docs/reliability.md)"
+        return path, "lies outside the URDF's folder and package and [robot] mesh_dirs (docs/reliability.md)"
     refusal = _refusal(path)
     if refusal is None:
         size = path.stat().st_size

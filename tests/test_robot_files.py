@@ -236,3 +236,92 @@ def test_a_huge_sparse_stl_is_left_out_before_rerun_reads_it(tmp_path: Path) -> 
     assert code in (0, 1), err
     assert "mesh 'huge.stl' is larger than 64 MiB" in err
     assert out.stat().st_size < 50 << 20
+
+
+# ---------------------------------------------------------------------------------------------
+# 2b: a mesh folder the user names ([robot] mesh_dirs)
+
+
+def _config_with_mesh_dirs(tmp_path: Path, *dirs: str) -> Path:
+    cfg = tmp_path / "meshes.toml"
+    listed = ", ".join(json.dumps(d) for d in dirs)
+    cfg.write_text((FIXTURES / "demo.toml").read_text() + f"mesh_dirs = [{listed}]\n")  # [robot] is last
+    return cfg
+
+
+@pytest.mark.parametrize("uri", ["{shared}/link3.stl", "link3.stl", "package://arm_meshes/link3.stl"])
+def test_a_mesh_in_a_folder_the_user_names_goes_into_the_recording(tmp_path: Path, uri: str) -> None:
+    """A URDF whose mesh lies in a folder of its own (a shared mesh library): left out, with one
+    warning, unless ``[robot] mesh_dirs`` names that folder; then it is in the recording, byte for
+    byte, read back with rerun's reader."""
+    assert (FIXTURES / "demo.toml").read_text().rstrip().splitlines()[-2] == "[robot]"
+    shared = tmp_path / "shared" / "arm_meshes"
+    shared.mkdir(parents=True)
+    link3 = PANDA.parents[1] / "meshes" / "collision" / "link3.stl"
+    shutil.copy(link3, shared / "link3.stl")
+    (tmp_path / "urdf").mkdir()
+    urdf = _mesh_urdf(tmp_path / "urdf", uri.replace("{shared}", str(shared)))
+    render = ("render", *VERIFY[1:-1], "--robot", str(urdf), "-q")
+    mesh_dir = str(shared.parent) if uri.startswith("package://") else str(shared)
+
+    out = tmp_path / "without.rrd"
+    code, _, err = run(*render, "--config", str(FIXTURES / "demo.toml"), "-o", str(out))
+    if uri == "link3.stl":  # found nowhere without the folder: as any missing mesh
+        assert_one_line_error(code, err, 3, "mesh 'link3.stl' not found")
+    elif uri.startswith("package://"):
+        assert_one_line_error(code, err, 3, "mesh 'package://arm_meshes/link3.stl' not found")
+    else:
+        assert code in (0, 1), err
+        assert "lies outside the URDF's folder and package and [robot] mesh_dirs" in err
+        assert _asset_blobs(out) == [(tmp_path / "urdf" / "meshes" / "link1.stl").read_bytes()]
+
+    out = tmp_path / "with.rrd"
+    code, _, err = run(*render, "--config", str(_config_with_mesh_dirs(tmp_path, mesh_dir)), "-o", str(out))
+    assert code in (0, 1), err
+    assert "warning" not in err, err
+    blobs = _asset_blobs(out)
+    assert sorted(blobs) == sorted(
+        [(tmp_path / "urdf" / "meshes" / "link1.stl").read_bytes(), link3.read_bytes()]
+    )
+
+
+def test_a_named_mesh_folder_gets_the_same_checks(tmp_path: Path) -> None:
+    """Naming a folder lets its meshes in, not what is no mesh or what a link in it leads to."""
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    (shared / "passwd.stl").write_bytes(Path("/etc/passwd").read_bytes())
+    (tmp_path / "outside.stl").write_bytes(b"solid root:x:0:0\nendsolid\n")
+    (shared / "linked.stl").symlink_to(tmp_path / "outside.stl")
+    cfg = _config_with_mesh_dirs(tmp_path, str(shared))
+    for name, why in (("passwd.stl", "is not an STL"), ("linked.stl", "lies outside")):
+        (tmp_path / name).mkdir()
+        urdf = _mesh_urdf(tmp_path / name, str(shared / name))
+        out = tmp_path / f"{name}.rrd"
+        code, _, err = run(
+            "render", *VERIFY[1:-1], "--robot", str(urdf), "--config", str(cfg), "-o", str(out), "-q"
+        )
+        assert code in (0, 1), err
+        warnings = [line for line in err.splitlines() if line.startswith("mirrorkit: warning:")]
+        assert len(warnings) == 1 and why in warnings[0], err
+        assert b"root:x:0:0" not in out.read_bytes()
+        assert not any(b"root:x:0:0" in blob for blob in _asset_blobs(out))
+
+
+@pytest.mark.parametrize(
+    ("value", "fragment"),
+    [
+        ('"meshes"', "[robot] mesh_dirs must be a list of names"),
+        ("[1, 2]", "[robot] mesh_dirs must be a list of names"),
+        ('["{missing}"]', "mesh_dirs names '{missing}', which is not a folder"),
+    ],
+)
+def test_mesh_dirs_that_are_no_folders_are_refused(tmp_path: Path, value: str, fragment: str) -> None:
+    missing = str(tmp_path / "nowhere")
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(
+        (FIXTURES / "demo.toml").read_text() + f"mesh_dirs = {value.replace('{missing}', missing)}\n"
+    )
+    out = tmp_path / "x.rrd"
+    code, _, err = run("render", *VERIFY[1:-1], "--config", str(cfg), "-o", str(out), "-q")
+    assert_one_line_error(code, err, 3, fragment.replace("{missing}", missing))
+    assert not out.exists()
