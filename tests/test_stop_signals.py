@@ -26,14 +26,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import FIXTURES, ROOT
+from test_streaming_verify import _config
 
 from mirrorkit import dynamics, pipeline
-from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig, build, load_config
 from mirrorkit.dynamics import ImpedanceParams
-from mirrorkit.ik import IKParams
-from mirrorkit.retarget import Calibration
 from mirrorkit.stream import Selection
-from mirrorkit.upsampling import UpsampleParams
 
 sys.path.insert(0, str(FIXTURES))
 import motion
@@ -41,19 +38,6 @@ import writers_vicon
 
 MIRRORKIT = str(Path(sys.executable).parent / "mirrorkit")
 LOG_S = 300  # seconds of log: its IK and rollout in one piece each took 5 s on an idle machine
-
-
-def _config(scale: float, **impedance: object) -> VerifyConfig:
-    cfg = load_config(FIXTURES / "demo.toml")
-    return VerifyConfig(
-        upsample=build(UpsampleParams, "upsample", cfg, {}),
-        calibration=build(Calibration, "retarget", cfg, {"scale": scale}),
-        robot=build(RobotSpec, "robot", cfg, {}),
-        limit_overrides={},
-        ik=IKParams(),
-        impedance=ImpedanceParams(**impedance),  # type: ignore[arg-type]
-        checks=CheckParams(),
-    )
 
 
 def _arrays(run: pipeline.VerifyRun) -> dict[str, bytes]:
@@ -94,7 +78,11 @@ def test_the_rollout_kernel_in_calls_of_few_steps_gives_the_bits_of_one(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """With many substeps a call of the kernel covers few samples; the state carries across calls."""
-    run = pipeline.verify(FIXTURES / "hand_nexus.csv", Selection(subject="Hand"), _config(1.0, substeps=7))
+    run = pipeline.verify(
+        FIXTURES / "hand_nexus.csv",
+        Selection(subject="Hand"),
+        dataclasses.replace(_config(1.0), impedance=ImpedanceParams(substeps=7)),
+    )
     j = run.joints
     args = (run.robot, j.t_ns, j.q, j.dq, j.ddq)
     whole = dynamics.rollout(*args, params=ImpedanceParams(substeps=7), lag=False)
