@@ -218,11 +218,16 @@ def _ctrl_c_after(delay_s: float, *, ignored: bool = False) -> tuple[int, str]:
 
 
 def test_ctrl_c_while_the_command_line_loads_is_exit_130_and_one_line() -> None:
-    """SIGINT every 5 ms over the first 0.4 s: before, the imports of click and the command line
-    (0.05-0.2 s on an idle machine) printed a KeyboardInterrupt traceback and died by the signal."""
+    """SIGINT every 5 ms over the first 0.4 s, then every 50 ms until the command has been reached
+    five times (on a loaded machine its start takes longer): before, the imports of click and the
+    command line (0.05-0.2 s on an idle machine) printed a KeyboardInterrupt traceback and died by
+    the signal."""
     seen: dict[str, int] = {}
-    for k in range(80):
-        code, err = _ctrl_c_after(0.005 * k)
+    delays = [0.005 * k for k in range(80)] + [0.4 + 0.05 * k for k in range(1, 60)]
+    for delay_s in delays:
+        if delay_s > 0.4 and (seen.get("interrupted", 0) >= 5 or "done" in seen):
+            break
+        code, err = _ctrl_c_after(delay_s)
         if code == -signal.SIGINT and not err:
             kind = "before Python took SIGINT"  # the interpreter's first milliseconds: silent
         elif "init_import_site" in err:
@@ -234,8 +239,8 @@ def test_ctrl_c_while_the_command_line_loads_is_exit_130_and_one_line() -> None:
         elif code == 0:
             kind = "done"
         else:
-            assert code == 130, (0.005 * k, code, err)
-            assert err.strip() == INTERRUPTED, (0.005 * k, err)
+            assert code == 130, (delay_s, code, err)
+            assert err.strip() == INTERRUPTED, (delay_s, err)
             kind = "interrupted"
         seen[kind] = seen.get(kind, 0) + 1
     assert seen.get("interrupted", 0) >= 5, seen  # the loading and the run were reached
