@@ -18,6 +18,7 @@ import numpy as np
 from mirrorkit.config import VerifyConfig
 from mirrorkit.core.errors import ConfigError
 from mirrorkit.core.stream import Finding, FloatArray, IntArray, Selection, collapse
+from mirrorkit.follow import JointMotion, WholeMotion, input_coverage, piece_of
 from mirrorkit.io import read_log
 from mirrorkit.prepare.clean import clean
 from mirrorkit.prepare.rate import estimate_rate, require_capture_times, timing_findings
@@ -30,14 +31,12 @@ from mirrorkit.results import (
     VerifySummary,
     stream_without_poses,
 )
-from mirrorkit.verification import checks
 from mirrorkit.verification.checks import Check
 
 if TYPE_CHECKING:
     from mirrorkit.io.outputs import TrajectoryLike
-    from mirrorkit.motion.ik import IKState, JointTrajectory
+    from mirrorkit.motion.ik import JointTrajectory
     from mirrorkit.reporting.recording import RecordingInfo
-    from mirrorkit.robot.dynamics import Rollout, RolloutState
     from mirrorkit.robot.model import Robot
     from mirrorkit.upsampling.params import UpsampleParams
     from mirrorkit.upsampling.trajectory import Trajectory, UpsampleResult, UpsampleSummary
@@ -46,6 +45,11 @@ if TYPE_CHECKING:
 #: :func:`verify_streamed` follows the command this many samples at a time (two pieces in flight:
 #: some 30 MB of working arrays, whatever the log's length).
 VERIFY_PIECE = 8192
+
+#: :func:`verify` follows the command this many samples at a time (8 s of it, some 0.1 s of
+#: compiled work, in calls of tens of milliseconds): a stop signal is honoured between two calls
+#: (docs/reliability.md, "Signals"); the pieces give the bits of one.
+FOLLOW_PIECE = 8192
 
 #: Formats of commands already up-sampled by ``mirrorkit upsample`` (taken as the command).
 UPSAMPLED_FORMATS = ("mirrorkit-csv", "mirrorkit-npz", "mirrorkit-mcap")
@@ -234,10 +238,18 @@ def verify_inspection(
     # the rollout ~45 %, the rest small.
     report("ik", 0.2)
     motion = JointMotion(robot, config, fitted.step_s)
-    joints, tau, sim = motion.follow(trajectory)
-    report("checks", 0.95)
     verdict = Verdict(robot, config)
-    verdict.add(trajectory, joints, tau, sim)
+    # Followed and checked a piece at a time (a stop signal waits for one piece at most), the
+    # pieces gathered whole for the report's figures and the recording.
+    whole = WholeMotion(int(trajectory.t_ns.size))
+    m = max(int(trajectory.t_ns.size), 1)  # an empty command is one empty piece
+    for a in range(0, m, FOLLOW_PIECE):
+        piece = piece_of(trajectory, slice(a, a + FOLLOW_PIECE))
+        joints, tau, sim = motion.follow(piece)
+        verdict.add(piece, joints, tau, sim)
+        whole.add(joints, tau, sim)
+        report("ik", 0.2 + 0.75 * min(a + FOLLOW_PIECE, m) / m)
+    joints, tau, sim = whole.result(motion)
     coverage = input_coverage(inspection, upsampled, fitted)
     lag = motion.lag_s()
     checks = (coverage, *verdict.checks(lag))
@@ -655,106 +667,3 @@ def fit(inspection: Inspection, robot: Robot, config: VerifyConfig) -> Fitted:
     t = command.t_ns
     step_s = float(t[-1] - t[0]) * 1e-9 / (t.size - 1) if t.size > 1 else config.upsample.period_ns * 1e-9
     return Fitted(config, findings, None, Trajectory(t, command.p, command.q, v, w), step_s, stream)
-
-
-class JointMotion:
-    """The command's joint motion (the IK), its torques (RNEA) and the simulated arm following
-    it, piece by piece: :meth:`follow` the pieces in order; the solver's and the simulation's state
-    carry over, so any pieces give the same bits.
-
-    Args:
-        robot: The arm.
-        config: The IK, impedance and check parameters.
-        step_s: The command's sample step [s] (for the simulated arm's lag).
-    """
-
-    def __init__(self, robot: Robot, config: VerifyConfig, step_s: float) -> None:
-        from mirrorkit.motion.ik import IKFindings
-        from mirrorkit.robot.dynamics import VelocityLag
-
-        self.robot, self.config = robot, config
-        self.findings = IKFindings(robot, config.ik)
-        self.saturated = 0
-        self._lag = VelocityLag(step_s, config.impedance.max_lag_s)
-        self._m = 0
-        self._ik: IKState | None = None
-        self._sim: RolloutState | None = None
-
-    def follow(self, traj: TrajectoryLike) -> tuple[JointTrajectory, FloatArray, Rollout]:
-        """The next piece of the command: its joint motion, torques (M, n) [N·m] and simulated arm."""
-        joints = self.solve(traj)
-        return (joints, *self.simulate(joints))
-
-    def solve(self, traj: TrajectoryLike) -> JointTrajectory:
-        """The joint motion of the next piece of the command (the IK)."""
-        from mirrorkit.motion.ik import solve_ik
-
-        joints = solve_ik(
-            self.robot,
-            traj.t_ns,
-            traj.p,
-            traj.q,
-            twist=np.hstack([traj.v, traj.w]),
-            params=self.config.ik,
-            state=self._ik,
-            position_margin_rad=self.config.checks.joint_margin_rad,
-        )
-        self._ik = joints.state
-        self.findings.add(joints)
-        return joints
-
-    def simulate(self, joints: JointTrajectory) -> tuple[FloatArray, Rollout]:
-        """The torques of the next piece of the joint motion (RNEA) and the simulated arm following
-        it (pieces in order, as :meth:`solve` gave them)."""
-        from mirrorkit.robot.dynamics import inverse_dynamics, rollout
-
-        tau = inverse_dynamics(self.robot, joints.q, joints.dq, joints.ddq)
-        sim = rollout(
-            self.robot,
-            joints.t_ns,
-            joints.q,
-            joints.dq,
-            joints.ddq,
-            params=self.config.impedance,
-            state=self._sim,
-            lag=False,
-            pose_d=(joints.tool_p, joints.tool_q),
-        )
-        self._sim = sim.state
-        self.saturated += sim.saturated_samples
-        self._lag.feed(joints.dq, sim.dq)
-        self._m += joints.t_ns.size
-        return tau, sim
-
-    def lag_s(self) -> float:
-        """The simulated arm's lag behind the joint motion over everything followed [s]."""
-        return self._lag.result() if self._m >= 3 else 0.0
-
-
-def input_coverage(
-    inspection: Inspection, upsampled: UpsampleResult | UpsampleSummary | None, fitted: Fitted
-) -> Check:
-    """The ``input_coverage`` check of a log: its accepted samples (valid, not rejected as
-    outliers) cover the duration of the log, at a plausible rate. With ``max_duration_s`` given on
-    the command line (:attr:`VerifyConfig.part_asked`), the duration of the part checked; from the
-    config file alone, the whole log's (the samples left out are not accepted)."""
-    stream = fitted.log
-    # The up-sampler saw the targets: the same samples in the same order, their stamps stretched
-    # by ``time_scale``.
-    seen = stream.t_ns if fitted.targets is None else fitted.targets.t_ns
-    accepted = stream.valid
-    if upsampled is not None:
-        accepted = accepted & ~np.isin(seen, upsampled.rejected_t_ns)
-    whole = inspection.stream
-    clock = whole.source.clock
-    if fitted.config.part_asked or len(whole) == len(stream):
-        return checks.input_coverage(stream.t_ns, accepted, inspection.rate.rate_hz, clock=clock)
-    # The part is the log's first samples (upsample.first_part).
-    left_out = np.zeros(len(whole) - len(stream), dtype=bool)
-    return checks.input_coverage(
-        whole.t_ns,
-        np.concatenate([accepted, left_out]),
-        inspection.rate.rate_hz,
-        cut_s=fitted.config.upsample.max_duration_s,
-        clock=clock,
-    )
