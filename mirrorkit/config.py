@@ -338,7 +338,7 @@ def _table_class(table: str) -> type | None:
     return {"retarget": retarget.Calibration, "robot": RobotSpec, "checks": CheckParams}.get(table)
 
 
-#: The default of ``[render] rate_3d_hz`` (mirrorkit.reporting.recording.DEFAULT_RATE_3D_HZ; a test holds them
+#: The default of ``[render] rate_3d_hz`` (mirrorkit.reporting.rerun_layout.DEFAULT_RATE_3D_HZ; a test holds them
 #: equal, so that ``--help`` need not load the recording's module).
 RATE_3D_DEFAULT_HZ = 100.0
 

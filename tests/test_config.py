@@ -353,7 +353,7 @@ def test_every_key_has_a_default_of_its_dataclass_within_its_range() -> None:
             value = default(table, key)
             if table != "limits":
                 check_value(table, key, value)  # the default passes its own check
-    from mirrorkit.reporting.recording import DEFAULT_RATE_3D_HZ
+    from mirrorkit.reporting.rerun_layout import DEFAULT_RATE_3D_HZ
 
     assert default("render", "rate_3d_hz") == DEFAULT_RATE_3D_HZ
 

@@ -23,14 +23,9 @@ from mirrorkit.core.stream import Selection
 from mirrorkit.io.outputs import write_trajectory
 from mirrorkit.motion.ik import IKParams
 from mirrorkit.motion.retarget import Calibration
-from mirrorkit.reporting.recording import (
-    DEFAULT_RATE_3D_HZ,
-    RecordingInfo,
-    recording_id,
-    render_recording,
-    resolved_urdf,
-    thin,
-)
+from mirrorkit.reporting.meshes import resolved_urdf
+from mirrorkit.reporting.recording import RecordingInfo, recording_id, render_recording, thin
+from mirrorkit.reporting.rerun_layout import DEFAULT_RATE_3D_HZ
 from mirrorkit.robot.dynamics import ImpedanceParams
 from mirrorkit.robot.model import forward_kinematics
 from mirrorkit.upsampling.params import UpsampleParams

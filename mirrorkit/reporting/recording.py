@@ -56,6 +56,37 @@ from mirrorkit.core import quat
 from mirrorkit.core.errors import ConfigError, InputError, ModelError
 from mirrorkit.core.stream import Finding, FloatArray, IntArray, PoseStream, Source
 from mirrorkit.io.outputs import atomic_output
+from mirrorkit.reporting.meshes import resolved_urdf
+from mirrorkit.reporting.rerun_layout import (
+    ANGULAR_SPEED,
+    APPLICATION_ID,
+    ARM,
+    AXES,
+    CHECKS,
+    COMMAND,
+    COMMAND_AXIS_M,
+    DEFAULT_RATE_3D_HZ,
+    FINDINGS,
+    HAND,
+    HAND_AXIS_M,
+    HAND_SAMPLES,
+    ID_NAMESPACE,
+    IK_RESIDUAL,
+    INPUT,
+    INPUT_CLOUD,
+    JOINT_POSITION,
+    JOINT_TORQUE,
+    LIMIT,
+    LINEAR_SPEED,
+    ORIENTATION,
+    OUTPUT,
+    PALETTE,
+    QUAT_COMPONENTS,
+    SLERP,
+    TIMELINE,
+    TOOL_PATH,
+    viewer_blueprint,
+)
 
 if TYPE_CHECKING:
     from mirrorkit.config import VerifyConfig
@@ -64,50 +95,6 @@ if TYPE_CHECKING:
     from mirrorkit.robot.model import Robot
     from mirrorkit.verification.checks import Check
 
-TIMELINE = "time"
-APPLICATION_ID = "mirrorkit"
-#: Rate of the arm's joint transforms and the command pose in the 3D view [Hz]: smooth to the eye,
-#: a tenth of the 1 kHz command's rows.
-DEFAULT_RATE_3D_HZ = 100.0
-
-ARM = "/arm"
-HAND = "/scene/hand"
-HAND_SAMPLES = "/scene/hand_samples"
-COMMAND = "/scene/command"
-TOOL_PATH = "/scene/tool_path"
-ORIENTATION = "/plots/orientation"
-ANGULAR_SPEED = "/plots/angular_speed"
-LINEAR_SPEED = "/plots/linear_speed"
-JOINT_POSITION = "/plots/joint_position"
-JOINT_TORQUE = "/plots/joint_torque"
-IK_RESIDUAL = "/plots/ik_residual"
-FINDINGS = "/log/findings"
-CHECKS = "/log/checks"
-
-QUAT_COMPONENTS = ("w", "x", "y", "z")
-
-# The paper's colours: input red, SLERP blue, output black (here light grey, on rerun's dark theme).
-_INPUT = (230, 70, 70)
-_SLERP = (80, 140, 240)
-_INPUT_CLOUD = (245, 165, 165)  # opaque light red: alpha renders as a dark line in the viewer
-_OUTPUT = (255, 150, 0)  # orange: reads on the light and the dark theme
-_LIMIT = (150, 150, 150)
-_AXES = ((230, 60, 60), (70, 200, 70), (70, 120, 250))
-# One colour per joint (matplotlib's "tab10").
-_PALETTE = (
-    (31, 119, 180),
-    (255, 127, 14),
-    (44, 160, 44),
-    (214, 39, 40),
-    (148, 103, 189),
-    (140, 86, 75),
-    (227, 119, 194),
-)
-_HAND_AXIS_M = 0.04
-_COMMAND_AXIS_M = 0.06
-
-# uuid5 namespace of recording ids (a fixed random UUID: ids differ from other tools' uuid5 ids).
-_ID_NAMESPACE = uuid.UUID("5f0c4b8e-2d4a-4c1e-9a57-3f1f0f6b7a21")
 
 #: The pieces :func:`write_recording` cuts a whole run into, as :func:`mirrorkit.pipeline.verify_streamed`.
 PIECE_SAMPLES = 8192
@@ -379,11 +366,11 @@ class RecordingWriter:
             self._input_orientation(self._valid.size, np.zeros(0, dtype=np.int64), np.zeros((0, 4)))
         frame = rr.CoordinateFrame(self._base_frame)
         path = np.concatenate(self._tool_path)
-        out.static(TOOL_PATH, frame, rr.LineStrips3D([path], colors=_SLERP, radii=0.0015))
+        out.static(TOOL_PATH, frame, rr.LineStrips3D([path], colors=SLERP, radii=0.0015))
         self._limits(out)
         self._log(out, findings, checks)
         rows_3d, rows = self._rows_3d, out.rows
-        blueprint = _blueprint(rrb, self._robot_entity, self._base_frame, self.config, self._top)
+        blueprint = viewer_blueprint(rrb, self._robot_entity, self._base_frame, self.config, self._top)
         # Active, not only the default: the viewer reads the data first and lays it out by its own
         # heuristics, and a default arriving later only replaces that on "reset blueprint".
         self._rec.send_blueprint(blueprint, make_active=True, make_default=True)
@@ -412,39 +399,37 @@ class RecordingWriter:
             out.static(
                 HAND,
                 frame,
-                rr.Points3D.from_fields(colors=_INPUT, radii=0.008),
-                rr.Arrows3D.from_fields(colors=_AXES, radii=0.002),
+                rr.Points3D.from_fields(colors=INPUT, radii=0.008),
+                rr.Arrows3D.from_fields(colors=AXES, radii=0.002),
             )
             for a in range(0, self._valid.size, PIECE_SAMPLES):
                 ok = self._valid[a : a + PIECE_SAMPLES]
-                out.send(
-                    HAND, targets.t_ns[ok], _pose_columns(rr, targets.p[ok], targets.q[ok], _HAND_AXIS_M)
-                )
+                out.send(HAND, targets.t_ns[ok], _pose_columns(rr, targets.p[ok], targets.q[ok], HAND_AXIS_M))
                 self._rows_3d += ok.size
-            cloud = rr.Points3D(targets.p[self._valid], colors=_INPUT_CLOUD, radii=0.003)
+            cloud = rr.Points3D(targets.p[self._valid], colors=INPUT_CLOUD, radii=0.003)
             out.static(HAND_SAMPLES, frame, cloud)
             for c in QUAT_COMPONENTS:
                 entity = f"{ORIENTATION}/{c}/input"
-                out.static(entity, rr.SeriesPoints(names=f"input q{c}", colors=_INPUT, marker_sizes=1.5))
+                out.static(entity, rr.SeriesPoints(names=f"input q{c}", colors=INPUT, marker_sizes=1.5))
         out.static(
             COMMAND,
             frame,
-            rr.Points3D.from_fields(colors=_OUTPUT, radii=0.006),
-            rr.Arrows3D.from_fields(colors=_AXES, radii=0.003),
+            rr.Points3D.from_fields(colors=OUTPUT, radii=0.006),
+            rr.Arrows3D.from_fields(colors=AXES, radii=0.003),
         )
         slerp = getattr(command, "q_slerp", None) is not None
-        stages = [("SLERP", _SLERP), ("output", _OUTPUT)] if slerp else [("output", _OUTPUT)]
+        stages = [("SLERP", SLERP), ("output", OUTPUT)] if slerp else [("output", OUTPUT)]
         names, colors = [name for name, _ in stages], [color for _, color in stages]
         for c in QUAT_COMPONENTS:
             out.style(f"{ORIENTATION}/{c}/command", [f"{name} q{c}" for name in names], colors)
         out.style(f"{ANGULAR_SPEED}/command", [f"|ω| {name}" for name in names], colors)
         out.style(f"{LINEAR_SPEED}/command", [f"|v| {name}" for name in names], colors)
         n = len(self.robot.joint_names)
-        self._palette = [_PALETTE[j % len(_PALETTE)] for j in range(n)]
+        self._palette = [PALETTE[j % len(PALETTE)] for j in range(n)]
         out.style(f"{JOINT_POSITION}/q", [f"q{j + 1}" for j in range(n)], self._palette)
         out.style(f"{JOINT_TORQUE}/tau", [f"τ{j + 1}" for j in range(n)], self._palette)
-        out.style(f"{IK_RESIDUAL}/position_mm/value", "position [mm]", _OUTPUT)
-        out.style(f"{IK_RESIDUAL}/rotation_deg/value", "rotation [deg]", _OUTPUT)
+        out.style(f"{IK_RESIDUAL}/position_mm/value", "position [mm]", OUTPUT)
+        out.style(f"{IK_RESIDUAL}/rotation_deg/value", "rotation [deg]", OUTPUT)
 
     def _scene(self, t: IntArray, q_joints: FloatArray, p: FloatArray, q: FloatArray) -> None:
         """The 3D view at samples kept: the arm's joint transforms and the command pose."""
@@ -454,7 +439,7 @@ class RecordingWriter:
         assert out is not None
         for j, (name, joint) in enumerate(zip(self.robot.joint_names, self._joints, strict=True)):
             out.send(f"{ARM}/joints/{name}", t, joint.compute_transform_columns(q_joints[:, j], clamp=False))
-        out.send(COMMAND, t, _pose_columns(self.rr, p, q, _COMMAND_AXIS_M))
+        out.send(COMMAND, t, _pose_columns(self.rr, p, q, COMMAND_AXIS_M))
         self._rows_3d += (len(self._joints) + 1) * t.size
         self._tool_path.append(p)
 
@@ -538,8 +523,8 @@ class RecordingWriter:
         """The limits, as thin lines from the first to the last command sample."""
         up, checks, lim = self.config.upsample, self.config.checks, self.robot.limits
         ends = np.array([out.t0_ns, self._t_end], dtype=np.int64)
-        out.limits(f"{ANGULAR_SPEED}/limit", ends, [up.omega_max_rad_s], ["ω_max"], [_LIMIT])
-        out.limits(f"{LINEAR_SPEED}/limit", ends, [up.v_max_m_s], ["v_max"], [_LIMIT])
+        out.limits(f"{ANGULAR_SPEED}/limit", ends, [up.omega_max_rad_s], ["ω_max"], [LIMIT])
+        out.limits(f"{LINEAR_SPEED}/limit", ends, [up.v_max_m_s], ["v_max"], [LIMIT])
         n = len(self.robot.joint_names)
         # Short legend names (q1 … q7; the joint names are in the report), each joint's limits in
         # its colour, dimmed: [q1 min, q1 max, q2 min, …]. The legend lists entities in path order:
@@ -554,8 +539,8 @@ class RecordingWriter:
         bounds = [float(s * v) for v in lim.tau_max for s in (-1.0, 1.0)]
         names = [f"{m} {e}" for m in tau_names for e in ("-max", "+max")]
         out.limits(f"{JOINT_TORQUE}/tau_limits", ends, bounds, names, dims)
-        out.limits(f"{IK_RESIDUAL}/position_mm/limit", ends, [checks.ik_residual_mm], ["limit"], [_LIMIT])
-        out.limits(f"{IK_RESIDUAL}/rotation_deg/limit", ends, [checks.ik_residual_deg], ["limit"], [_LIMIT])
+        out.limits(f"{IK_RESIDUAL}/position_mm/limit", ends, [checks.ik_residual_mm], ["limit"], [LIMIT])
+        out.limits(f"{IK_RESIDUAL}/rotation_deg/limit", ends, [checks.ik_residual_deg], ["limit"], [LIMIT])
 
     def _log(self, out: _Recorder, findings: Iterable[Finding], checks: Iterable[Check]) -> None:
         """Findings and failed checks as text entries at their time (the start when they have none)."""
@@ -705,7 +690,7 @@ def _recording_id(
     digest = hashlib.sha256(json.dumps(head, sort_keys=True).encode())
     for array in arrays:
         digest.update(np.ascontiguousarray(array).tobytes())
-    return str(uuid.uuid5(_ID_NAMESPACE, digest.hexdigest()))
+    return str(uuid.uuid5(ID_NAMESPACE, digest.hexdigest()))
 
 
 def thin(t_ns: IntArray, rate_hz: float) -> IntArray:
@@ -722,158 +707,6 @@ def thin(t_ns: IntArray, rate_hz: float) -> IntArray:
     if keep[-1] != t_ns.shape[0] - 1:
         keep = np.append(keep, t_ns.shape[0] - 1)
     return keep.astype(np.int64)
-
-
-def resolved_urdf(robot: Robot, mesh_dirs: Sequence[str | Path] = ()) -> str:
-    """The robot's URDF with every mesh ``filename`` an absolute path, for reading from elsewhere,
-    and without the meshes that may not go into a recording (:func:`_refusal`): a recording is
-    shared, and rerun copies each mesh file into it.
-
-    ``package://PKG/REST`` is looked up as ``DIR/PKG/REST`` (and ``DIR/REST`` when ``DIR`` is named
-    ``PKG``) for each ``DIR`` of ``robot.package_dirs``, and as ``PKG/REST`` in a folder named
-    ``PKG`` that holds the URDF or, if it is a ROS package (it has a ``package.xml``), lies beside
-    one of the URDF's parent folders; ``file://`` and other names are taken from the URDF's folder.
-    ``mesh_dirs`` (``[robot] mesh_dirs``) are folders the user names: ``package://`` is looked up
-    there as in ``robot.package_dirs``, a relative name there after the URDF's folder, and a mesh
-    may resolve inside them. A mesh that resolves elsewhere, is no mesh, or is too large, is left
-    out (its ``<visual>`` or ``<collision>``) with one warning line on stderr.
-
-    Raises:
-        ModelError: A mesh file does not exist, or the URDF does not read (:func:`read_robot_xml`).
-        ConfigError: A folder of ``mesh_dirs`` is not one.
-    """
-    import xml.etree.ElementTree as ET
-
-    from mirrorkit.robot.urdf import read_robot_xml
-
-    named = tuple(Path(d) for d in mesh_dirs)
-    for folder in named:
-        if not folder.is_dir():
-            raise ConfigError(
-                f"[robot] mesh_dirs names {str(folder)!r}, which is not a folder",
-                hint="name folders that hold the URDF's meshes, or leave mesh_dirs out",
-            )
-    checked = read_robot_xml(robot.urdf_path, "URDF")
-    root = ET.fromstring(checked.text)
-    lines = {id(element): e.line for element, e in zip(root.iter(), checked.elements, strict=True)}
-    budget = [MAX_MESHES_BYTES]
-    for link in root.iter("link"):
-        for part in [*link.findall("visual"), *link.findall("collision")]:
-            mesh = part.find("geometry/mesh")
-            if mesh is None:
-                continue
-            uri = mesh.get("filename", "")
-            path, refusal = _mesh_file(robot, uri, budget, named)
-            if refusal is not None:
-                where = f"{robot.urdf_path}:line {lines[id(mesh)]}"
-                _warn(f"{where}: mesh {uri!r} {refusal}; left out of the recording")
-                link.remove(part)
-            else:
-                mesh.set("filename", path.as_posix())
-    return ET.tostring(root, encoding="unicode")
-
-
-#: The largest mesh file copied into a recording [bytes] (the Panda's largest: 1.5 MB), and all of
-#: a URDF's together. A binary STL has 50 bytes a triangle, so at most 1.3 million triangles.
-MAX_MESH_BYTES = 64 << 20
-MAX_MESHES_BYTES = 256 << 20
-#: The mesh formats rerun's URDF importer reads, by suffix; each file is checked by its header too.
-MESH_SUFFIXES = (".stl", ".dae", ".obj", ".glb")
-
-
-def _warn(message: str) -> None:
-    import sys
-
-    print(f"mirrorkit: warning: {message}", file=sys.stderr, flush=True)
-
-
-def _mesh_file(
-    robot: Robot, uri: str, budget: list[int], mesh_dirs: tuple[Path, ...] = ()
-) -> tuple[Path, str | None]:
-    """The mesh file a URDF names, resolved, and why it may not be loaded (None: it may).
-
-    Raises:
-        ModelError: no file by that name, anywhere it is looked for.
-    """
-    urdf = robot.urdf_path
-    dirs = [*map(Path, robot.package_dirs), *mesh_dirs]
-    allowed = [d.resolve() for d in dirs] + [urdf.parent.resolve()]
-    if uri.startswith("package://"):
-        package, _, rest = uri.removeprefix("package://").partition("/")
-        candidates: list[Path] = []
-        if package in ("", ".", "..") or "\\" in package:
-            return Path(uri), "names no package"
-        for d in dirs:
-            candidates += [d / package / rest, *([d / rest] if d.name == package else [])]
-        candidates += [d / rest for d in mesh_dirs if d.name != package]
-        for parent in urdf.resolve().parents:
-            # The URDF's own package (a folder of that name above it), or a ROS package beside one.
-            for folder in (parent, parent / package):
-                if folder.name == package and (folder == parent or (folder / "package.xml").is_file()):
-                    allowed.append(folder)
-                    candidates.append(folder / rest)
-    else:
-        name = uri.removeprefix("file://")
-        candidates = [urdf.parent / name, *(d / name for d in mesh_dirs if not Path(name).is_absolute())]
-    existing = [c for c in candidates if c.is_file()]
-    if not existing:
-        if any(c.exists() for c in candidates):
-            return Path(uri), "is not a regular file"
-        raise ModelError(
-            f"mesh {uri!r} not found",
-            path=urdf,
-            hint="looked for " + ", ".join(dict.fromkeys(str(p) for p in candidates)),
-        )
-    path = existing[0].resolve()
-    if not any(path.is_relative_to(folder) for folder in allowed):
-        return path, "lies outside the URDF's folder and package and [robot] mesh_dirs (docs/reliability.md)"
-    refusal = _refusal(path)
-    if refusal is None:
-        size = path.stat().st_size
-        if size > budget[0]:
-            return path, f"would take the meshes of this URDF over {MAX_MESHES_BYTES >> 20} MiB"
-        budget[0] -= size
-    return path, refusal
-
-
-def _refusal(path: Path) -> str | None:
-    """Why the file at ``path`` is not a mesh rerun may copy into a recording, or None: its suffix
-    (:data:`MESH_SUFFIXES`), its size (:data:`MAX_MESH_BYTES`), its header."""
-    suffix = path.suffix.lower()
-    if suffix not in MESH_SUFFIXES:
-        return f"is not a mesh file ({', '.join(MESH_SUFFIXES)})"
-    try:
-        size = path.stat().st_size
-        with path.open("rb") as f:
-            head = f.read(4096)
-    except OSError as exc:
-        return f"cannot be read ({exc.strerror or exc})"
-    if size > MAX_MESH_BYTES:
-        return f"is larger than {MAX_MESH_BYTES >> 20} MiB ({size} bytes)"
-    if suffix == ".stl":
-        if len(head) >= 84 and 84 + 50 * int.from_bytes(head[80:84], "little") == size:
-            return None  # binary: 80-byte header, triangle count, 50 bytes a triangle
-        if head.lstrip().startswith(b"solid") and _is_text(head):
-            return None
-        return "is not an STL (neither binary with a matching triangle count nor ASCII)"
-    if suffix == ".glb":
-        ok = len(head) >= 12 and head[:4] == b"glTF" and int.from_bytes(head[8:12], "little") == size
-        return None if ok else "is not a binary glTF (magic 'glTF' and its length)"
-    if suffix == ".dae":
-        return None if _is_text(head) and b"<COLLADA" in head else "is not a COLLADA file"
-    return None if _is_text(head) else "is not an OBJ (text)"
-
-
-def _is_text(head: bytes) -> bool:
-    """The first bytes of a file are UTF-8 text without control characters but tab and line ends."""
-    text = head.decode("utf-8", errors="ignore")
-    return (
-        bool(head)
-        and not any(ord(c) < 32 and c not in "\t\r\n" for c in text)
-        and (
-            len(text.encode()) >= len(head) - 3  # a character cut at the end of the head
-        )
-    )
 
 
 class _Recorder:
@@ -948,53 +781,3 @@ def _same_hemisphere(q: FloatArray, reference: FloatArray) -> FloatArray:
     """``q`` with each row negated where it lies opposite ``reference`` (both (N, 4))."""
     flip = np.einsum("ij,ij->i", q, reference) < 0.0
     return np.where(flip[:, None], -q, q)
-
-
-def _blueprint(
-    rrb: Any, robot_entity: str, base_frame: str, config: VerifyConfig, top: dict[str, float]
-) -> Any:
-    """3D view and text log on the left, orientation and speeds in the middle, joints on the right.
-
-    Plots with a limit get a y range up to 1.15 × the limit (or the largest value plotted, ``top``,
-    if larger), so that the limit line is not drawn on the panel's border; it opens paused.
-    """
-
-    def plot(origin: str, name: str, limit: float | None = None, largest: float = 0.0) -> Any:
-        legend = rrb.PlotLegend(corner=rrb.components.Corner2D.RightTop)
-        if limit is None:
-            return rrb.TimeSeriesView(origin=origin, name=name, plot_legend=legend)
-        axis = rrb.ScalarAxis(range=(0.0, 1.15 * max(limit, largest)))
-        return rrb.TimeSeriesView(origin=origin, name=name, plot_legend=legend, axis_y=axis)
-
-    up, chk = config.upsample, config.checks
-
-    scene = rrb.Spatial3DView(
-        name="hand, command and arm",
-        origin="/",
-        contents=[f"+ {ARM}/**", f"- {robot_entity}/collision_geometries/**", "+ /scene/**"],
-        spatial_information=rrb.SpatialInformation(target_frame=base_frame, show_axes=True),
-    )
-    log = rrb.TextLogView(origin="/log", name="findings and failed checks")
-    orientation = [plot(f"{ORIENTATION}/{c}", f"q{c}: input, SLERP, output") for c in QUAT_COMPONENTS]
-    layout = rrb.Horizontal(
-        rrb.Vertical(scene, log, row_shares=[4, 1]),
-        rrb.Vertical(
-            *orientation,
-            plot(ANGULAR_SPEED, "|ω| [rad/s]", up.omega_max_rad_s, top["omega"]),
-            plot(LINEAR_SPEED, "|v| [m/s]", up.v_max_m_s, top["v"]),
-        ),
-        rrb.Vertical(
-            plot(JOINT_POSITION, "joint positions [rad]"),
-            plot(JOINT_TORQUE, "joint torques [N·m]"),
-            plot(f"{IK_RESIDUAL}/position_mm", "IK residual [mm]", chk.ik_residual_mm, top["mm"]),
-            plot(f"{IK_RESIDUAL}/rotation_deg", "IK residual [deg]", chk.ik_residual_deg, top["deg"]),
-            row_shares=[2, 2, 1, 1],
-        ),
-        column_shares=[2, 1, 1],
-    )
-    return rrb.Blueprint(
-        layout,
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="expanded", timeline=TIMELINE, play_state="paused"),
-    )

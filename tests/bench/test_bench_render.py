@@ -20,7 +20,8 @@ from mirrorkit.config import CheckParams, RobotSpec, VerifyConfig
 from mirrorkit.core.stream import Selection
 from mirrorkit.motion.ik import IKParams
 from mirrorkit.motion.retarget import Calibration
-from mirrorkit.reporting.recording import DEFAULT_RATE_3D_HZ, render_recording
+from mirrorkit.reporting.recording import render_recording
+from mirrorkit.reporting.rerun_layout import DEFAULT_RATE_3D_HZ
 from mirrorkit.robot.dynamics import ImpedanceParams
 from mirrorkit.upsampling.params import UpsampleParams
 
