@@ -330,7 +330,8 @@ def test_the_table_of_keys_in_docs_cli_md_is_the_one_made_from_keys() -> None:
     """docs/cli.md's "Config keys" is generated from config.KEYS (python tools/cli_keys.py)."""
     import importlib.util
 
-    from mirrorkit.config import KEYS, keys_markdown
+    from mirrorkit.config import KEYS
+    from mirrorkit.config.text import keys_markdown
 
     doc = (Path(__file__).resolve().parent.parent / "docs" / "cli.md").read_text(encoding="utf-8")
     assert keys_markdown() in doc
@@ -360,7 +361,7 @@ def test_every_key_has_a_default_of_its_dataclass_within_its_range() -> None:
 
 def test_the_python_api_goes_through_the_same_check_as_set() -> None:
     import mirrorkit
-    from mirrorkit.config import parse_set
+    from mirrorkit.config.text import parse_set
 
     with pytest.raises(ConfigError, match=r"max_gap_s must be a number from 0\.001"):
         mirrorkit.load_config(max_gap_s=-1.0)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from mirrorkit.config import keys_markdown
+from mirrorkit.config.text import keys_markdown
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "cli.md"
 START = "<!-- generated from mirrorkit/config.py KEYS"

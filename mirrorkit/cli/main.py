@@ -647,7 +647,7 @@ def _command_line(ctx: click.Context, drop: tuple[str, ...]) -> list[str]:
 
 def _set_tokens(settings: Mapping[str, Any]) -> list[str]:
     """``--set`` tokens of ``{"table.key": value}``."""
-    from mirrorkit.config import value_text
+    from mirrorkit.config.text import value_text
 
     return [token for name, value in settings.items() for token in ("--set", f"{name}={value_text(value)}")]
 

@@ -36,7 +36,7 @@ class KeyOption(click.Option):
 
     def get_help_record(self, ctx: click.Context) -> tuple[str, str] | None:
         if self.help is None and not self.hidden:
-            from mirrorkit.config import option_help
+            from mirrorkit.config.text import option_help
 
             self.help = option_help(*self.config_key, self.help_extra)
         return super().get_help_record(ctx)
@@ -85,7 +85,7 @@ def _warn_moved(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
         option = param.opts[0]
         given = "--no-mirror" if option == "--mirror" and value is False else option
         key = MOVED[option]
-        from mirrorkit.config import value_text
+        from mirrorkit.config.text import value_text
 
         shown = value_text(key_value(option, value))
         table, _, name = key.partition(".")
@@ -174,7 +174,7 @@ def parse_settings(command: str, items: tuple[str, ...]) -> dict[str, dict[str, 
     the key (and, for an unknown one, the close ones)."""
     if not items:
         return {}
-    from mirrorkit.config import parse_set
+    from mirrorkit.config.text import parse_set
     from mirrorkit.core.errors import UsageError
 
     try:
