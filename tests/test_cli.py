@@ -300,8 +300,9 @@ def test_help_shows_named_groups_an_example_and_not_the_moved_options(command: s
     listed = _options_in_help(out)
     assert not set(listed) & {*MOVED_SPELLINGS, "--mirror", "--anchor", "--srdf", "--3d-rate", "--joints"}
     assert len(listed) == len(set(listed))
-    # 49 lines of options before (verify-limits), 43 (render)
-    assert len(listed) <= {"verify-limits": 35, "render": 29, "upsample": 22, "info": 13}[command]
+    # 49 lines of options before (verify-limits), 43 (render); verify-limits 36 with --foxglove (issue
+    # 23). A guard against growth: the issue's target (fewer than 25) is not met yet (issue 20's note).
+    assert len(listed) <= {"verify-limits": 36, "render": 29, "upsample": 22, "info": 13}[command]
 
 
 def test_help_of_an_option_shows_the_default_of_its_dataclass() -> None:

@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 
 from mirrorkit.core.errors import InputError, SelectionError
 from mirrorkit.core.stream import LogContents, Selection
-from mirrorkit.io import read_log
+from mirrorkit.io import read_log, vicon_columns
 from mirrorkit.io.vicon_columns import helical_to_quat
 
 sys.path.insert(0, str(FIXTURES))
@@ -634,7 +634,7 @@ def test_rows_parsed_in_chunks_give_the_whole_block(
     )
     codes = {f.code: f for f in whole["holes"][1]}  # type: ignore[index]
     assert codes["non_finite_cells"].count == 2 and codes["short_rows"].count == 1
-    monkeypatch.setattr(vicon, "CHUNK_CELLS", cells)
+    monkeypatch.setattr(vicon_columns, "CHUNK_CELLS", cells)
     for name, (path, selection) in cases.items():
         assert _outcome(path, selection) == whole[name], name
 
@@ -719,7 +719,7 @@ def test_real_pyomeca_rows_parsed_in_chunks(monkeypatch: pytest.MonkeyPatch) -> 
     path, selection = realdata("pyomeca_markers.csv"), Selection(markers=HAND_MARKERS)
     whole = _outcome(path, selection)
     assert isinstance(whole, tuple)
-    monkeypatch.setattr(vicon, "CHUNK_CELLS", 1000)  # 6 rows of 155 cells at a time
+    monkeypatch.setattr(vicon_columns, "CHUNK_CELLS", 1000)  # 6 rows of 155 cells at a time
     assert _outcome(path, selection) == whole
     monkeypatch.setattr(csvtext, "CHUNK_BYTES", 997)  # the file read 997 bytes at a time
     assert _outcome(path, selection) == whole
