@@ -9,7 +9,7 @@ from pathlib import Path
 from mirrorkit.config.text import keys_markdown
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "cli.md"
-START = "<!-- generated from mirrorkit/config.py KEYS"
+START = "<!-- generated from mirrorkit/config KEYS"
 END = "<!-- end of the generated table -->"
 
 
