@@ -296,6 +296,8 @@ def mcap_file(path: Path, plan: McapPlan) -> Path:
         )
         for k in range(plan.chunks):
             ids = [i for i in range(plan.messages) if i * plan.chunks // plan.messages == k]
+            if not ids:  # more chunks than messages: this one would be empty
+                continue
             body, index = bytearray(), {c.id: [] for c in channels}
             for i in ids:
                 for c in channels:
@@ -314,9 +316,10 @@ def mcap_file(path: Path, plan: McapPlan) -> Path:
             )
             compress, flush = _compressor(plan.compression)
             crc = zlib.crc32(body)
-            if plan.tamper:
-                at = body.index(b'"x": 0.3')
-                body[at : at + 8] = b'"x": 0.9'
+            if plan.tamper:  # one digit of the first message's x (or, in CDR, a byte of its pose)
+                found = body.find(b'"x": ')
+                at = found + 5 if found >= 0 else len(body) // 2
+                body[at] = ord("8") if body[at] == ord("9") else ord("9")
             data = [compress(bytes(body)), compress(pad_head)]
             crc = zlib.crc32(pad_head, crc)
             for piece in _zeros(plan.padding):
