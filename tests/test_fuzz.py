@@ -6,7 +6,8 @@ through the command line in this process with random option values. For every ca
 - the exit code is in {0, 1, 2, 3} (never 4, never a traceback);
 - stderr holds at most one line, a ``mirrorkit: error:`` line when the exit code is not 0 or 1;
 - no temporary file is left, nothing but the asked-for output appears, and the input is unchanged;
-- the peak memory of the process stays within 1 GiB of what it was before the first case.
+- each case's peak memory stays within 1 GiB of the process's memory before it (Linux: the peak
+  reset before each case; elsewhere the process's peak against the first case's start).
 
 ``make test`` runs :data:`CASES` cases (a few seconds); ``make fuzz`` runs 10,000
 (``MIRRORKIT_FUZZ_CASES``) and writes the counts to ``out/fuzz.json`` (``MIRRORKIT_FUZZ_REPORT``);
@@ -323,10 +324,31 @@ def _command(case: dict[str, Any], log: Path, out: Path) -> list[str | Path]:
     return [*command, log, *options]
 
 
+def _status_kb(field: str) -> int | None:
+    """A field of /proc/self/status in KiB (VmRSS, VmHWM), None where there is none."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(field + ":"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return None
+
+
+def _reset_peak() -> bool:
+    """Reset the process's peak RSS (VmHWM) to its current RSS (Linux: /proc/self/clear_refs, 5)."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+    except OSError:
+        return False
+    return _status_kb("VmHWM") is not None
+
+
 def test_hostile_inputs_keep_every_promise(tmp_path: Path) -> None:
     stats: Counter[str] = Counter()
     errors: Counter[str] = Counter()
     baseline_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    worst: dict[str, Any] = {"mib": 0, "argv": None}
 
     @settings(
         max_examples=CASES,
@@ -354,6 +376,10 @@ def test_hostile_inputs_keep_every_promise(tmp_path: Path) -> None:
             hang.write(json.dumps([str(a) for a in argv]) + "\n")
             hang.flush()
             faulthandler.dump_traceback_later(CASE_TIMEOUT_S, exit=True, file=hang)
+            # Each case's own peak: the process's peak RSS reset to its RSS before the case (where
+            # Linux allows), so that one case's peak is not blamed on every case after it.
+            per_case = _reset_peak()
+            rss_before_kb = _status_kb("VmRSS") or 0
             try:
                 result = mirrorkit(*argv)
             finally:
@@ -373,8 +399,16 @@ def test_hostile_inputs_keep_every_promise(tmp_path: Path) -> None:
             assert all(not name.startswith(".") for name in written), written
             if result.code not in {0, 1}:
                 assert written == [], written
-            peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-            assert peak_kb - baseline_kb < 1 << 20, f"peak memory grew by {(peak_kb - baseline_kb) >> 10} MiB"
+            if per_case:
+                grown_kb = (_status_kb("VmHWM") or 0) - rss_before_kb
+                if grown_kb >> 10 > worst["mib"]:
+                    worst.update(mib=grown_kb >> 10, argv=[fmt, *map(str, argv)])
+                assert grown_kb < 1 << 20, f"this case's peak memory grew by {grown_kb >> 10} MiB: {argv}"
+            else:
+                peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+                assert peak_kb - baseline_kb < 1 << 20, (
+                    f"peak memory grew by {(peak_kb - baseline_kb) >> 10} MiB"
+                )
         finally:
             shutil.rmtree(folder, ignore_errors=True)
 
@@ -382,8 +416,13 @@ def test_hostile_inputs_keep_every_promise(tmp_path: Path) -> None:
         one()
     stats["cases"] = sum(v for k, v in stats.items() if k.startswith("exit "))
     stats["peak_rss_growth_mib"] = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - baseline_kb) >> 10
+    stats["worst_case_peak_growth_mib"] = worst["mib"]
     if REPORT:
         Path(REPORT).parent.mkdir(parents=True, exist_ok=True)
-        summary = {**dict(sorted(stats.items())), "errors": dict(errors.most_common(25))}
+        summary = {
+            **dict(sorted(stats.items())),
+            "worst_case": worst["argv"],
+            "errors": dict(errors.most_common(25)),
+        }
         Path(REPORT).write_text(json.dumps(summary, indent=2) + "\n")
     assert stats["cases"] >= 0.9 * CASES, stats

@@ -224,6 +224,33 @@ def test_an_npz_declaring_a_shape_of_1e15_is_refused_before_allocating(tmp_path:
     mirrorkit("info", npz).error(3, "shape.npz:t_ns", "declares shape (1000000000000000,)", "holds 0 bytes")
 
 
+@pytest.mark.parametrize("member", ["t_ns", "q"])
+def test_an_npz_member_whose_deflate_stream_is_damaged_is_bad_input(tmp_path: Path, member: str) -> None:
+    """Found by the 10,000-case fuzz: a deflated member whose compressed bytes do not inflate
+    (zlib.error) was exit 4, "internal error: Error -3 while decompressing data"."""
+    import zipfile
+
+    out = tmp_path / "x.npz"
+    assert mirrorkit("upsample", NEXUS, "--subject", "Hand", "-o", out, "-q").code == 0
+    with np.load(out) as z:
+        arrays = dict(z)
+    packed = tmp_path / "packed.npz"
+    np.savez_compressed(packed, **arrays)
+    data = bytearray(packed.read_bytes())
+    with zipfile.ZipFile(packed) as z:
+        info = z.getinfo(f"{member}.npy")
+    # The member's data starts after its local header (30 bytes, its name and extra field).
+    name_len, extra_len = (
+        int.from_bytes(data[info.header_offset + 26 : info.header_offset + 28], "little"),
+        int(int.from_bytes(data[info.header_offset + 28 : info.header_offset + 30], "little")),
+    )
+    start = info.header_offset + 30 + name_len + extra_len
+    data[start : start + 8] = b"\xff" * 8  # an invalid deflate block header
+    damaged = tmp_path / "damaged.npz"
+    damaged.write_bytes(bytes(data))
+    mirrorkit("info", damaged).error(3, "damaged.npz", "cannot read the NPZ")
+
+
 def test_an_npz_whose_meta_nests_deeply_is_refused(tmp_path: Path) -> None:
     out = tmp_path / "x.npz"
     assert mirrorkit("upsample", NEXUS, "--subject", "Hand", "-o", out, "-q").code == 0

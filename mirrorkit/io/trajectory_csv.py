@@ -8,9 +8,11 @@ repeats one pose and is *held*, not a gap (:mod:`mirrorkit.prepare.rate`).
 from __future__ import annotations
 
 import json
+import lzma
 import math
 import re
 import zipfile
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -165,6 +167,8 @@ def read_npz_table(path: Path) -> tuple[TrajectoryTable, dict[str, Any]]:
         zipfile.LargeZipFile,
         EOFError,
         NotImplementedError,
+        zlib.error,  # a deflated member that does not inflate
+        lzma.LZMAError,
     ) as exc:
         raise InputError(f"cannot read the NPZ: {exc}".replace("\n", " "), path=path, hint=hint) from None
     m = arrays["t_ns"].shape[0] if arrays["t_ns"].ndim == 1 else -1
@@ -201,7 +205,8 @@ def _check_members(path: Path, hint: str) -> None:
 
     Raises:
         InputError: a member beyond the bounds, or an array header that does not fit its member.
-        OSError, ValueError, zipfile.BadZipFile, EOFError: not a readable NPZ (the caller's message).
+        OSError, ValueError, zipfile.BadZipFile, EOFError, zlib.error, lzma.LZMAError: not a readable
+            NPZ (the caller's message).
     """
     inflation = bounds.Inflation(path, path.stat().st_size, unit="member")
     with zipfile.ZipFile(path) as z:
