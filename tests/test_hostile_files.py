@@ -224,6 +224,26 @@ def test_an_npz_declaring_a_shape_of_1e15_is_refused_before_allocating(tmp_path:
     mirrorkit("info", npz).error(3, "shape.npz:t_ns", "declares shape (1000000000000000,)", "holds 0 bytes")
 
 
+def test_a_ros2_bag_whose_chunk_claims_exabytes_of_records_is_bad_input(tmp_path: Path) -> None:
+    """Found by the 10,000-case fuzz: the length of a chunk's records (inside the chunk record, which
+    mcap's record_size_limit does not see) set to ~2^63 made the MCAP-storage check allocate it:
+    MemoryError, exit 4. The storage is now read through a file that never reads past its end."""
+    import struct
+
+    bag = tmp_path / "bag"
+    shutil.copytree(FIXTURES / "hand_ros2_mcap", bag)
+    storage = bag / "hand_ros2_mcap.mcap"
+    data = bytearray(storage.read_bytes())
+    at = 8  # after the magic: records of opcode (1 byte) and length (8)
+    while data[at] != 0x06:  # the first chunk
+        at += 9 + struct.unpack_from("<Q", data, at + 1)[0]
+    # opcode, length, start and end times, uncompressed size, CRC, compression "" (4), records' length
+    data[at + 45 : at + 49] = b"\xff\xff\xff\x7f"
+    storage.write_bytes(bytes(data))
+    done = limited("info", bag)
+    one_line(done, 3, "hand_ros2_mcap.mcap:chunk at byte")
+
+
 @pytest.mark.parametrize("member", ["t_ns", "q"])
 def test_an_npz_member_whose_deflate_stream_is_damaged_is_bad_input(tmp_path: Path, member: str) -> None:
     """Found by the 10,000-case fuzz: a deflated member whose compressed bytes do not inflate

@@ -620,7 +620,6 @@ def _long_block(tmp_path: Path) -> dict[str, Path]:
 def test_rows_parsed_in_chunks_give_the_whole_block(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, cells: int
 ) -> None:
-    import mirrorkit.io.vicon as vicon
 
     cases = {name: (path, None) for name, path in _long_block(tmp_path).items()}
     for case, text, selection, _, _ in LADDER:
@@ -714,7 +713,6 @@ def test_a_file_that_changes_while_it_is_read_is_refused(
 
 def test_real_pyomeca_rows_parsed_in_chunks(monkeypatch: pytest.MonkeyPatch) -> None:
     import mirrorkit.io.csvtext as csvtext
-    import mirrorkit.io.vicon as vicon
 
     path, selection = realdata("pyomeca_markers.csv"), Selection(markers=HAND_MARKERS)
     whole = _outcome(path, selection)

@@ -166,10 +166,10 @@ def _opened(path: Path) -> Iterator[IO[bytes]]:
     except OSError as exc:
         raise InputError(f"cannot read: {exc.strerror}", path=path, hint="check the path") from None
     with f:
-        yield cast(IO[bytes], _Clamped(f, path.stat().st_size))
+        yield cast(IO[bytes], Clamped(f, path.stat().st_size))
 
 
-class _Clamped(io.BufferedIOBase):
+class Clamped(io.BufferedIOBase):
     """A read-only file whose ``read(n)`` never asks for more than the bytes left.
 
     ``mcap`` reads a record by the length it claims; a corrupt length would make it allocate up to

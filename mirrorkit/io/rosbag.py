@@ -22,7 +22,7 @@ import tempfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, cast
 
 import apsw
 import numpy as np
@@ -42,6 +42,7 @@ from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typest
 from mirrorkit.core.errors import InputError
 from mirrorkit.core.stream import IntArray, LogContents, Selection
 from mirrorkit.io import bounds, damage, rosmsg, rostopics
+from mirrorkit.io.mcap import Clamped
 
 _ROS1_MAGIC = b"#ROSBAG V"
 _ROS1_LINE = b"#ROSBAG V2.0\n"
@@ -221,7 +222,9 @@ def _bound_mcap_storage(target: Path, path: Path) -> InputError | None:
             inflation = bounds.Inflation(name, size)
             bio.seek(0)
             try:
-                for record in StreamReader(bio, emit_chunks=True, record_size_limit=size).records:
+                # Clamped: a corrupt length inside a record (a chunk's records) must not allocate it.
+                clamped = cast(IO[bytes], Clamped(bio, size))
+                for record in StreamReader(clamped, emit_chunks=True, record_size_limit=size).records:
                     if isinstance(record, Chunk):
                         # opcode, length, times, size, CRC, compression, records' length, records
                         at = bio.tell() - (9 + 40 + len(record.compression.encode()) + len(record.data))
