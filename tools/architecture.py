@@ -5,7 +5,7 @@
     python tools/architecture.py --check  # exit 1 if the table is not what the docstrings say
 
 The table lies between the two marker lines below; everything else in the file is written by hand.
-Each row: the module, its first docstring paragraph (joined into one line), its length in lines.
+Each row: the module and its first docstring paragraph (joined into one line).
 The packages come in the order of the layer contract (.importlinter), top first.
 """
 
@@ -36,7 +36,7 @@ def summary(path: Path) -> str:
 
 
 def rows() -> list[str]:
-    out = ["| module | what it does | lines |", "|---|---|---|"]
+    out = ["| module | what it does |", "|---|---|"]
     for dotted in ["mirrorkit", *layers()]:
         base = ROOT / dotted.replace(".", "/")
         if base.is_dir():
@@ -47,8 +47,7 @@ def rows() -> list[str]:
             files = [base.with_suffix(".py")]
         for f in files:
             name = f.relative_to(ROOT).as_posix()
-            lines = len(f.read_text().splitlines())
-            out.append(f"| `{name}` | {summary(f)} | {lines} |")
+            out.append(f"| `{name}` | {summary(f)} |")
     return out
 
 
