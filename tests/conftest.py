@@ -1,7 +1,14 @@
-"""Shared test helpers: paths to fixtures and to the real recordings in ../shared/realdata."""
+"""Shared test helpers: paths to fixtures and to the real recordings in ../shared/realdata.
+
+The test folders mirror the package (``tests/upsampling/`` tests ``mirrorkit/upsampling/``, CLI tests
+in ``tests/cli/``); a test module's names are unique across them, and a helper one test module shares
+with another is imported by module name (``from test_cli import run``): every test folder is on
+``sys.path``, put there here, before any test module is collected.
+"""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +17,9 @@ import pytest
 from mirrorkit.core.stream import LogContents
 
 ROOT = Path(__file__).resolve().parent.parent
+for _folder in sorted(p for p in Path(__file__).resolve().parent.iterdir() if p.is_dir()):
+    if not _folder.name.startswith((".", "_")) and str(_folder) not in sys.path:
+        sys.path.append(str(_folder))
 FIXTURES = ROOT / "fixtures"
 REALDATA = ROOT.parent / "shared" / "realdata"
 

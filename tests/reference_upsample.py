@@ -1,5 +1,5 @@
 """A slow, obvious, pure-Python up-sampler — the executable specification the numba kernel is checked
-against (to 1e-12) in ``tests/test_upsample.py`` — and the test logs the upsampler tests share.
+against (to 1e-12) in ``tests/upsampling/test_upsample.py`` — and the test logs the upsampler tests share.
 
 :func:`reference_upsample` goes one tick at a time, one input sample at a time, written for reading
 rather than speed. It shares only the frequency observer (:class:`mirrorkit.prepare.rate.FrequencyObserver`)

@@ -1,5 +1,5 @@
 """Write the table of config keys into docs/cli.md ("Config keys") from ``mirrorkit.config.KEYS``:
-``python tools/cli_keys.py`` (``--check``: exit 1 if it differs). tests/test_config.py checks it."""
+``python tools/cli_keys.py`` (``--check``: exit 1 if it differs). tests/config/test_config.py checks it."""
 
 from __future__ import annotations
 

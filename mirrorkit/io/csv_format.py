@@ -2,7 +2,7 @@
 :class:`CsvTable` writes them under a header, piece by piece (the trajectory and joints CSV).
 
 The bytes are exactly those of ``f"{t},{x1:.12g},...,{xk:.12g}\\n"`` for every row (the writers
-of mirrorkit have always produced them; ``tests/test_csv_format.py`` checks the two agree). Three
+of mirrorkit have always produced them; ``tests/io/test_csv_format.py`` checks the two agree). Three
 steps per chunk of rows:
 
 1. a compiled kernel finds, for every value, the 12 significant digits ``n`` (10^11 ≤ n < 10^12)

@@ -214,7 +214,7 @@ def test_the_demo_file_gives_what_it_says() -> None:
 
 # --- type and range errors -------------------------------------------------------------------------
 
-# The hardening's ladder of bad keys (tests/test_hardening.py runs it through the command line).
+# The hardening's ladder of bad keys (tests/cli/test_hardening.py runs it through the command line).
 BAD_FILES = [
     (
         "[checks]\ntracking_error_mm = nan\n",
@@ -333,10 +333,10 @@ def test_the_table_of_keys_in_docs_cli_md_is_the_one_made_from_keys() -> None:
     from mirrorkit.config import KEYS
     from mirrorkit.config.text import keys_markdown
 
-    doc = (Path(__file__).resolve().parent.parent / "docs" / "cli.md").read_text(encoding="utf-8")
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "cli.md").read_text(encoding="utf-8")
     assert keys_markdown() in doc
     spec = importlib.util.spec_from_file_location(
-        "cli_keys", Path(__file__).parent.parent / "tools" / "cli_keys.py"
+        "cli_keys", Path(__file__).resolve().parents[2] / "tools" / "cli_keys.py"
     )
     assert spec is not None and spec.loader is not None
     tool = importlib.util.module_from_spec(spec)

@@ -446,7 +446,7 @@ def _documented_command_lines() -> list[tuple[str, str, list[str]]]:
     lines): (file, command, its ``--options``)."""
     import re
 
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]
     found = []
     for doc in [root / "README.md", *sorted((root / "docs").glob("*.md"))]:
         text = re.sub(r"\\\n\s*", " ", doc.read_text(encoding="utf-8"))

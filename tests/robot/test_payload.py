@@ -18,7 +18,7 @@ from mirrorkit.robot.dynamics import inverse_dynamics, rollout
 from mirrorkit.robot.model import Robot, load_robot
 from mirrorkit.robot.payload import Payload
 
-FIXTURES = Path(__file__).resolve().parent.parent / "fixtures"
+FIXTURES = Path(__file__).resolve().parents[2] / "fixtures"
 
 # A 1.5 kg tool, off the axis, with a full (non-diagonal) inertia about its centre of mass.
 INERTIA = np.array([[0.012, 0.001, -0.002], [0.001, 0.009, 0.0005], [-0.002, 0.0005, 0.006]])

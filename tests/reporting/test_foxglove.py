@@ -23,7 +23,7 @@ from mirrorkit.cli.main import cli
 from mirrorkit.reporting.foxglove import TF_RATE_HZ, TOPICS, FoxgloveWriter, string_cdr, tf_message_cdr
 from mirrorkit.robot.model import load_robot
 
-FIXTURES = Path(__file__).resolve().parent.parent / "fixtures"
+FIXTURES = Path(__file__).resolve().parents[2] / "fixtures"
 TYPESTORE = get_typestore(Stores.ROS2_HUMBLE)
 
 
