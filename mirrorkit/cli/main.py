@@ -382,7 +382,7 @@ def verify_limits(
     \b
     Example:
       mirrorkit verify-limits fixtures/hand_nexus.csv --subject Hand --scale 0.47 --report r.json
-      mirrorkit verify-limits logs/ --out-dir out/ --html --set ik.torque_limits=true
+      mirrorkit verify-limits logs/ --out-dir out/ --html --set robot.payload_mass_kg=1
 
     LOG is a tracker log (retargeted to the robot and up-sampled first) or a CSV written by
     `mirrorkit upsample` (taken as the command as it is). Several logs (or folders of logs) give a

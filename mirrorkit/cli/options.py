@@ -155,7 +155,7 @@ def config_options(func: F) -> F:
             metavar="TABLE.KEY=VALUE",
             multiple=True,
             help="Set one config key, value in TOML syntax (repeatable): --set upsample.max_gap_s=0.2, "
-            "--set ik.torque_limits=true. Over --config; an option of the key's own wins over it. "
+            "--set robot.payload_mass_kg=1. Over --config; an option of the key's own wins over it. "
             "Keys: docs/cli.md, Config keys.",
         ),
     )(func)

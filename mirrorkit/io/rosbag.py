@@ -198,8 +198,8 @@ def _bound_mcap_storage(target: Path, path: Path) -> InputError | None:
     """Check every compressed chunk of a ROS 2 bag's MCAP storage against :mod:`mirrorkit.io.bounds`
     before rosbags reads it (its decompressors inflate whatever a chunk holds, several chunks at once
     where their times overlap): each inflates to the size its header declares, at most
-    ``MAX_CHUNK_BYTES``, and a file's chunks together within its bound. Each chunk is inflated once
-    here, one at a time, and let go.
+    ``MAX_CHUNK_BYTES``, and a file's chunks together within its bound; and its records match the
+    chunk's CRC-32 where one is recorded. Each chunk is inflated once here, one at a time, and let go.
 
     Args:
         target: What rosbags opens: the bag folder (its MCAP files are checked) or a storage file.
@@ -210,7 +210,7 @@ def _bound_mcap_storage(target: Path, path: Path) -> InputError | None:
         rosbags opens the bag all the same (else rosbags' own error for the damage is the one shown).
 
     Raises:
-        InputError: a chunk beyond its bound, naming the file and the chunk's byte.
+        InputError: a chunk beyond its bound or damaged, naming the file and the chunk's byte.
     """
     files = sorted(p for p in target.iterdir() if p.is_file()) if target.is_dir() else [target]
     for storage in files:
@@ -229,7 +229,16 @@ def _bound_mcap_storage(target: Path, path: Path) -> InputError | None:
                         # opcode, length, times, size, CRC, compression, records' length, records
                         at = bio.tell() - (9 + 40 + len(record.compression.encode()) + len(record.data))
                         size_declared, where = record.uncompressed_size, f"chunk at byte {at}"
-                        inflation.inflate(at, record.compression, record.data, size_declared, where)
+                        data = inflation.inflate(at, record.compression, record.data, size_declared, where)
+                        crc = record.uncompressed_crc
+                        if not bounds.crc_matches(data, crc):
+                            raise InputError(
+                                f"the chunk's bytes do not match its CRC-32 (0x{crc:08x}): they are damaged",
+                                path=name,
+                                where=where,
+                                hint=_HINT_ROS2,
+                            )
+                        del data
             except _MCAP_DAMAGE as exc:
                 return damage.error(
                     "cannot read the MCAP storage's records", exc, path=name, where=None, hint=_HINT_ROS2

@@ -44,9 +44,11 @@ class Targets(NamedTuple):
 class JointBounds(NamedTuple):
     """The design limits of the joint motion, each (n,): q_min, q_max [rad], dq_max [rad/s],
     ddq_max [rad/s²], dddq_max, the jerk the brake counts on [rad/s³], and each joint's braking
-    reach up and down [rad]; jerk_box, the jerk a step may take [rad/s³] (≥ dddq_max), and the
+    reach up and down [rad]; jerk_box and accel_box, the jerk [rad/s³] and acceleration [rad/s²]
+    a step may take (≥ dddq_max, ≥ ddq_max: those the brake counts on); brake_table (n, 2, V, A),
+    each joint's :func:`mirrorkit.kernels.joint_limits.brake_table` (V = A = 0: none); and the
     torque limits the motion keeps, tau_max [N·m] and dtau_max [N·m/s] (inf: not bounded; both
-    inf: the torques are not part of the motion, and jerk_box = dddq_max)."""
+    inf: the torques are not part of the motion, jerk_box = dddq_max and accel_box = ddq_max)."""
 
     q_min: FloatArray
     q_max: FloatArray
@@ -56,6 +58,8 @@ class JointBounds(NamedTuple):
     reach_hi: FloatArray
     reach_lo: FloatArray
     jerk_box: FloatArray
+    accel_box: FloatArray
+    brake_table: FloatArray
     dtau_max: FloatArray
     tau_max: FloatArray
 
@@ -790,6 +794,8 @@ def solve_trajectory(
                     bounds.reach_hi[j],
                     bounds.reach_lo[j],
                     bounds.jerk_box[j],
+                    bounds.accel_box[j],
+                    bounds.brake_table[j],
                 )
                 u_box_lo[j], u_box_hi[j] = u_lo - acc[j], u_hi - acc[j]
                 step_lo[j] = h * v[j] + h * h * u_lo

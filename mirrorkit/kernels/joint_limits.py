@@ -230,6 +230,73 @@ def _last_viable(
     return good
 
 
+#: The brake table's grid (:func:`brake_table`): velocities by accelerations.
+TABLE_V = 48
+TABLE_A = 24
+
+
+@nb.njit(cache=True, nogil=True)
+def brake_table(vmax: float, amax: float, jmax: float, h: float, abox: float) -> np.ndarray:
+    """(2, TABLE_V, TABLE_A): the brake's highest ([0]) and lowest ([1]) displacement [rad] from the
+    states of a grid, velocities over ±(vmax + h·abox) by accelerations over ±abox, each made a
+    bound over a quadrant: [0][i, j] is the largest highest displacement from the grid states with
+    v ≤ v_i and a ≤ a_j, [1][i, j] the smallest lowest one from those with v ≥ v_i and a ≥ a_j.
+
+    The brake goes farther up from a state that moves up faster or accelerates up harder, so the
+    highest displacement from any state (v, a) with v ≤ v_i, a ≤ a_j is at most [0][i, j] (to the
+    rounding of the discrete brake, which the margin of :func:`_side_is_clear` covers), and
+    likewise the lowest; :func:`acceleration_bounds` then searches only the side of a joint whose
+    limit such a bound cannot clear.
+    """
+    table = np.empty((2, TABLE_V, TABLE_A))
+    vg = vmax + h * abox
+    delta = jmax * h
+    for i in range(TABLE_V):
+        v = -vg + 2.0 * vg * i / (TABLE_V - 1)
+        for j in range(TABLE_A):
+            a = -abox + 2.0 * abox * j / (TABLE_A - 1)
+            table[0, i, j], table[1, i, j] = brake_peaks(v, a, amax, delta, h)
+    for i in range(TABLE_V):  # running max forward in both axes
+        for j in range(TABLE_A):
+            if i > 0:
+                table[0, i, j] = max(table[0, i, j], table[0, i - 1, j])
+            if j > 0:
+                table[0, i, j] = max(table[0, i, j], table[0, i, j - 1])
+    for i in range(TABLE_V - 1, -1, -1):  # running min backward in both axes
+        for j in range(TABLE_A - 1, -1, -1):
+            if i < TABLE_V - 1:
+                table[1, i, j] = min(table[1, i, j], table[1, i + 1, j])
+            if j < TABLE_A - 1:
+                table[1, i, j] = min(table[1, i, j], table[1, i, j + 1])
+    return table
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _side_is_clear(
+    table: np.ndarray, up: bool, u: float, q: float, v: float, vmax: float, h: float, abox: float, room: float
+) -> bool:
+    """Whether the brake after acceleration u certainly stays ``room`` short of the limit on one side
+    (``up``: the upper limit, ``room`` = q_max − q; else the lower, ``room`` = q − q_min), by the table
+    of :func:`brake_table`; False when the state is off its grid (the search decides)."""
+    if table.shape[1] < 2:  # no table: always search
+        return False
+    vg = vmax + h * abox
+    v1 = v + h * u
+    fi = (v1 + vg) / (2.0 * vg) * (table.shape[1] - 1)
+    fj = (u + abox) / (2.0 * abox) * (table.shape[2] - 1)
+    if up:
+        i, j = math.ceil(fi), math.ceil(fj)
+        if i < 0 or j < 0 or i >= table.shape[1] or j >= table.shape[2]:
+            return False
+        peak = h * v1 + table[0, i, j]
+        return room - peak > 0.05 * abs(table[0, i, j]) + h * vmax + 1e-6
+    i, j = math.floor(fi), math.floor(fj)
+    if i < 0 or j < 0 or i >= table.shape[1] or j >= table.shape[2]:
+        return False
+    low = h * v1 + table[1, i, j]
+    return room + low > 0.05 * abs(table[1, i, j]) + h * vmax + 1e-6
+
+
 @nb.njit(cache=True, nogil=True)
 def acceleration_bounds(
     q: float,
@@ -244,6 +311,8 @@ def acceleration_bounds(
     reach_hi: float,
     reach_lo: float,
     jbox: float,
+    abox: float,
+    table: np.ndarray,
 ) -> tuple[float, float, int, int]:
     """The interval [lo, hi] of next accelerations [rad/s²] that keep one joint viable, and the
     cause code of each side (FREE … BY_JERK).
@@ -260,6 +329,13 @@ def acceleration_bounds(
 
         jbox: The jerk this step may take (≥ jmax): the torque rate can allow more than the
             brake counts on, never less (so that the brake's own action stays inside).
+        abox: The acceleration this step may take (≥ amax, the one the brake counts on): with
+            the torques in the motion the brake plans short of the joint's acceleration limit,
+            leaving the rest to the torque window (a brake at full deceleration is one the effort
+            limit may not allow).
+        table: The joint's :func:`brake_table` (for these vmax, amax, jmax, h, abox): a side whose
+            limit the brake certainly clears is not searched. An array of shape (2, 0, 0): no
+            table, every side within reach is searched (the same interval, more slowly).
 
     Returns:
         (lo, hi, cause_lo, cause_hi).
@@ -267,10 +343,10 @@ def acceleration_bounds(
     delta = jmax * h
     lo, cause_lo = a - jbox * h, BY_JERK
     hi, cause_hi = a + jbox * h, BY_JERK
-    if -amax > lo:
-        lo, cause_lo = -amax, BY_ACCELERATION
-    if amax < hi:
-        hi, cause_hi = amax, BY_ACCELERATION
+    if -abox > lo:
+        lo, cause_lo = -abox, BY_ACCELERATION
+    if abox < hi:
+        hi, cause_hi = abox, BY_ACCELERATION
     v_lo, v_hi = velocity_bounds(v, vmax, delta, h)
     if v_lo > lo:
         lo, cause_lo = v_lo, BY_VELOCITY
@@ -280,25 +356,33 @@ def acceleration_bounds(
         # Only from a state that is not viable (it never arises from one that is): hold the jerk
         # and acceleration limits, and move the velocity toward its range.
         mid = min(max(0.0, a - delta), a + delta)
-        mid = min(max(mid, -amax), amax)
+        mid = min(max(mid, -abox), abox)
         return mid, mid, cause_lo, cause_hi
     if q_max - q > reach_hi and q - q_min > reach_lo:
+        return lo, hi, cause_lo, cause_hi
+    # A side whose limit the brake from its end certainly clears (by the table) is viable whole.
+    search_hi = not _side_is_clear(table, True, hi, q, v, vmax, h, abox, q_max - q)
+    search_lo = not _side_is_clear(table, False, lo, q, v, vmax, h, abox, q - q_min)
+    if not (search_hi or search_lo):
         return lo, hi, cause_lo, cause_hi
     # The brake's own action is viable; search each side of it for the end of the viable interval.
     ub = min(max(brake_action(v, a, amax, delta, h), lo), hi)
     tol = 1e-9 * amax
-    room = _position_room(hi, q, v, amax, delta, h, q_min, q_max)
-    if room < 0.0:
-        hi, cause_hi = _last_viable(ub, hi, room, tol, q, v, amax, delta, h, q_min, q_max), BY_POSITION
-    room = _position_room(lo, q, v, amax, delta, h, q_min, q_max)
-    if room < 0.0:
-        lo, cause_lo = _last_viable(ub, lo, room, tol, q, v, amax, delta, h, q_min, q_max), BY_POSITION
+    if search_hi:
+        room = _position_room(hi, q, v, amax, delta, h, q_min, q_max)
+        if room < 0.0:
+            hi, cause_hi = _last_viable(ub, hi, room, tol, q, v, amax, delta, h, q_min, q_max), BY_POSITION
+    if search_lo:
+        room = _position_room(lo, q, v, amax, delta, h, q_min, q_max)
+        if room < 0.0:
+            lo, cause_lo = _last_viable(ub, lo, room, tol, q, v, amax, delta, h, q_min, q_max), BY_POSITION
     return lo, hi, cause_lo, cause_hi
 
 
 @nb.njit(cache=True, nogil=True)
-def reach(vmax: float, amax: float, jmax: float, h: float) -> float:
+def reach(vmax: float, amax: float, jmax: float, h: float, abox: float) -> float:
     """The farthest a joint can travel before it rests, from any state within its limits [rad]
-    (the brake from full speed and full acceleration toward the limit, plus one step at full speed)."""
-    hi, _ = brake_peaks(vmax, amax, amax, jmax * h, h)
+    (the brake, counting on amax, from full speed and the full acceleration abox toward the limit,
+    plus one step at full speed)."""
+    hi, _ = brake_peaks(vmax, abox, amax, jmax * h, h)
     return 1.05 * (hi + h * vmax) + 1e-6

@@ -78,8 +78,8 @@ class IKParams:
         residual_tol_mm: Residual above which a sample is reported as not reached [mm].
         residual_tol_deg: Same for the orientation [deg].
         torque_limits: The joint motion keeps the torques (RNEA of the motion, payload included)
-            within the effort limits and, where the profile has one, the torque-rate limit too
-            (docs/algorithm.md §7); off, only the joints' own limits.
+            within the effort limits and the torque-rate limit too (docs/algorithm.md §7; on by
+            default); off, only the joints' own limits (the torques are then only checked).
     """
 
     iterations: int = 2
@@ -97,7 +97,7 @@ class IKParams:
     null_acceleration_rad_s2: float = 1.0
     residual_tol_mm: float = 1.0
     residual_tol_deg: float = 1.0
-    torque_limits: bool = False
+    torque_limits: bool = True
 
     def kernel_params(self) -> _ik_kernel.SolverParams:
         """The parameters as the kernel takes them (the tracking loop's gains from its frequency)."""
@@ -405,13 +405,17 @@ def design_bounds(
         raise ConfigError("the joint motion needs acceleration and jerk limits (ddq_max, dddq_max)")
     f = _jl.DESIGN_FACTOR
     dq_max, ddq_max, dddq_max = lim.dq_max * f, lim.ddq_max * f, lim.dddq_max * f
-    jerk_box, tau_max, dtau_max = dddq_max.copy(), np.full(n, np.inf), np.full(n, np.inf)
+    jerk_box, accel_box = dddq_max.copy(), ddq_max.copy()
+    tau_max, dtau_max = np.full(n, np.inf), np.full(n, np.inf)
     if torque:
         tau_max = lim.tau_max * EFFORT_DESIGN_FACTOR
+        ddq_max = ddq_max * BRAKE_ACCELERATION_SHARE
         if lim.dtau_max is not None:
             dtau_max = lim.dtau_max * TORQUE_DESIGN_FACTOR
             dddq_max = np.minimum(dddq_max, brake_jerk(robot, tuple(dtau_max)))
-    reach = np.array([_jl.reach(v, a, j, step_s) for v, a, j in zip(dq_max, ddq_max, dddq_max, strict=True)])
+    limits = list(zip(dq_max.tolist(), ddq_max.tolist(), dddq_max.tolist(), accel_box.tolist(), strict=True))
+    reach = np.array([_jl.reach(v, a, j, step_s, box) for v, a, j, box in limits])
+    tables = np.stack([_brake_table(v, a, j, step_s, box) for v, a, j, box in limits])
     return _ik_kernel.JointBounds(
         q_min=np.ascontiguousarray(lim.q_min + inset),
         q_max=np.ascontiguousarray(lim.q_max - inset),
@@ -421,9 +425,20 @@ def design_bounds(
         reach_hi=reach,
         reach_lo=reach.copy(),
         jerk_box=np.ascontiguousarray(jerk_box),
+        accel_box=np.ascontiguousarray(accel_box),
+        brake_table=tables,
         dtau_max=np.ascontiguousarray(dtau_max),
         tau_max=np.ascontiguousarray(tau_max),
     )
+
+
+@functools.lru_cache(maxsize=64)
+def _brake_table(vmax: float, amax: float, jmax: float, step_s: float, abox: float) -> FloatArray:
+    """:func:`mirrorkit.kernels.joint_limits.brake_table` of one joint, made once per limits (read
+    only: every solve of the same arm shares it)."""
+    table = _jl.brake_table(vmax, amax, jmax, step_s, abox)
+    table.setflags(write=False)
+    return table
 
 
 #: The torques of the motion keep this fraction inside the torque-rate and the effort limits: each
@@ -435,6 +450,15 @@ EFFORT_DESIGN_FACTOR = 0.99
 #: configurations (:data:`mirrorkit.robot.dynamics.INERTIA_SAMPLES`): the rest is left to the drift of
 #: the torques with the arm's motion and to the other joints.
 BRAKE_SHARE = 0.5
+#: The share of each torque's rate that the brakes of all joints together may take (where several
+#: joints brake toward their limits in the same step, the per-joint share alone adds up to more).
+BRAKES_TOGETHER_SHARE = 0.8
+#: The share of a joint's acceleration limit its brake counts on when the torques are in the
+#: motion: a step may still take the whole limit, so a brake that the effort limit (gravity, the
+#: other joints, the velocity terms of a fast arm) holds short of full deceleration still stops
+#: in time. Measured on the soak (docs/performance.md): 1.0 leaves 17 of 1,000 hard Panda logs
+#: beyond the effort or torque-rate limits, 0.6 (with the brakes' joint share) 3 of 3,000.
+BRAKE_ACCELERATION_SHARE = 0.5
 
 
 @functools.cache
@@ -442,8 +466,9 @@ def brake_jerk(robot: Robot, dtau_max: tuple[float, ...]) -> FloatArray:
     """(n,) the jerk the brake of each joint counts on [rad/s³]: ramping joint j's acceleration at
     J_j changes torque i by |M_ij|·J_j, kept within ``BRAKE_SHARE``·τ̇_max,i for every i over
     the configurations of :func:`mirrorkit.robot.dynamics.smallest_inertias` (home and samples within
-    the limits), so that a brake at a position or velocity limit does not ask for more torque rate
-    than the arm has (brake earlier and softer)."""
+    the limits), and all joints' ramps together within ``BRAKES_TOGETHER_SHARE``·τ̇_max,i
+    (Σ_j |M_ij|·J_j, the same configurations), so that brakes at position or velocity limits do
+    not ask for more torque rate than the arm has (brake earlier and softer)."""
     import pinocchio as pin
 
     lim = robot.limits
@@ -451,11 +476,21 @@ def brake_jerk(robot: Robot, dtau_max: tuple[float, ...]) -> FloatArray:
     data = robot.new_data()
     budget = BRAKE_SHARE * np.asarray(dtau_max)
     jerk = np.full(robot.nq, np.inf)
+    masses = []
     for q in [robot.q_home, *rng.uniform(lim.q_min, lim.q_max, (256, robot.nq))]:
         mass = pin.crba(robot.model, data, q)
         mass = np.abs(np.triu(mass) + np.triu(mass, 1).T)
-        jerk = np.minimum(jerk, np.min(budget[:, None] / mass, axis=0))
-    return jerk
+        masses.append(mass)
+        with np.errstate(divide="ignore"):  # M_ij = 0: joint j's ramp does not move torque i
+            jerk = np.minimum(jerk, np.min(budget[:, None] / mass, axis=0))
+    # All brakes at once (several joints pinned at their limits in the same step): scaled down
+    # together until their ramps take at most BRAKES_TOGETHER_SHARE of each torque's rate.
+    if lim.dddq_max is not None:
+        jerk = np.minimum(jerk, lim.dddq_max)
+    together = BRAKES_TOGETHER_SHARE * np.asarray(dtau_max)
+    with np.errstate(divide="ignore"):
+        alpha = min(float(np.min(together / (mass @ jerk))) for mass in masses)
+    return jerk * min(alpha, 1.0)
 
 
 def _step_s(t: IntArray, state: IKState | None) -> float:

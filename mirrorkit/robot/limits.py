@@ -26,6 +26,12 @@ URDF_DEFAULT_DDQ_MAX = 10.0
 URDF_DEFAULT_DDDQ_MAX = 1000.0
 
 
+# Nor a torque-rate limit: a URDF's joints get libfranka's 1000 N·m/s (the one published figure at
+# hand; a Panda read from its URDF then keeps the torque rate that ``--robot panda`` keeps). Override
+# it in the [limits] table (``dtau_max``) with the arm's own figure.
+URDF_DEFAULT_DTAU_MAX = 1000.0
+
+
 LIMIT_KEYS = ("q_min", "q_max", "dq_max", "ddq_max", "dddq_max", "tau_max", "dtau_max")
 
 
@@ -39,7 +45,7 @@ class JointLimits:
         tau_max: Torque limits [N·m].
         ddq_max: Acceleration limits [rad/s²] (``urdf``: ``URDF_DEFAULT_DDQ_MAX``).
         dddq_max: Jerk limits [rad/s³] (``urdf``: ``URDF_DEFAULT_DDDQ_MAX``).
-        dtau_max: Torque-rate limits [N·m/s], if the profile has them.
+        dtau_max: Torque-rate limits [N·m/s] (``urdf``: ``URDF_DEFAULT_DTAU_MAX``).
         profile: Where they come from: ``"urdf"`` or ``"franka"`` (libfranka's table), ``+overrides``.
     """
 
@@ -79,6 +85,7 @@ class JointLimits:
             tau_max=np.array(model.upperEffortLimit, dtype=np.float64),
             ddq_max=np.full(n, URDF_DEFAULT_DDQ_MAX),
             dddq_max=np.full(n, URDF_DEFAULT_DDDQ_MAX),
+            dtau_max=np.full(n, URDF_DEFAULT_DTAU_MAX),
         )
 
     def with_overrides(self, overrides: Mapping[str, float | Sequence[float]]) -> JointLimits:
@@ -180,4 +187,5 @@ def _urdf_limits(model: Any, urdf_path: Path, overrides: Mapping[str, Any]) -> J
         tau_max=values["tau_max"],
         ddq_max=np.full(n, URDF_DEFAULT_DDQ_MAX),
         dddq_max=np.full(n, URDF_DEFAULT_DDDQ_MAX),
+        dtau_max=np.full(n, URDF_DEFAULT_DTAU_MAX),
     )

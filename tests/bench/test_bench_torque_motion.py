@@ -3,7 +3,7 @@ with the one without them on pyomeca and the demo (worst torque rate, worst torq
 the simulated arm's lag), each recomputed by Pinocchio's RNEA of the backward differences of
 ``--joints-out``; and the projection against daqp.
 
-The speed: ``verify-limits LOG --config demo.toml [+ [ik] torque_limits = true] --no-advice --quiet``
+The speed: ``verify-limits LOG --config demo.toml [+ [ik] torque_limits = false] --no-advice --quiet``
 in a fresh process, warm numba caches, alternating, ``REPEAT`` times each; wall clock and CPU time
 (user + sys) as medians, the target (≥ 60× real time) on the fastest wall-clock run.
 """
@@ -29,6 +29,7 @@ REPEAT = 3
 LAUNCH = [sys.executable, "-c", "from mirrorkit.cli.main import main; main()"]
 REALDATA = ROOT.parent / "shared" / "realdata"
 TORQUES = "\n[ik]\ntorque_limits = true\n"
+NO_TORQUES = "\n[ik]\ntorque_limits = false\n"  # the default is on since issue 22
 
 
 def _run(args: list[str]) -> tuple[float, float]:
@@ -43,7 +44,7 @@ def _run(args: list[str]) -> tuple[float, float]:
 
 def _configs(tmp: Path) -> dict[str, Path]:
     demo = (ROOT / "fixtures" / "demo.toml").read_text()
-    (tmp / "off.toml").write_text(demo)
+    (tmp / "off.toml").write_text(demo + NO_TORQUES)
     (tmp / "on.toml").write_text(demo + TORQUES)
     return {"without torques": tmp / "off.toml", "with torques": tmp / "on.toml"}
 
@@ -101,7 +102,7 @@ def _audit(joints: Path) -> tuple[float, float]:
 def test_side_by_side_on_pyomeca_and_the_demo(tmp_path: Path) -> None:
     configs = _configs(tmp_path)
     plain = tmp_path / "plain.toml"
-    plain.write_text("")
+    plain.write_text(NO_TORQUES)
     (tmp_path / "plain_on.toml").write_text(TORQUES)
     logs: list[tuple[str, list[str], bool]] = [
         ("demo", [str(ROOT / "fixtures" / "hand_nexus.csv"), "--subject", "Hand"], True),

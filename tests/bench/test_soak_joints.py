@@ -142,10 +142,9 @@ TORQUE_LOGS = env_count("MIRRORKIT_SOAK_TORQUE_LOGS", 300)
 
 
 def test_soak_joint_motion_with_torques() -> None:
-    """The joint soak's cases on the Panda with ``[ik] torque_limits``: zero samples beyond the
-    joint or effort limits by Pinocchio's RNEA of the backward differences, and (the known gap)
-    at most one in 10,000 beyond the torque-rate limit. ``MIRRORKIT_SOAK_TORQUE_LOGS`` sets the
-    seeds (default 300; a third are Panda cases)."""
+    """The joint soak's cases on the Panda with ``[ik] torque_limits`` (the default): zero samples
+    beyond the joint, effort or torque-rate limits by Pinocchio's RNEA of the backward differences.
+    ``MIRRORKIT_SOAK_TORQUE_LOGS`` sets the seeds (default 300; a third are Panda cases)."""
     from soak import TorqueSoakResult, torque_worker
 
     began, cpu0 = time.perf_counter(), _children_cpu_s()
@@ -171,9 +170,8 @@ def test_soak_joint_motion_with_torques() -> None:
     assert not total.errors, total.errors[:5]
     assert t.total == 0, f"{t.violations}; first: {t.first}"
     assert total.effort_violations == 0, total.first
-    # The known gap (docs/algorithm.md §7): where the joints' brakes pin their boxes, box and torque
-    # window can fail to meet and the box wins. At 05:57 on 100 Panda logs (300 seeds): 4 samples of
-    # 187,783, in one log (seed 192: fast, 3 jumps, a random start), worst 1.9x. Not zero: asserted
-    # as at most one sample in 10,000 until a viability of the torque rate closes it.
-    assert total.rate_violations <= 1e-4 * total.samples, total.first
+    # Measured, not proven (docs/algorithm.md §7): with the brakes planned at the full acceleration
+    # and the per-joint share of the torque rate only, 17 of 1,000 hard Panda logs went beyond; with
+    # BRAKE_ACCELERATION_SHARE and BRAKES_TOGETHER_SHARE, 0 of 10,000 (30,000 seeds).
+    assert total.rate_violations == 0, total.first
     assert total.held > 0

@@ -331,7 +331,7 @@ def _report_config(tmp_path: Path, *args: str) -> tuple[dict[str, Any], str]:
 def test_set_gives_any_key_and_an_option_wins_over_it(tmp_path: Path) -> None:
     config, err = _report_config(
         tmp_path,
-        "--set", "ik.torque_limits=true",
+        "--set", "ik.torque_limits=false",
         "--set", "upsample.max_gap_s=2.5",
         "--set", "limits.ddq_max=[5, 5, 5, 5, 8, 8, 8]",
         "--set", "upsample.omega_max_rad_s=1.5",
@@ -339,7 +339,7 @@ def test_set_gives_any_key_and_an_option_wins_over_it(tmp_path: Path) -> None:
         "--set", "retarget.scale=0.2",
     )  # fmt: skip
     assert err == ""
-    assert config["ik"]["torque_limits"] is True
+    assert config["ik"]["torque_limits"] is False  # on by default
     assert config["upsample"]["max_gap_s"] == 2.5
     assert config["limits"]["ddq_max"] == [5, 5, 5, 5, 8, 8, 8]
     assert config["upsample"]["omega_max_rad_s"] == 1.25  # the option over --set
@@ -500,14 +500,14 @@ def test_set_reaches_every_log_of_a_batch_under_a_manifest_row(tmp_path: Path) -
     out = tmp_path / "out"
     code, _, err = run(
         "verify-limits", "--manifest", str(manifest), "--out-dir", str(out), "--no-advice", "-q",
-        "--jobs", "1", "--set", "retarget.scale=0.2", "--set", "ik.torque_limits=true",
+        "--jobs", "1", "--set", "retarget.scale=0.2", "--set", "ik.torque_limits=false",
     )  # fmt: skip
     assert code in (0, 1), err
     configs = {p.name: json.loads(p.read_text())["config"] for p in out.glob("*.report.json")}
     assert len(configs) == 2, list(out.iterdir())
     scales = sorted(c["retarget"]["scale"] for c in configs.values())
     assert scales == [0.2, 0.25]
-    assert all(c["ik"]["torque_limits"] is True for c in configs.values())
+    assert all(c["ik"]["torque_limits"] is False for c in configs.values())
 
 
 def test_render_takes_its_3d_rate_from_set_and_a_batch_from_the_file(tmp_path: Path) -> None:

@@ -499,3 +499,63 @@ def test_a_robot_path_longer_than_the_file_system_takes_is_exit_3(tmp_path: Path
     mirrorkit("verify-limits", NEXUS, "--subject", "Hand", "--robot", urdf, "-q").error(
         3, "cannot look up the URDF: File name too long"
     )
+
+
+def test_a_damaged_byte_in_a_ros2_bags_mcap_chunk_fails_its_crc_naming_the_chunk(tmp_path: Path) -> None:
+    """Issue 25 item 3 for the MCAP storage of a ROS 2 bag: the fixture's chunk records no CRC (0);
+    given its true CRC-32 it reads as before, and with one byte of its records flipped it is exit 3
+    naming the storage file and the chunk (rosbags itself would read the byte as data)."""
+    import struct
+    import zlib
+
+    bag = tmp_path / "bag"
+    shutil.copytree(FIXTURES / "hand_ros2_mcap", bag)
+    storage = bag / "hand_ros2_mcap.mcap"
+    data = bytearray(storage.read_bytes())
+    at = 8
+    while data[at] != 0x06:  # the first chunk
+        at += 9 + struct.unpack_from("<Q", data, at + 1)[0]
+    # opcode, length | start, end, uncompressed size, CRC | compression (4 + 0 bytes) | records (8 + them)
+    size = struct.unpack_from("<Q", data, at + 9 + 16)[0]
+    compression = struct.unpack_from("<I", data, at + 9 + 28)[0]
+    assert compression == 0  # stored as they are: the records are the chunk's bytes
+    records = at + 9 + 32 + 8
+    struct.pack_into("<I", data, at + 9 + 24, zlib.crc32(data[records : records + size]))
+    storage.write_bytes(bytes(data))
+    assert mirrorkit("info", bag).code == 0
+    data[records + size // 2] ^= 0x01
+    storage.write_bytes(bytes(data))
+    out = mirrorkit("info", bag)
+    out.error(3, f"hand_ros2_mcap.mcap:chunk at byte {at}", "do not match its CRC-32")
+
+
+@pytest.mark.parametrize(("nsec", "code"), [(1_000_000_000, 3), (4_294_967_295, 3), (999_999_999, 0)])
+def test_ros2_stamp_nanoseconds_must_be_below_a_second(tmp_path: Path, nsec: int, code: int) -> None:
+    """Issue 25 item 3 for ROS 2: the third pose message of the fixture's MCAP storage (a chunk
+    stored as it is, no CRC recorded) with ``header.stamp.nanosec`` set to ``nsec``."""
+    import struct
+
+    bag = tmp_path / "bag"
+    shutil.copytree(FIXTURES / "hand_ros2_mcap", bag)
+    storage = bag / "hand_ros2_mcap.mcap"
+    data = bytearray(storage.read_bytes())
+    at = 8
+    while data[at] != 0x06:  # the first chunk
+        at += 9 + struct.unpack_from("<Q", data, at + 1)[0]
+    record, end = at + 9 + 40, at + 9 + 40 + struct.unpack_from("<Q", data, at + 9 + 16)[0]
+    seen = 0
+    while record < end:  # Message records: channel u16, sequence u32, log and publish time u64, data
+        opcode, length = data[record], struct.unpack_from("<Q", data, record + 1)[0]
+        if opcode == 0x05:
+            seen += 1
+            if seen == 3:
+                # CDR: the encapsulation (4 bytes), then header.stamp.sec int32 and nanosec uint32
+                struct.pack_into("<I", data, record + 9 + 22 + 8, nsec)
+        record += 9 + length
+    assert seen > 3
+    storage.write_bytes(bytes(data))
+    out = mirrorkit("info", bag)
+    if code == 0:
+        assert out.code == 0, out.stderr
+    else:
+        out.error(3, "/hand/pose message 2", f"header stamp nsec = {nsec:,} is not below 1,000,000,000")

@@ -24,7 +24,7 @@ from conftest import FIXTURES, ROOT
 CHILD = """
 import json, mirrorkit, mirrorkit.robot.dynamics
 from mirrorkit.kernels import joint_limits as jl, upsample as uk
-jl.reach(2.0, 10.0, 5000.0, 1e-3)
+jl.reach(2.0, 10.0, 5000.0, 1e-3, 10.0)
 uk._axis_angle(1.0, 0.0, 0.0, 0.0)
 stats = [jl.reach.stats, uk._axis_angle.stats]
 print(json.dumps({"package": mirrorkit.__file__, "cache": [s.cache_path for s in stats],

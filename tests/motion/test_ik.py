@@ -204,18 +204,23 @@ def test_stretched_arm_stays_finite(panda: Robot) -> None:
     assert np.abs(jt.dq[-500:]).max() < 1e-3
 
 
-def test_joint_brakes_before_its_position_limit(panda: Robot) -> None:
+@pytest.mark.parametrize("torques", [False, True], ids=["joint-limits", "with-torques"])
+def test_joint_brakes_before_its_position_limit(panda: Robot, torques: bool) -> None:
     """A target that turns the base past joint 1's limit: the joint slows within its q̈_max and jerk
     (the franka profile's 15 rad/s², 7500 rad/s³) and comes to rest at the limit, instead of
-    stopping dead; the joint's samples say the position limit held it."""
+    stopping dead; the joint's samples say the position limit held it. With the torques in the
+    motion (the default) the brake ramps its deceleration at the jerk the torque rate allows
+    (``brake_jerk``: 58 rad/s³ for joint 1) up to ``BRAKE_ACCELERATION_SHARE`` of q̈_max, so it
+    starts earlier and brakes softer."""
     m = 7000
     t = np.arange(m, dtype=np.int64) * PERIOD_NS
     s = np.linspace(0.0, 7.0, m)
     q = np.tile(panda.q_home, (m, 1))
     q[:, 0] = np.where(s < 0.5, s**2, s - 0.25)  # up to 1 rad/s, to 6.75 rad: far past 2.8973
     p, w = forward_kinematics(panda, q)
-    jt = solve_ik(panda, t, p, w)
+    jt = solve_ik(panda, t, p, w, params=IKParams(torque_limits=torques))
     _assert_within_limits(panda, jt)
+
     assert "joint_limited" in {f.code for f in jt.findings}
     held = jt.bound_by[:, 0] == BY_POSITION
     first = int(np.argmax(held))
@@ -223,7 +228,18 @@ def test_joint_brakes_before_its_position_limit(panda: Robot) -> None:
     # It braked on the way: well before it came to rest the joint decelerated.
     stop = int(np.argmax(np.abs(jt.dq[first:, 0]) < 1e-6)) + first
     assert jt.q[stop, 0] == pytest.approx(panda.limits.q_max[0], abs=1e-6)
-    assert np.min(jt.ddq[first:stop, 0]) < -0.9 * panda.limits.ddq_max[0]  # type: ignore[index]
+    if not torques:
+        assert np.min(jt.ddq[first:stop, 0]) < -0.9 * panda.limits.ddq_max[0]  # type: ignore[index]
+    else:  # the brake's own jerk and deceleration, by differences of the motion's accelerations
+        from mirrorkit.motion.ik import BRAKE_ACCELERATION_SHARE, TORQUE_DESIGN_FACTOR, brake_jerk
+
+        assert panda.limits.dtau_max is not None and panda.limits.ddq_max is not None
+        soft = brake_jerk(panda, tuple(panda.limits.dtau_max * TORQUE_DESIGN_FACTOR))[0]
+        jerk = np.abs(np.diff(jt.ddq[first:stop, 0])) / (PERIOD_NS * 1e-9)
+        assert np.percentile(jerk, 90) <= 1.001 * soft < 100.0  # the brake ramps at its soft jerk
+        decel = -np.min(jt.ddq[first:stop, 0])
+        assert 0.9 * BRAKE_ACCELERATION_SHARE * panda.limits.ddq_max[0] < decel
+        assert decel <= 1.001 * BRAKE_ACCELERATION_SHARE * panda.limits.ddq_max[0]
 
 
 def test_jump_is_followed_within_the_limits_and_the_limits_are_named(panda: Robot) -> None:
@@ -236,7 +252,9 @@ def test_jump_is_followed_within_the_limits_and_the_limits_are_named(panda: Robo
     limited = next(f for f in jt.findings if f.code == "joint_limited")
     assert limited.count == int(np.any(jt.bound_by != 0, axis=1).sum()) > 10
     assert limited.t_ns == t[0]
-    assert {h["limit"] for h in limited.details["held"]} <= {"position", "velocity", "acceleration", "jerk"}
+    assert {h["limit"] for h in limited.details["held"]} <= {
+        *("position", "velocity", "acceleration", "jerk", "torque", "torque-rate")
+    }
     # The whole state carries on from the previous chunk (at rest there): the limits hold across.
     both = replace(jt, t_ns=np.concatenate([[0], t]), q=np.vstack([start.q, jt.q]))
     _assert_within_limits(panda, both)

@@ -336,20 +336,33 @@ def test_limits_the_motion_holds_say_where_the_arm_ran_at_them(tmp_path: Path, p
     assert code == 1
     report = _report(tmp_path / "r.json")
     held = {c["id"]: c for c in report["checks"] if c.get("held_by_motion")}
-    assert set(held) == {"joint_position", "joint_velocity", "joint_acceleration", "joint_jerk"}
+    # The torques are in the motion by default ([ik] torque_limits): their checks are held too.
+    assert set(held) == {
+        *(
+            "joint_position",
+            "joint_velocity",
+            "joint_acceleration",
+            "joint_jerk",
+            "joint_torque",
+            "torque_rate",
+        )
+    }
     samples = report["summary"]["command_samples"]
     limited = next(f for f in report["findings"] if f["code"] == "joint_limited")
     velocity = held["joint_velocity"]["details"]["at_limit"]
     assert velocity["samples"] > 0 and velocity["share"] == pytest.approx(100 * velocity["samples"] / samples)
     assert 0 < velocity["samples"] <= limited["count"]
-    # In each stretch, the joints file shows a joint named there at its velocity limit.
+    # In each stretch, the joints file shows a joint named there at its velocity limit (or on its
+    # way there: with the torques in the motion the velocity brake ramps the acceleration down at
+    # the brake's soft jerk, 58 rad/s³ on joints 1-2, so a stretch begins while the joint is still
+    # a²/(2J) short of the limit, ~2 % at 3 rad/s²).
     n = panda.nq
     data = np.loadtxt(tmp_path / "j.csv", delimiter=",", skiprows=1)
     t_s = (data[:, 0] - data[0, 0]) * 1e-9
     for iv in velocity["intervals"]:
         inside = (t_s >= iv["start_s"] - 1e-9) & (t_s <= iv["end_s"] + 1e-9)
         j = panda.joint_names.index(iv["joints"][0])
-        assert np.abs(data[inside, n + 1 + j]).max() > 0.99 * panda.limits.dq_max[j]
+        assert np.abs(data[inside, n + 1 + j]).max() > 0.97 * panda.limits.dq_max[j]
     markdown = (tmp_path / "r.md").read_text()
     assert "## Held by the motion" in markdown
     row = next(line for line in markdown.splitlines() if line.startswith("| `joint_velocity` | pass"))
