@@ -27,6 +27,7 @@ from . import many
 from .options import (
     MOVED,
     OUTPUT_HANDLING,
+    Command,
     config_options,
     key_value,
     limit_options,
@@ -121,7 +122,7 @@ def cli(debug: bool) -> None:
     """
 
 
-@cli.command()
+@cli.command(cls=Command)
 @many.logs_argument
 @select_options
 @option_group(
@@ -207,7 +208,7 @@ def _print_upsample_summary(run: UpsampleRun[UpsampleSummary], params: UpsampleP
     click.echo("\n".join(lines), err=True)
 
 
-@cli.command()
+@cli.command(cls=Command)
 @many.logs_argument
 @select_options
 @limit_options
@@ -303,7 +304,7 @@ def _inputs(log: Path, config_path: Path | None, config: VerifyConfig) -> tuple[
     return (log, config_path, config.robot.name, config.robot.srdf)
 
 
-@cli.command("verify-limits")
+@cli.command("verify-limits", cls=Command)
 @many.logs_argument
 @select_options
 @robot_options
@@ -315,7 +316,7 @@ def _inputs(log: Path, config_path: Path | None, config: VerifyConfig) -> tuple[
         "--report",
         "report_path",
         type=click.Path(path_type=Path),
-        help="Write the JSON report here (- : stdout).",
+        help="Write the JSON report here (- : stdout; also --json).",
     ),
     click.option(
         "--json", "json_report", is_flag=True, help="Print the JSON report to stdout (as --report -)."
@@ -487,7 +488,7 @@ def verify_limits(
         sys.exit(1)
 
 
-@cli.command()
+@cli.command(cls=Command)
 @many.logs_argument
 @select_options
 @robot_options

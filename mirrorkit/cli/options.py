@@ -1,7 +1,8 @@
 """The options the commands share, in their help groups (input selection, robot, limits,
 retargeting, config, outputs): each option that sets a config key takes its help, unit and default
-from :data:`mirrorkit.config.KEYS`; the moved ones still work with a deprecation line; ``--set``;
-and the options given → the selection and the parameters of a run."""
+from :data:`mirrorkit.config.KEYS`; the moved ones still work with a deprecation line; the advanced
+ones are left to ``--help-all`` (:class:`Command`); ``--set``; and the options given → the selection
+and the parameters of a run."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
+import cloup
 from cloup import option_group
 
 from mirrorkit.core.errors import ConfigError
@@ -100,6 +102,78 @@ def _warn_moved(ctx: click.Context, param: click.Parameter, value: Any) -> Any:
 def moved(*decls: str, **attrs: Any) -> Callable[[F], F]:
     """A moved option (:data:`MOVED`): hidden, still working, with a deprecation line."""
     return click.option(*decls, hidden=True, callback=_warn_moved, **attrs)
+
+
+#: The options that ``--help`` leaves to ``--help-all`` (issue 20: a short help, fewer than 25
+#: options), by parameter name, in the order the short help's last line names them. They work as
+#: ever, without a deprecation line; info's own ``--json`` (``as_json``, its only output) stays.
+ADVANCED = (
+    "limits_profile",  # --limits
+    "omega_max_rad_s",  # --omega-max
+    "v_max_m_s",  # --v-max
+    "max_duration_s",  # --max-duration
+    "home",  # --home
+    "rotation_scale",  # --rotation-scale
+    "parent",  # --parent
+    "time_source",  # --time
+    "markdown_path",  # --markdown
+    "json_report",  # --json of verify-limits (as --report -)
+    "foxglove_path",  # --foxglove
+    "scheduler",  # --scheduler
+    "skip_existing",  # --skip-existing
+)
+
+
+def _help_all(ctx: click.Context, param: click.Parameter, value: bool) -> None:
+    """``--help-all``: the help with every group and every option (but the moved ones), exit 0."""
+    if not value or ctx.resilient_parsing:
+        return
+    command = ctx.command
+    assert isinstance(command, Command)
+    command.show_advanced(True)
+    try:
+        click.echo(ctx.get_help(), color=ctx.color)
+    finally:
+        command.show_advanced(False)
+    ctx.exit()
+
+
+class Command(cloup.Command):
+    """A command whose ``--help`` shows the common options and ends with one line naming the
+    others (:data:`ADVANCED`, hidden there; a group left with none disappears), and whose eager
+    ``--help-all`` prints the help with all of them."""
+
+    def __init__(self, *args: Any, params: list[click.Parameter] | None = None, **attrs: Any) -> None:
+        help_all = click.Option(
+            ["--help-all"],
+            is_flag=True,
+            expose_value=False,
+            is_eager=True,
+            callback=_help_all,
+            help="Show all the options and exit.",
+        )
+        super().__init__(*args, params=[*(params or []), help_all], **attrs)
+        self.advanced = sorted(
+            (p for p in self.params if isinstance(p, click.Option) and p.name in ADVANCED),
+            key=lambda p: ADVANCED.index(p.name or ""),
+        )
+        self.show_advanced(False)
+
+    def show_advanced(self, shown: bool) -> None:
+        """Show the advanced options in the help (``--help-all``) or hide them (``--help``)."""
+        for option in self.advanced:
+            option.hidden = not shown
+        for group in self.option_groups:
+            if any(option in self.advanced for option in group):
+                group.hidden = all(option.hidden for option in group)
+
+    def format_epilog(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        super().format_epilog(ctx, formatter)
+        hidden = [option.opts[0] for option in self.advanced if option.hidden]
+        if hidden:
+            named = ", ".join(hidden[:2]) + (", …" if len(hidden) > 2 else "")
+            formatter.write_paragraph()
+            formatter.write_text(f"{len(hidden)} more options ({named}): mirrorkit {self.name} --help-all")
 
 
 #: ``--force`` and ``--quiet``, in each command's Outputs group.

@@ -308,7 +308,7 @@ def test_the_manifest_columns_are_the_long_options(tmp_path: Path) -> None:
 
     from mirrorkit.cli.options import MOVED
 
-    text = CliRunner().invoke(cli, ["verify-limits", "--help"], terminal_width=200).stdout
+    text = CliRunner().invoke(cli, ["verify-limits", "--help-all"], terminal_width=200).stdout
     for column in COLUMNS[1:]:  # or an option that moved to --set (mirror), still working
         assert f"--{column.replace('_', '-')}" in text or f"--{column.replace('_', '-')}" in MOVED
 

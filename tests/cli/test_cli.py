@@ -14,6 +14,7 @@ from click.testing import CliRunner
 from conftest import FIXTURES
 
 from mirrorkit.cli.main import cli
+from mirrorkit.cli.options import ADVANCED
 
 HEAVY = ("numpy", "scipy", "numba", "rosbags", "mcap", "pinocchio", "rerun", "matplotlib")
 
@@ -268,54 +269,7 @@ def test_frame_on_a_log_without_tf_names_its_pose_topics(log: str, topic: str) -
     assert f"this log has none; its pose topics: {topic}; drop --frame/--parent" in err
 
 
-# --- The command line in groups, --set, and the options that moved to it (issue 20) ---
-
-MOVED_SPELLINGS = ("--rate", "--alpha-max", "--a-max", "--method", "--no-sync", "--max-gap", "--ee-frame")
-
-
-def _options_in_help(text: str) -> list[str]:
-    """The long options a help screen lists (one per line of its option groups)."""
-    names = []
-    for line in text.splitlines():
-        words = line.strip().replace(",", " ").split()
-        if words and words[0].startswith("-"):
-            names.append(next(w for w in words if w.startswith("--")).split("/")[0])
-    return names
-
-
-@pytest.mark.parametrize("command", ["verify-limits", "render", "upsample", "info"])
-def test_help_shows_named_groups_an_example_and_not_the_moved_options(command: str) -> None:
-    code, out, _ = run(command, "--help")
-    assert code == 0
-    assert "Example:" in out.split("Input selection:")[0]  # at the top, before the options
-    assert f"mirrorkit {command} " in out.split("Input selection:")[0]
-    assert out.count("Batch (several logs") == 1  # declared once in cli/many.py, shown once
-    groups = [line for line in out.splitlines() if line.endswith(":") and not line.startswith(" ")]
-    expected = {"Input selection:", "Outputs:"}
-    if command != "info":
-        expected |= {"Limits:", "Config:"}
-    if command in ("verify-limits", "render"):
-        expected |= {"Robot:", "Retargeting:"}
-    assert expected <= set(groups), groups
-    listed = _options_in_help(out)
-    assert not set(listed) & {*MOVED_SPELLINGS, "--mirror", "--anchor", "--srdf", "--3d-rate", "--joints"}
-    assert len(listed) == len(set(listed))
-    # 49 lines of options before (verify-limits), 43 (render); verify-limits 36 with --foxglove (issue
-    # 23). A guard against growth: the issue's target (fewer than 25) is not met yet (issue 20's note).
-    assert len(listed) <= {"verify-limits": 36, "render": 29, "upsample": 22, "info": 13}[command]
-
-
-def test_help_of_an_option_shows_the_default_of_its_dataclass() -> None:
-    from mirrorkit.config import KEYS, default
-    from mirrorkit.motion.retarget import Calibration
-    from mirrorkit.upsampling.params import UpsampleParams
-
-    _, out, _ = run("verify-limits", "--help")
-    flat = " ".join(out.split())
-    assert f"(default {UpsampleParams().omega_max_rad_s:g}; [upsample] omega_max_rad_s)" in flat
-    assert f"(default {Calibration().time_scale:g}; [retarget] time_scale)" in flat
-    assert default("upsample", "max_gap_s") == UpsampleParams().max_gap_s
-    assert "[rad/s]" in flat and KEYS["upsample"]["omega_max_rad_s"].unit == "rad/s"
+# --- --set, and the options that moved to it (issue 20; the help and its groups: test_help.py) ---
 
 
 def _report_config(tmp_path: Path, *args: str) -> tuple[dict[str, Any], str]:
@@ -464,7 +418,12 @@ def test_every_documented_command_line_uses_options_the_command_has() -> None:
     for doc, command, options in lines:
         params = cli.commands[command].params  # type: ignore[attr-defined]
         known = {o for p in params for o in (*p.opts, *p.secondary_opts)} | {"--help"}
-        hidden = {o for p in params if getattr(p, "hidden", False) for o in (*p.opts, *p.secondary_opts)}
+        hidden = {  # the moved ones; an advanced one (--help-all's) may be shown
+            o
+            for p in params
+            if getattr(p, "hidden", False) and p.name not in ADVANCED
+            for o in (*p.opts, *p.secondary_opts)
+        }
         for option in options:
             assert option in known, f"{doc}: mirrorkit {command} ... {option}: no such option"
             assert option not in hidden, f"{doc}: mirrorkit {command} ... {option}: moved, use --set"
