@@ -4,6 +4,7 @@ a stop signal stops every worker and leaves no temporary file; a lost worker cos
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -79,9 +80,14 @@ def run_pool(jobs: Sequence[Job], workers: int, finished: Callable[[int, Row], N
     the logs it took down are run again, each alone in a fresh worker, and a log whose worker
     dies again gets an error row; the other logs go on. A stop signal stops the workers first."""
     lost = _pool_round(jobs, list(range(len(jobs))), workers, finished)
+    retry = list(jobs)
     for i in lost:
         remove_orphans(jobs[i])
-        again = _pool_round(jobs, [i], 1, finished)
+        # A lost log's outputs that exist now are this batch's own (it refused existing ones before
+        # it began, or was given --force): a worker placed them before the pool broke (a log in
+        # flight beside the one that died is lost with it). The run again replaces them.
+        retry[i] = dataclasses.replace(jobs[i], force=True)
+        again = _pool_round(retry, [i], 1, finished)
         if again:
             remove_orphans(jobs[i])
             finished(i, lost_row(jobs[i]))

@@ -4,6 +4,7 @@ a killed worker costs no log (its logs run again, alone)."""
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import subprocess
@@ -119,3 +120,35 @@ def test_a_killed_worker_costs_no_log(logs: Path, tmp_path: Path) -> None:
     assert summary.count("\n") == LOGS + 1
     assert ",error," not in summary
     assert [p.name for p in out.glob(".*")] == []  # what the killed worker left is removed
+
+
+def test_a_log_lost_with_a_dead_worker_after_its_outputs_were_placed_is_run_over_them(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A worker killed while another is done with its log breaks the pool, and that log is lost
+    too, though its outputs are in place (found by CI: `take1.report.json: output exists; pass
+    --force` in test_a_killed_worker_costs_no_log). The batch refused existing outputs before it
+    began, so the run again replaces them: no error row."""
+    from mirrorkit.batch import pool
+    from mirrorkit.batch.jobs import Job
+    from mirrorkit.core.stream import Selection
+
+    info = tmp_path / "hand_nexus.info.json"
+    job = Job("info", str(FIXTURES / "hand_nexus.csv"), "hand_nexus", Selection(subject="Hand"), None)
+    job = dataclasses.replace(job, outputs={"info": str(info)})
+    real, rounds = pool._pool_round, []
+
+    def first_round_lost_after_placing(jobs, todo, workers, finished):  # type: ignore[no-untyped-def]
+        rounds.append(list(todo))
+        if len(rounds) == 1:  # the log's outputs placed, then the pool broke under it
+            for i in todo:
+                pool.run_job(jobs[i])
+            return list(todo)
+        return real(jobs, todo, workers, finished)
+
+    monkeypatch.setattr(pool, "_pool_round", first_round_lost_after_placing)
+    rows: dict[int, object] = {}
+    pool.run_pool([job], 2, lambda i, row: rows.__setitem__(i, row))
+    assert rounds == [[0], [0]] and info.exists()
+    row = rows[0]
+    assert row.verdict == "ok" and row.exit_code == 0, row.error  # type: ignore[attr-defined]
