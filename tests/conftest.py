@@ -32,6 +32,14 @@ def realdata(name: str) -> Path:
     return path
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers",
+        "slow: a test of 3 s or more on 2 cores (worker pools, Dask, real recordings at full length, "
+        "the start-up compile); `pytest -m 'not slow'` is the quick run, `make test` runs them all",
+    )
+
+
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--update-golden", action="store_true", help="rewrite fixtures/golden and show the diff")
 

@@ -10,6 +10,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 from conftest import FIXTURES, ROOT, realdata
 
@@ -351,6 +352,7 @@ def _default_config(**calibration: object) -> object:
     )
 
 
+@pytest.mark.slow
 def test_a_run_judged_pass_or_fail_stops_at_its_first_failure_with_the_whole_runs_verdict(
     tmp_path: Path,
 ) -> None:
@@ -421,6 +423,7 @@ def test_a_stretch_run_alone_after_its_run_up_fails_as_the_whole_run_does_there(
     assert pipeline.verify_stretches(inspection, robot, small, [quiet, bad]).passed
 
 
+@pytest.mark.slow
 def test_the_advice_on_a_long_log_previews_the_failing_stretch_and_its_commands_pass_in_full(
     tmp_path: Path,
 ) -> None:
@@ -442,6 +445,7 @@ def test_the_advice_on_a_long_log_previews_the_failing_stretch_and_its_commands_
     assert (tmp_path / "again.json").read_text() == (tmp_path / "r.json").read_text()
 
 
+@pytest.mark.slow
 def test_where_a_full_rate_run_fails_outside_the_stretches_the_previews_learn_it(tmp_path: Path) -> None:
     """The reach fails at 11-14 s only; the turn at 40 s passes at scale 1 but not at the scale
     the previews of the reach's stretch choose: the full-rate run fails there, that stretch joins

@@ -27,6 +27,7 @@ def _environment() -> dict[str, str]:
     return {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
 
 
+@pytest.mark.slow
 def test_every_example_of_docs_api_runs_and_writes_what_it_says(tmp_path: Path) -> None:
     (tmp_path / "fixtures").symlink_to(FIXTURES, target_is_directory=True)
     blocks = _examples()

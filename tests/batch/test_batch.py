@@ -102,6 +102,7 @@ def test_a_batch_writes_every_good_log_and_names_every_bad_one(lab: Path, tmp_pa
     assert single.read_bytes() == (out / "monday__take1_csv.npz").read_bytes()
 
 
+@pytest.mark.slow
 def test_verify_limits_batch_exits_1_when_a_log_fails_and_resumes(tmp_path: Path) -> None:
     strict = tmp_path / "strict.toml"
     strict.write_text(
@@ -256,6 +257,7 @@ def _batch_logs() -> list[str]:
     return [str(FIXTURES)] + ([str(REALDATA)] if REALDATA.is_dir() else [])
 
 
+@pytest.mark.slow
 def test_worker_processes_give_the_summary_of_one_process(
     local_run: tuple[int, str, bytes], tmp_path: Path
 ) -> None:
@@ -280,6 +282,7 @@ def test_worker_processes_give_the_summary_of_one_process(
         assert r["verdict"] == "passed" or ("--markers" in r["error"] or "choose one with" in r["error"])
 
 
+@pytest.mark.slow
 def test_a_dask_cluster_gives_the_summary_of_a_local_batch(
     local_run: tuple[int, str, bytes], tmp_path: Path
 ) -> None:

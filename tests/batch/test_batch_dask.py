@@ -134,6 +134,7 @@ def _wait(
         time.sleep(0.02)
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_the_tasks_on_the_cluster(logs: Path, tmp_path: Path) -> None:  # noqa: F811
     """The client said "no partial output is left" while its tasks went on and placed their
     outputs 10–25 s later: now the running tasks stop, the queued ones never begin."""
@@ -160,6 +161,7 @@ def test_ctrl_c_stops_the_tasks_on_the_cluster(logs: Path, tmp_path: Path) -> No
         assert not (out / "summary.csv").exists()
 
 
+@pytest.mark.slow
 def test_a_killed_dask_worker_leaves_no_temporary_file(logs: Path, tmp_path: Path) -> None:  # noqa: F811
     out = tmp_path / "out"
     with (

@@ -30,6 +30,7 @@ def _seconds(out: Path) -> dict[str, float]:
     return {p.name: json.loads(p.read_text())["seconds"] for p in sorted(out.glob("*.summary.json"))}
 
 
+@pytest.mark.slow
 def test_skip_existing_runs_a_log_again_when_its_options_changed(tmp_path: Path) -> None:
     demo = str(FIXTURES / "demo.toml")
     strict = tmp_path / "strict.toml"

@@ -104,6 +104,7 @@ def test_a_stop_signal_stops_the_workers_at_once(
         assert not Path(f"/proc/{pid}").exists() or "Z" in Path(f"/proc/{pid}/stat").read_text().split()[2]
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux's /proc")
 def test_a_killed_worker_costs_no_log(logs: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"

@@ -71,6 +71,7 @@ def test_the_set_up_warm_up_leaves_no_kernel_of_a_command_cold() -> None:
     assert _jit_cache.cold(kernels) == []
 
 
+@pytest.mark.slow
 def test_the_first_run_says_it_compiles_and_the_second_is_silent(tmp_path: Path) -> None:
     """``upsample`` to NPZ compiles the up-sampler's kernel only (the smallest command that
     compiles), from an empty cache, then loads it."""

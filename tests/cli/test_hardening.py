@@ -178,6 +178,7 @@ print(json.dumps(codes))
 """
 
 
+@pytest.mark.slow
 def test_no_input_of_ten_megabytes_takes_a_gigabyte(tmp_path: Path) -> None:
     rows = tracker_rows(range(1, 201))
     rows[0] += "," * 9_000_000

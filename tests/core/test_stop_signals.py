@@ -132,6 +132,7 @@ class Terminal:
         return [p.strip() for p in parts if p.strip() and not p.strip().startswith("[")]
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a pseudo-terminal")
 def test_sigterm_inside_the_kernels_of_a_long_log_stops_the_run_within_a_second(
     long_log: Path, tmp_path: Path

@@ -96,6 +96,7 @@ REFUSAL = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(BOMBS))
 def test_a_compression_bomb_is_refused_before_it_inflates(tmp_path: Path, name: str) -> None:
     bomb = BOMBS[name](tmp_path / f"bomb{SUFFIX[name.split('-')[0]]}")
@@ -471,6 +472,7 @@ def test_a_bag_whose_storage_is_a_fifo_is_refused_at_once(tmp_path: Path) -> Non
                                 "a bag's storage files must be regular files; copy the bag")  # fmt: skip
 
 
+@pytest.mark.slow
 def test_a_log_of_the_root_folder_ends_within_its_bound() -> None:
     began = time.monotonic()
     mirrorkit("info", "/").error(3, "/: more than 20,000 files and folders to search")

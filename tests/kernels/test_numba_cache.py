@@ -16,6 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from conftest import FIXTURES, ROOT
 
 # The dynamics kernels import numba first here, as in verify-limits and render; then a small kernel
@@ -77,6 +78,7 @@ def _writable_again(site: Path) -> None:
         path.chmod(path.stat().st_mode | stat.S_IWUSR)
 
 
+@pytest.mark.slow
 def test_a_read_only_install_caches_in_the_user_cache_and_its_commands_work(tmp_path: Path) -> None:
     site = _read_only_install(tmp_path)
     before = sorted(str(p) for p in site.rglob("*"))
@@ -105,6 +107,7 @@ def test_a_read_only_install_caches_in_the_user_cache_and_its_commands_work(tmp_
     assert "Hand" in info.stdout
 
 
+@pytest.mark.slow
 def test_a_fresh_numba_cache_dir_is_filled_and_then_used(tmp_path: Path) -> None:
     fresh = tmp_path / "fresh"
     env = _environment(tmp_path, NUMBA_CACHE_DIR=str(fresh))
@@ -117,6 +120,7 @@ def test_a_fresh_numba_cache_dir_is_filled_and_then_used(tmp_path: Path) -> None
     assert any(fresh.rglob("*.nbi")) and not (tmp_path / "cache" / "numba").exists()
 
 
+@pytest.mark.slow
 def test_a_damaged_cache_entry_is_compiled_again_with_one_line(tmp_path: Path) -> None:
     """A cut index (``.nbi``) and a data file (``.nbc``) of garbage: UnpicklingError on every run
     before; now the entries are removed, compiled again with one line each, and cached anew."""

@@ -154,6 +154,7 @@ REAL_LOGS = (
 )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, select", REAL_LOGS, ids=lambda x: x if isinstance(x, str) else " ".join(x))
 def test_real_recordings_move_within_the_torque_limits(
     name: str, select: tuple[str, ...], panda: Robot, tmp_path: Path
@@ -210,6 +211,7 @@ def test_with_a_payload_the_motion_keeps_the_torque_limits(tmp_path: Path) -> No
     assert _audit(bare, tmp_path / "j.csv") != (effort, rate)
 
 
+@pytest.mark.slow
 def test_where_the_torque_rate_holds_the_arm_the_report_names_it(tmp_path: Path) -> None:
     """A torque-rate limit of 200 N·m/s on the default options: the arm falls behind, and the
     residual's causes name the joint and the torque-rate limit. So low a limit is beyond what the

@@ -156,6 +156,7 @@ def test_payload_from_the_config_file(tmp_path: Path) -> None:
         load_verify(path)
 
 
+@pytest.mark.slow
 def test_verify_limits_with_a_payload_checks_its_torques(tmp_path: Path, bare: Robot) -> None:
     """``--payload-mass``/``--payload-com`` end to end: the torques of ``--joints-out`` are RNEA of
     the joints on the model with the body appended, the report states the payload."""

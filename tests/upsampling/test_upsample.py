@@ -133,6 +133,7 @@ def test_outlier_gating_can_be_switched_off_and_profiles() -> None:
 # --- Against the reference, and in chunks ----------------------------------------------------
 
 
+@pytest.mark.slow
 def test_kernel_matches_the_reference_on_random_logs() -> None:
     rng = np.random.default_rng(2024)
     checked = 0

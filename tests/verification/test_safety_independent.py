@@ -721,6 +721,7 @@ REAL_LOGS = (
 )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, select", REAL_LOGS, ids=lambda x: x if isinstance(x, str) else " ".join(x))
 def test_real_recordings_give_an_executable_joint_motion(
     name: str, select: tuple[str, ...], panda: pin.Model, tmp_path: Path
