@@ -10,6 +10,7 @@ import json
 import os
 import shutil
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -225,19 +226,24 @@ def test_an_npz_declaring_a_shape_of_1e15_is_refused_before_allocating(tmp_path:
     mirrorkit("info", npz).error(3, "shape.npz:t_ns", "declares shape (1000000000000000,)", "holds 0 bytes")
 
 
-def test_a_ros2_bag_whose_chunk_claims_exabytes_of_records_is_bad_input(tmp_path: Path) -> None:
-    """Found by the 10,000-case fuzz: the length of a chunk's records (inside the chunk record, which
-    mcap's record_size_limit does not see) set to ~2^63 made the MCAP-storage check allocate it:
-    MemoryError, exit 4. The storage is now read through a file that never reads past its end."""
-    import struct
-
+def _ros2_mcap_bag(tmp_path: Path) -> tuple[Path, Path, bytearray, int]:
+    """A copy of the fixture ROS 2 bag with MCAP storage: the bag folder, its storage file, the
+    storage's bytes and the offset of its first Chunk record (opcode 0x06)."""
     bag = tmp_path / "bag"
     shutil.copytree(FIXTURES / "hand_ros2_mcap", bag)
     storage = bag / "hand_ros2_mcap.mcap"
     data = bytearray(storage.read_bytes())
     at = 8  # after the magic: records of opcode (1 byte) and length (8)
-    while data[at] != 0x06:  # the first chunk
+    while data[at] != 0x06:
         at += 9 + struct.unpack_from("<Q", data, at + 1)[0]
+    return bag, storage, data, at
+
+
+def test_a_ros2_bag_whose_chunk_claims_exabytes_of_records_is_bad_input(tmp_path: Path) -> None:
+    """Found by the 10,000-case fuzz: the length of a chunk's records (inside the chunk record, which
+    mcap's record_size_limit does not see) set to ~2^63 made the MCAP-storage check allocate it:
+    MemoryError, exit 4. The storage is now read through a file that never reads past its end."""
+    bag, storage, data, at = _ros2_mcap_bag(tmp_path)
     # opcode, length, start and end times, uncompressed size, CRC, compression "" (4), records' length
     data[at + 45 : at + 49] = b"\xff\xff\xff\x7f"
     storage.write_bytes(bytes(data))
@@ -507,16 +513,9 @@ def test_a_damaged_byte_in_a_ros2_bags_mcap_chunk_fails_its_crc_naming_the_chunk
     """Issue 25 item 3 for the MCAP storage of a ROS 2 bag: the fixture's chunk records no CRC (0);
     given its true CRC-32 it reads as before, and with one byte of its records flipped it is exit 3
     naming the storage file and the chunk (rosbags itself would read the byte as data)."""
-    import struct
     import zlib
 
-    bag = tmp_path / "bag"
-    shutil.copytree(FIXTURES / "hand_ros2_mcap", bag)
-    storage = bag / "hand_ros2_mcap.mcap"
-    data = bytearray(storage.read_bytes())
-    at = 8
-    while data[at] != 0x06:  # the first chunk
-        at += 9 + struct.unpack_from("<Q", data, at + 1)[0]
+    bag, storage, data, at = _ros2_mcap_bag(tmp_path)
     # opcode, length | start, end, uncompressed size, CRC | compression (4 + 0 bytes) | records (8 + them)
     size = struct.unpack_from("<Q", data, at + 9 + 16)[0]
     compression = struct.unpack_from("<I", data, at + 9 + 28)[0]
@@ -535,15 +534,7 @@ def test_a_damaged_byte_in_a_ros2_bags_mcap_chunk_fails_its_crc_naming_the_chunk
 def test_ros2_stamp_nanoseconds_must_be_below_a_second(tmp_path: Path, nsec: int, code: int) -> None:
     """Issue 25 item 3 for ROS 2: the third pose message of the fixture's MCAP storage (a chunk
     stored as it is, no CRC recorded) with ``header.stamp.nanosec`` set to ``nsec``."""
-    import struct
-
-    bag = tmp_path / "bag"
-    shutil.copytree(FIXTURES / "hand_ros2_mcap", bag)
-    storage = bag / "hand_ros2_mcap.mcap"
-    data = bytearray(storage.read_bytes())
-    at = 8
-    while data[at] != 0x06:  # the first chunk
-        at += 9 + struct.unpack_from("<Q", data, at + 1)[0]
+    bag, storage, data, at = _ros2_mcap_bag(tmp_path)
     record, end = at + 9 + 40, at + 9 + 40 + struct.unpack_from("<Q", data, at + 9 + 16)[0]
     seen = 0
     while record < end:  # Message records: channel u16, sequence u32, log and publish time u64, data
