@@ -24,26 +24,40 @@ scale (to 0.05) — on a *preview*: the log already read, with the command at
 :data:`PREVIEW_RATE_HZ` instead of 1 kHz, judged on every check but :data:`RATE_BOUND_CHECKS`. On a
 long log a preview runs only the *stretches where runs failed*
 (:func:`mirrorkit.pipeline.verify_stretches`): around the first and the worst failing sample of
-each failing check of the run advised (and of every full-rate run of the search that failed), each
+each failing check of the run advised (and of every check of a value that failed), each
 after a run-up of :data:`RUN_UP_S` in which the arm, started at rest on the stretch's first
 target, comes to follow the command as the whole run does; where these would cover more than
 :data:`STRETCHES_MAX_SHARE` of the log, the preview runs it whole
-(:func:`mirrorkit.pipeline.verify_inspection_streamed`). So a preview costs a few seconds of the
-log whatever its length. The best candidate is then verified at the run's own rate over the whole
-log (streamed, as ``verify-limits`` runs it: memory bounded whatever the log's length); if it fails
-there, where it failed joins the stretches, and at most :data:`FULL_RATE_RETRIES` safer values
-(each first previewed there) are tried at full rate. A run that is only judged pass or fail — every
-one of the search — stops at its first failing sample, so the only runs that go through the whole
-log are the previews of short logs and the full-rate runs of the values that pass. The search then
-costs about one plain run per setting that passes (docs/performance.md; a slow-down F costs F
-plain runs to verify, the command being F times longer), and the report is deterministic. Values
-are rounded to two significant digits (the rotation scale to 0.05) before they are tried, so the
-printed value is the tested one.
+(:func:`mirrorkit.pipeline.verify_inspection_streamed`). A preview simulates no arm (it does not
+judge the tracking). So a preview costs a few seconds of the log whatever its length.
+
+**Checked.** The best candidate is then checked (:meth:`_Search.check`) before it is suggested:
+
+- when its command holds at most :data:`FULL_CHECK_MAX_SAMPLES` samples (30 s at 1 kHz), on the
+  whole log at the run's own rate, every check, as ``verify-limits`` runs it;
+- when longer, first on the whole log at the preview rate (every check but the tracking), then at
+  the run's own rate, every check, on the stretches where runs failed and, :data:`NEAR_HALF_S`
+  either side, where that preview came within :data:`NEAR_MARGIN` of a limit it does not hold
+  by construction (the worst sample of each such check); where these would cover more than
+  :data:`STRETCHES_MAX_SHARE` of the log, on the whole log at its own rate.
+
+The suggestion says which (``checked``). If the check fails, where it failed joins the stretches,
+and at most :data:`FULL_RATE_RETRIES` safer values (each first previewed there) are checked. A
+run that is only judged pass or fail — every one of the search — stops at its first failing
+sample. The search costs about half a plain run on a long log, and a full one per passing setting
+on a short one, where the start-up dominates (docs/performance.md); the report is deterministic.
+Values are rounded to two significant digits (the rotation scale to 0.05) before they are tried,
+so the printed value is the tested one.
+
+The check of a long log is not the whole run at 1 kHz: a value could pass it and fail elsewhere
+at 1 kHz where the preview was comfortably within the limits. On 99 suggestions of 90 random
+failing logs, none did (docs/performance.md, ``tests/test_advice.py`` re-runs every printed
+command in full); run the printed command to have the whole log checked at 1 kHz.
 
 The search assumes that a smaller scale, a smaller rotation scale and a slower replay are no harder
-for the arm; a suggestion is only made once its value has passed at full rate, so a wrong
-assumption costs a suggestion, never a false one. Where nothing in a range passes, the advice says
-so, with the failing checks at the range's safe end and the size of the motion there.
+for the arm; a suggestion is only made once its value has passed its check, so a wrong assumption
+costs a suggestion. Where nothing in a range passes, the advice says so, with the failing checks at
+the range's safe end and the size of the motion there.
 
 Pure library code: it calls the pipeline and returns data; the CLI prints it.
 """
@@ -62,6 +76,7 @@ import numpy as np
 from mirrorkit.config import VerifyConfig
 from mirrorkit.core import quat
 from mirrorkit.core.errors import ConfigError
+from mirrorkit.motion.placement import place
 from mirrorkit.motion.retarget import vertical_axis_finding
 from mirrorkit.pipeline import (
     UPSAMPLED_FORMATS,
@@ -101,6 +116,15 @@ RUN_UP_S = 3.0
 STRETCHES_MAX_SHARE = 0.5
 #: Safer values previewed, after a full-rate run failed, before the next full-rate run.
 PREVIEW_RETRIES = 3
+#: A value is checked over the whole log at the full rate when its command holds at most this
+#: many samples (30 s at 1 kHz: about a third of the plain run, start-up included); a longer one
+#: on the whole log at the preview rate and at the full rate on the stretches nearest a limit.
+FULL_CHECK_MAX_SAMPLES = 30_000
+#: The check at the full rate runs, besides the stretches where runs failed, NEAR_HALF_S either
+#: side of the worst sample of each check that came within NEAR_MARGIN of its limit (a margin of
+#: 0.5: half the limit left) on the preview of the whole log.
+NEAR_HALF_S = 1.0
+NEAR_MARGIN = 0.5
 
 
 def with_options(argv: Sequence[str], options: Sequence[str]) -> list[str]:
@@ -278,34 +302,56 @@ class _Search:
     def learn(self, failed: Sequence[Check], time_scale: float) -> None:
         """Note where the failing checks of a run (with this ``time_scale``) failed, first and
         worst, for the previews to run there."""
-        t = self.inspection.stream.t_ns
-        if t.size == 0:
-            return
-        t0 = int(t[0])  # retarget.stretch_time stretches about the log's first stamp
-        for c in failed:
-            if c.passed or c.id == "input_coverage":
-                continue
-            for when in (c.first_violation_t_ns, c.t_ns):
-                if when is not None:
-                    self.failures.add(t0 + round((when - t0) / time_scale))
+        self.failures |= self._log_times(failed, time_scale, nearest=False)
 
     def stretches(self) -> tuple[Stretch, ...] | None:
         """The stretches a preview runs (around :attr:`failures`, merged), or None for the whole
         log (no failure noted, or the stretches would cover more than STRETCHES_MAX_SHARE of it)."""
+        return self._around(self.failures) if self.failures else None
+
+    def _around(self, points: set[int], near: set[int] | None = None) -> tuple[Stretch, ...] | None:
+        """The stretches around ``points`` (from STRETCH_BEFORE_S before to STRETCH_AFTER_S after)
+        and ``near`` (NEAR_HALF_S each side), the log's own times [ns], merged, each after its
+        run-up; None where they would cover more than STRETCHES_MAX_SHARE of the log, or for a
+        command already up-sampled (:func:`verify_stretches` up-samples)."""
         t = self.inspection.stream.t_ns
-        if not self.failures or t.size < 2 or self.inspection.contents.format in UPSAMPLED_FORMATS:
-            return None  # (a command already up-sampled runs whole: verify_stretches up-samples)
-        before, after, run_up = (round(x * 1e9) for x in (STRETCH_BEFORE_S, STRETCH_AFTER_S, RUN_UP_S))
+        if not (points or near) or t.size < 2 or self.inspection.contents.format in UPSAMPLED_FORMATS:
+            return None
+        ns = 1_000_000_000
+        wide = [(when - round(STRETCH_BEFORE_S * ns), when + round(STRETCH_AFTER_S * ns)) for when in points]
+        half = round(NEAR_HALF_S * ns)
         spans: list[list[int]] = []
-        for when in sorted(self.failures):
-            a, b = max(int(t[0]), when - before), min(int(t[-1]), when + after)
+        for a, b in sorted(wide + [(when - half, when + half) for when in near or ()]):
+            a, b = max(int(t[0]), a), min(int(t[-1]), b)
             if spans and a <= spans[-1][1]:
                 spans[-1][1] = max(spans[-1][1], b)
             else:
                 spans.append([a, b])
+        run_up = round(RUN_UP_S * ns)
         out = tuple(Stretch(max(int(t[0]), a - run_up), a, b) for a, b in spans)
         covered = sum(s.end_ns - s.start_ns for s in out)
         return None if covered > STRETCHES_MAX_SHARE * (int(t[-1]) - int(t[0])) else out
+
+    def _log_times(self, found: Sequence[Check], time_scale: float, *, nearest: bool) -> set[int]:
+        """The log's own times [ns] of the first and worst failing samples of ``found`` (a run's
+        checks at ``time_scale``); with ``nearest``, the worst sample of every check that can
+        fail (not held by the motion) and passed within NEAR_MARGIN of its limit instead."""
+        t = self.inspection.stream.t_ns
+        if t.size == 0:
+            return set()
+        t0 = int(t[0])  # retarget.stretch_time stretches about the log's first stamp
+        out: set[int] = set()
+        for c in found:
+            if c.id == "input_coverage":
+                continue
+            whens: tuple[int | None, ...]
+            if nearest:
+                close = c.margin is not None and c.margin < NEAR_MARGIN
+                whens = (c.t_ns,) if c.passed and close and not c.held_by_motion else ()
+            else:
+                whens = () if c.passed else (c.first_violation_t_ns, c.t_ns)
+            out |= {t0 + round((when - t0) / time_scale) for when in whens if when is not None}
+        return out
 
     def reread(self, **calibration: Any) -> None:
         """Search from now on with these calibration settings in force (``up="y"``)."""
@@ -313,9 +359,18 @@ class _Search:
             self.config, calibration=dataclasses.replace(self.config.calibration, **calibration)
         )
 
-    def run(self, preview: bool, arm: Robot | None = None, **changes: Any) -> _Trial:
+    def run(
+        self,
+        preview: bool,
+        arm: Robot | None = None,
+        *,
+        stretches: tuple[Stretch, ...] | None = None,
+        whole: bool = False,
+        **changes: Any,
+    ) -> _Trial:
         """The pipeline with ``changes`` to the calibration (and another ``arm``), at the preview
-        or the full rate."""
+        or the full rate: on ``stretches``, or on the whole log (a preview runs the stretches
+        where runs failed, unless ``whole``)."""
         cal = dataclasses.replace(self.config.calibration, **changes)
         up = self.preview_upsample if preview else self.config.upsample
         config = dataclasses.replace(self.config, calibration=cal, upsample=up)
@@ -324,15 +379,29 @@ class _Search:
         else:
             self.full_runs += 1
         ignored = RATE_BOUND_CHECKS if preview else ()
-        stretches = self.stretches() if preview else None
+        if preview and not whole and stretches is None:
+            stretches = self.stretches()
+        # A preview does not judge the tracking: it simulates no arm (a fifth of its time).
         if stretches is not None:
-            run = verify_stretches(self.inspection, arm or self.robot, config, stretches, not_judged=ignored)
+            run = verify_stretches(
+                self.inspection,
+                arm or self.robot,
+                config,
+                stretches,
+                not_judged=ignored,
+                simulated=not preview,
+            )
         else:
             # Streamed, as verify-limits runs a log: memory bounded whatever the log's length (the
             # checks are the same bits as the whole run's); judged pass or fail, it stops at the
             # first failure.
             run = verify_inspection_streamed(
-                self.inspection, arm or self.robot, config, stop_at_failure=True, not_judged=ignored
+                self.inspection,
+                arm or self.robot,
+                config,
+                stop_at_failure=True,
+                not_judged=ignored,
+                simulated=not preview,
             )
         if self.progress is not None:
             done = self.previews + self.full_runs
@@ -341,6 +410,32 @@ class _Search:
         return _Trial(
             run, judged, preview and up.rate_hz != self.config.upsample.rate_hz, len(stretches or ())
         )
+
+    def check(self, arm: Robot | None = None, **changes: Any) -> _Trial:
+        """The check of a value before it is suggested (module docstring, "Checked"): the whole
+        log at the full rate, when its command holds at most FULL_CHECK_MAX_SAMPLES samples;
+        else the whole log on the preview, then, at the full rate, the stretches around where
+        runs failed and where that preview came nearest each limit. The trial that decides is
+        returned (:attr:`_Trial.checked` says what passed)."""
+        time_scale = dataclasses.replace(self.config.calibration, **changes).time_scale
+        t = self.inspection.stream.t_ns
+        span_s = float(t[-1] - t[0]) * 1e-9 * time_scale if t.size > 1 else 0.0
+        full = self.config.upsample.rate_hz
+        if span_s * full <= FULL_CHECK_MAX_SAMPLES or self.inspection.contents.format in UPSAMPLED_FORMATS:
+            return dataclasses.replace(self.run(False, arm, **changes), checked=_whole_log(full))
+        whole = self.run(True, arm, whole=True, **changes)
+        if not whole.passed:
+            return whole
+        stretches = self._around(self.failures, self._log_times(whole.run.checks, time_scale, nearest=True))
+        if stretches is None:  # near a limit all over: the whole log at the full rate
+            return dataclasses.replace(self.run(False, arm, **changes), checked=_whole_log(full))
+        run = self.run(False, arm, stretches=stretches, **changes)
+        n = len(stretches)
+        where = (
+            f"checked on the whole log at {whole.run.config.upsample.rate_hz:g} Hz and at {full:g} Hz "
+            f"on the {n} stretch{'es' if n > 1 else ''} nearest a limit"
+        )
+        return dataclasses.replace(run, checked=where)
 
     def nearest(
         self,
@@ -372,7 +467,7 @@ class _Search:
             else:
                 bad = mid
         previewed = value = good
-        run = self.run(False, **changes(value))
+        run = self.check(**changes(value))
         for _ in range(FULL_RATE_RETRIES):
             if run.passed:
                 break
@@ -387,7 +482,7 @@ class _Search:
             if step is None:
                 break
             value = step
-            run = self.run(False, **changes(value))
+            run = self.check(**changes(value))
         return _Outcome(value if run.passed else None, previewed, run, safe_end_fails=False)
 
     def _not_at_full_rate(self, option: str, what: str, outcome: _Outcome) -> Suggestion:
@@ -427,6 +522,7 @@ class _Search:
             ("--scale", f"{found.value:g}"),
             f"the largest scale that passes is about {found.value:g} (given {given:g}): the hand's "
             f"motion, {self.extent_m:.2f} m across, becomes {found.value * self.extent_m:.2f} m",
+            found.run,
         )
 
     def rotation(self, argv: Sequence[str]) -> Suggestion:
@@ -463,6 +559,7 @@ class _Search:
             argv,
             ("--orientation", mode, "--rotation-scale", f"{found.value:g}"),
             f"passes {what}; the hand turns up to {turn:.0f} deg, the tool {found.value * turn:.0f} deg",
+            found.run,
         )
 
     def time(self, argv: Sequence[str]) -> Suggestion:
@@ -494,6 +591,7 @@ class _Search:
             ("--time-scale", f"{found.value:g}"),
             f"passes replayed {found.value:g}x slower: the input's peak speed {speed:.2f} m/s becomes "
             f"{speed / found.value:.2f} m/s",
+            found.run,
         )
 
     def placement(self, argv: Sequence[str]) -> Suggestion:
@@ -502,8 +600,11 @@ class _Search:
             return _skipped("--place", "--place auto is already in force")
         if cal.mode != "relative":
             return _skipped("--place", "--place auto needs relative mode")
-        run = self.run(False, place="auto")
-        found = next(f for f in run.run.fit_findings if f.code == "placement")
+        # Placed once: every run of the check gets the placement --place auto would choose.
+        placed = place(self.inspection.stream, self.robot, dataclasses.replace(cal, place="auto"))
+        changes = {f.name: getattr(placed.calibration, f.name) for f in dataclasses.fields(cal)}
+        run = self.check(**changes)
+        found = placed.finding()
         lines = tuple(found.details["config"])
         where = (
             f"the tracker turned {found.details['yaw_deg']:g} deg about the vertical and the motion's "
@@ -514,7 +615,7 @@ class _Search:
                 "--place", False, (), None, f"--place auto ({where}) still fails: {_failing(run)}", lines
             )
         return dataclasses.replace(
-            _passing("--place", argv, ("--place", "auto"), f"passes with {where}"), config_lines=lines
+            _passing("--place", argv, ("--place", "auto"), f"passes with {where}", run), config_lines=lines
         )
 
     def home(self, argv: Sequence[str]) -> tuple[Suggestion, ...]:
@@ -530,18 +631,18 @@ class _Search:
             return ()
         arm = with_conditioned_home(self.robot)
         values = ",".join(f"{x:g}" for x in arm.q_home)
-        run = self.run(False, arm=arm)
+        run = self.check(arm=arm)
         if not run.passed:
             return (_skipped("--home", f"the best conditioned home ({values}) still fails: {_failing(run)}"),)
         message = f"passes from a well-conditioned home ({values}) instead of the near-singular one given"
-        return (_passing("--home", argv, ("--home", values), message),)
+        return (_passing("--home", argv, ("--home", values), message, run),)
 
     def up(self, argv: Sequence[str], axis: str) -> Suggestion:
         """The other vertical axis, which the log suggests (:func:`_suggested_up`)."""
-        run = self.run(False, up=axis)
+        run = self.check(up=axis)
         if not run.passed:
             return _skipped("--up", f"read {axis}-up, as the log suggests, it still fails: {_failing(run)}")
-        return _passing("--up", argv, ("--up", axis), f"passes read {axis}-up, as the log suggests")
+        return _passing("--up", argv, ("--up", axis), f"passes read {axis}-up, as the log suggests", run)
 
     def combined(self, argv: Sequence[str]) -> Suggestion:
         """The scale, the rotation scale and the slow-down moved together toward their safe ends:
@@ -586,7 +687,11 @@ class _Search:
             if key in chosen:
                 options += (flag, f"{chosen[key]:g}" if isinstance(chosen[key], float) else str(chosen[key]))
         return _passing(
-            "combined", argv, options, f"no setting passes alone, together they do: {_describe(chosen)}"
+            "combined",
+            argv,
+            options,
+            f"no setting passes alone, together they do: {_describe(chosen)}",
+            found.run,
         )
 
 
@@ -599,6 +704,8 @@ class _Trial:
     checks: tuple[Check, ...]
     preview: bool = False
     stretches: int = 0
+    #: What a passing full-rate check covered, for the suggestion (:meth:`_Search.check`).
+    checked: str = ""
 
     @property
     def passed(self) -> bool:
@@ -627,12 +734,20 @@ def _suggested_up(inspection: Inspection, config: VerifyConfig) -> str | None:
     return "y" if declared and config.calibration.up == "z" else None
 
 
+def _whole_log(rate_hz: float) -> str:
+    return f"checked on the whole log at {rate_hz:g} Hz"
+
+
 def _skipped(option: str, why: str) -> Suggestion:
     return Suggestion(option, False, (), None, why)
 
 
-def _passing(option: str, argv: Sequence[str], options: tuple[str, ...], message: str) -> Suggestion:
-    return Suggestion(option, True, options, shlex.join(with_options(argv, options)), message)
+def _passing(
+    option: str, argv: Sequence[str], options: tuple[str, ...], message: str, trial: _Trial
+) -> Suggestion:
+    """A setting that passed ``trial``, the check of :meth:`_Search.check`."""
+    command = shlex.join(with_options(argv, options))
+    return Suggestion(option, True, options, command, message, checked=trial.checked)
 
 
 def _step_down(r: float) -> float:

@@ -36,13 +36,15 @@ class JointMotion:
         robot: The arm.
         config: The IK, impedance and check parameters.
         step_s: The command's sample step [s] (for the simulated arm's lag).
+        simulated: Simulate the arm; without (the advice's previews, which do not judge the
+            tracking), :meth:`simulate` gives the torques only, and None for the arm.
     """
 
-    def __init__(self, robot: Robot, config: VerifyConfig, step_s: float) -> None:
+    def __init__(self, robot: Robot, config: VerifyConfig, step_s: float, *, simulated: bool = True) -> None:
         from mirrorkit.motion.ik import IKFindings
         from mirrorkit.robot.dynamics import VelocityLag
 
-        self.robot, self.config = robot, config
+        self.robot, self.config, self.simulated = robot, config, simulated
         self.findings = IKFindings(robot, config.ik)
         self.saturated = 0
         self._lag = VelocityLag(step_s, config.impedance.max_lag_s)
@@ -51,9 +53,13 @@ class JointMotion:
         self._sim: RolloutState | None = None
 
     def follow(self, traj: TrajectoryLike) -> tuple[JointTrajectory, FloatArray, Rollout]:
-        """The next piece of the command: its joint motion, torques (M, n) [N·m] and simulated arm."""
+        """The next piece of the command: its joint motion, torques (M, n) [N·m] and simulated arm
+        (of a ``simulated`` motion)."""
         joints = self.solve(traj)
-        return (joints, *self.simulate(joints))
+        tau, sim = self.simulate(joints)
+        if sim is None:
+            raise ValueError("JointMotion.follow needs a simulated arm: use solve and simulate")
+        return joints, tau, sim
 
     def solve(self, traj: TrajectoryLike) -> JointTrajectory:
         """The joint motion of the next piece of the command (the IK)."""
@@ -73,12 +79,14 @@ class JointMotion:
         self.findings.add(joints)
         return joints
 
-    def simulate(self, joints: JointTrajectory) -> tuple[FloatArray, Rollout]:
+    def simulate(self, joints: JointTrajectory) -> tuple[FloatArray, Rollout | None]:
         """The torques of the next piece of the joint motion (RNEA) and the simulated arm following
-        it (pieces in order, as :meth:`solve` gave them)."""
+        it (pieces in order, as :meth:`solve` gave them; None when not ``simulated``)."""
         from mirrorkit.robot.dynamics import inverse_dynamics, rollout
 
         tau = inverse_dynamics(self.robot, joints.q, joints.dq, joints.ddq)
+        if not self.simulated:
+            return tau, None
         sim = rollout(
             self.robot,
             joints.t_ns,

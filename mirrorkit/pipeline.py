@@ -8,7 +8,7 @@ import collections
 import concurrent.futures
 import dataclasses
 import itertools
-from collections.abc import Callable, Collection, Sequence
+from collections.abc import Callable, Collection, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
@@ -31,7 +31,6 @@ from mirrorkit.results import (
     VerifySummary,
     stream_without_poses,
 )
-from mirrorkit.verification.checks import Check
 
 if TYPE_CHECKING:
     from mirrorkit.io.outputs import TrajectoryLike
@@ -46,10 +45,18 @@ if TYPE_CHECKING:
 #: some 30 MB of working arrays, whatever the log's length).
 VERIFY_PIECE = 8192
 
+#: :func:`verify_streamed` keeps a command of at most this many bytes from the up-sampler's counting
+#: run instead of computing it twice more (32 MiB: 5 minutes at 1 kHz, 50 at the advice's 100 Hz).
+VERIFY_KEEP_BYTES = 32 * 2**20
+
 #: :func:`verify` follows the command this many samples at a time (8 s of it, some 0.1 s of
 #: compiled work, in calls of tens of milliseconds): a stop signal is honoured between two calls
 #: (docs/reliability.md, "Signals"); the pieces give the bits of one.
 FOLLOW_PIECE = 8192
+
+#: :func:`verify_stretches` up-samples each stretch with the targets this long past its end [s],
+#: and judges it up to its end.
+STRETCH_RUN_OUT_S = 1.0
 
 #: Formats of commands already up-sampled by ``mirrorkit upsample`` (taken as the command).
 UPSAMPLED_FORMATS = ("mirrorkit-csv", "mirrorkit-npz", "mirrorkit-mcap")
@@ -279,6 +286,7 @@ def verify_streamed(
     recording: PieceSink | None = None,
     keep_stage1: bool = False,
     chunk_samples: int | None = None,
+    keep_poses: bool = False,
     progress: Progress | None = None,
 ) -> VerifySummary:
     """:func:`verify`, piece by piece, in memory bounded whatever the log's length: the command is
@@ -295,6 +303,8 @@ def verify_streamed(
         keep_stage1: The pieces hold the up-sampler's SLERP stage (as :func:`verify`).
         chunk_samples: Input samples up-sampled at a time (default: 20 s of the log); nothing
             depends on it.
+        keep_poses: Keep the poses as read in the summary's inspection (for the advice, which
+            runs the log again: 56 bytes a sample, 40 MB for 2 hours at 100 Hz).
     """
     report = progress or _no_progress
     report("read", 0.0)
@@ -308,6 +318,7 @@ def verify_streamed(
         recording=recording,
         keep_stage1=keep_stage1,
         chunk_samples=chunk_samples,
+        keep_poses=keep_poses,
         progress=progress,
     )
 
@@ -323,6 +334,8 @@ def verify_inspection_streamed(
     chunk_samples: int | None = None,
     stop_at_failure: bool = False,
     not_judged: Collection[str] = (),
+    simulated: bool = True,
+    keep_poses: bool = False,
     progress: Progress | None = None,
 ) -> VerifySummary:
     """:func:`verify_streamed` of a log already read and cleaned, on a loaded arm (the advice
@@ -334,6 +347,9 @@ def verify_inspection_streamed(
             failed, for a run that is only judged pass or fail (the advice's): a failed check
             stays failed, so the verdict is the whole run's; the values are those of the command
             up to there (:attr:`VerifySummary.stopped_ns`).
+        simulated: Simulate the arm; without (the advice's previews), the checks have no
+            ``tracking_error`` (:class:`~mirrorkit.verification.verdict.Verdict`).
+        keep_poses: As :func:`verify_streamed`'s.
     """
     from mirrorkit.upsampling.streamed import STREAM_MAX_TICKS, StreamedUpsample
     from mirrorkit.upsampling.trajectory import Trajectory
@@ -347,11 +363,13 @@ def verify_inspection_streamed(
     if recording is not None:
         recording.start(inspection, robot, fitted)
     # From here on the log's times and validity are what is used (the up-sampler takes the
-    # retargeted targets): its poses as read are let go, 40 MB for 2 hours at 100 Hz.
-    inspection = inspection.without_poses()
+    # retargeted targets): its poses as read are let go, 40 MB for 2 hours at 100 Hz (unless the
+    # advice will run the log again: keep_poses).
+    if not keep_poses:
+        inspection = inspection.without_poses()
     fitted = dataclasses.replace(fitted, log=stream_without_poses(fitted.log))
-    motion = JointMotion(robot, config, fitted.step_s)
-    verdict = Verdict(robot, config)
+    motion = JointMotion(robot, config, fitted.step_s, simulated=simulated)
+    verdict = Verdict(robot, config, simulated=simulated)
     samples, first, last = 0, None, None
     stopped: int | None = None
 
@@ -426,7 +444,8 @@ def verify_inspection_streamed(
         streamed = StreamedUpsample(
             fitted.targets, fitted.upsample, chunk_samples=chunk_samples, keep_stage1=keep_stage1
         )
-        streamed.measure(progress=lambda f: report("upsample", 0.05 * f))
+        keep = 0 if keep_stage1 else VERIFY_KEEP_BYTES
+        streamed.measure(progress=lambda f: report("upsample", 0.05 * f), keep_bytes=keep)
         try:
             upsampled = streamed.run(take, progress=lambda f: report("verify", 0.05 + 0.9 * f))
         except _Stopped:
@@ -472,6 +491,7 @@ def verify_stretches(
     stretches: Sequence[Stretch],
     *,
     not_judged: Collection[str] = (),
+    simulated: bool = True,
 ) -> VerifySummary:
     """The checks of the command of some stretches of a log only, each run alone: the log is
     fitted to the arm whole (the anchor, the placement and the time scale are the whole run's),
@@ -481,14 +501,17 @@ def verify_stretches(
     run has them, as far as the command decides it (not in the arm's null space): an estimate
     of the whole run on those stretches, at a small part of its cost, for the advice's search.
 
-    Judged pass or fail: it stops at the first stretch where a check (but those ``not_judged``)
-    fails, and its checks are that stretch's (those of the last stretch when all pass);
+    A stretch is up-sampled with the targets up to :data:`STRETCH_RUN_OUT_S` past its end, so
+    that the up-sampler's stop after its last target (which the whole run does not make there)
+    falls after the judged part. Judged pass or fail: it stops at the first stretch where a check
+    (but those ``not_judged``) fails, and its checks are that stretch's (those of the last
+    stretch when all pass); ``simulated`` is :func:`verify_inspection_streamed`'s;
     ``input_coverage`` is the whole log's. The up-sampler's summary is not kept (``upsampled`` is
     None). Where no stretch holds a sample to judge, the whole log is run
     (:func:`verify_inspection_streamed`, stopping at its first failure). Not for a log that is
     already a command (``UPSAMPLED_FORMATS``).
     """
-    from mirrorkit.upsampling.upsampler import upsample
+    from mirrorkit.upsampling.upsampler import upsampled_command
     from mirrorkit.verification.verdict import Verdict
 
     given = config
@@ -497,42 +520,72 @@ def verify_stretches(
     if fitted.targets is None:
         raise ValueError("verify_stretches runs the up-sampler: give it a tracker log, not a command")
     log_t, targets = fitted.log.t_ns, fitted.targets
-    checks_of: tuple[Check, ...] = ()
-    samples, first, last, lag, saturated, stopped = 0, None, None, 0.0, 0, None
-    for stretch in stretches:
-        inside = (log_t >= stretch.start_ns) & (log_t <= stretch.end_ns)
-        part = targets.take(inside)
-        if np.count_nonzero(part.valid) < 2:
-            continue
-        # The judged part in the command's time (stretched by the time scale as the targets are).
-        judged = int(part.t_ns[min(int(np.searchsorted(log_t[inside], stretch.judged_ns)), len(part) - 1)])
-        command = upsample(part, fitted.upsample).trajectory
-        motion = JointMotion(robot, config, fitted.step_s)
-        verdict = Verdict(robot, config)
-        split = int(np.searchsorted(command.t_ns, judged))
-        if split >= command.t_ns.size:
-            continue
-        edges = sorted({0, split, *range(0, int(command.t_ns.size), VERIFY_PIECE), int(command.t_ns.size)})
-        for a, b in itertools.pairwise(edges):
-            piece = _slice(command, slice(a, b))
-            joints, tau, sim = motion.follow(piece)
-            if a < split:
+    runs: list[tuple[JointMotion, Verdict]] = []  # one arm and its checks per stretch
+    samples, first, last, stopped, stopped_in = 0, None, None, None, None
+
+    def pieces() -> Iterator[tuple[int, Trajectory, bool]]:
+        """Each stretch's command, piece by piece: (its index in ``runs``, the piece, judged)."""
+        for stretch in stretches:
+            # The targets up to STRETCH_RUN_OUT_S past the end: the up-sampler's wind-down after
+            # its last target (a stop that the whole run does not make) falls beyond the judged part.
+            inside = (log_t >= stretch.start_ns) & (log_t <= stretch.end_ns + round(STRETCH_RUN_OUT_S * 1e9))
+            part = targets.take(inside)
+            if np.count_nonzero(part.valid) < 2:
                 continue
-            verdict.add(piece, joints, tau, sim)
-            samples += b - a
-            first = int(piece.t_ns[0]) if first is None else first
-            last = int(piece.t_ns[-1])
-            if verdict.failed(not_judged):
-                stopped = last
-                break
-        lag, saturated = motion.lag_s(), motion.saturated
-        checks_of = verdict.checks(lag)
+            # The judged part in the command's time (stretched by the time scale as the targets are).
+            within = log_t[inside]
+            at = min(int(np.searchsorted(within, stretch.judged_ns)), len(part) - 1)
+            to = max(int(np.searchsorted(within, stretch.end_ns, side="right")) - 1, 0)
+            command = upsampled_command(part, fitted.upsample)
+            split = int(np.searchsorted(command.t_ns, int(part.t_ns[at])))
+            stop = int(np.searchsorted(command.t_ns, int(part.t_ns[to]), side="right"))
+            if split >= stop:
+                continue
+            motion = JointMotion(robot, config, fitted.step_s, simulated=simulated)
+            runs.append((motion, Verdict(robot, config, simulated=simulated)))
+            edges = sorted({0, split, *range(0, stop, VERIFY_PIECE), stop})
+            for a, b in itertools.pairwise(edges):
+                yield len(runs) - 1, _slice(command, slice(a, b)), a >= split
+
+    def finish(k: int, piece: Trajectory, joints: JointTrajectory, judged: bool) -> None:
+        """The dynamics and checks of a piece (the arm of its stretch carries on through it)."""
+        nonlocal samples, first, last, stopped, stopped_in
         if stopped is not None:
-            break
-    if not checks_of:  # no stretch held a judged sample: the whole log, then
+            return
+        motion, verdict = runs[k]
+        tau, sim = motion.simulate(joints)
+        if not judged:
+            return
+        verdict.add(piece, joints, tau, sim)
+        samples += int(piece.t_ns.size)
+        first = int(piece.t_ns[0]) if first is None else first
+        last = int(piece.t_ns[-1])
+        if verdict.failed(not_judged):
+            stopped, stopped_in = last, k
+
+    # As in verify_inspection_streamed: the IK of a piece runs while the dynamics and checks of the
+    # one before do (its stretch's or the stretch before's: each has its own arm).
+    pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
+    pending: collections.deque[concurrent.futures.Future[None]] = collections.deque()
+    try:
+        for k, piece, judged in pieces():
+            if stopped is not None:
+                break
+            joints = runs[k][0].solve(piece)
+            pending.append(pool.submit(finish, k, piece, joints, judged))
+            while len(pending) > 1:
+                pending.popleft().result()
+        while pending:
+            pending.popleft().result()
+    finally:
+        pool.shutdown()
+    if not runs:  # no stretch held a judged sample: the whole log, then
         return verify_inspection_streamed(
-            inspection, robot, given, stop_at_failure=True, not_judged=not_judged
+            inspection, robot, given, stop_at_failure=True, not_judged=not_judged, simulated=simulated
         )
+    motion, verdict = runs[stopped_in if stopped_in is not None else -1]
+    lag, saturated = motion.lag_s(), motion.saturated
+    checks_of = verdict.checks(lag)
     coverage = input_coverage(inspection, None, fitted)
     return VerifySummary(
         inspection,

@@ -242,6 +242,8 @@ class Suggestion:
         command: The complete command line that passes, or None.
         message: One sentence: what passes, or why nothing in the range does.
         config_lines: Config lines that do the same (``--place auto``: the chosen transform).
+        checked: What the value passed before it was suggested, e.g. ``checked on the whole log
+            at 1000 Hz`` (:meth:`mirrorkit.advice._Search.check`); empty when nothing passed.
     """
 
     option: str
@@ -250,6 +252,7 @@ class Suggestion:
     command: str | None
     message: str
     config_lines: tuple[str, ...] = ()
+    checked: str = ""
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -261,6 +264,8 @@ class Suggestion:
         }
         if self.config_lines:
             out["config"] = list(self.config_lines)
+        if self.checked:
+            out["checked"] = self.checked
         return out
 
 

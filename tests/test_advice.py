@@ -416,11 +416,46 @@ def test_a_stretch_run_alone_after_its_run_up_fails_as_the_whole_run_does_there(
     assert not alone.passed and alone.stopped_ns is not None
     found = {c.id for c in alone.checks if not c.passed}
     assert found and found <= failing
-    # The quiet stretch alone passes, as the whole run does there.
-    assert pipeline.verify_stretches(inspection, robot, config, [quiet]).passed
+    # The quiet stretch alone passes, as the whole run does there, judged from its judged_ns to
+    # its end_ns: not the up-sampler's stop after its last target, which the whole run does not
+    # make there (the stretch is up-sampled with the targets a second past its end).
+    alone_quiet = pipeline.verify_stretches(inspection, robot, config, [quiet])
+    assert alone_quiet.passed
+    assert quiet.judged_ns <= alone_quiet.command.t0_ns < alone_quiet.command.t_end_ns <= quiet.end_ns
+    assert alone_quiet.command.t_end_ns > quiet.end_ns - 20_000_000
     small = _default_config(scale=0.3)
     assert pipeline.verify_inspection_streamed(inspection, robot, small).passed
     assert pipeline.verify_stretches(inspection, robot, small, [quiet, bad]).passed
+    # Without the simulated arm (the previews'): the same checks but the tracking.
+    unsimulated = pipeline.verify_stretches(inspection, robot, config, [quiet, bad], simulated=False)
+    assert [c for c in alone.checks if c.id != "tracking_error"] == list(unsimulated.checks)
+
+
+def test_without_the_simulated_arm_the_checks_are_the_same_but_the_tracking(tmp_path: Path) -> None:
+    """A streamed run with ``simulated=False`` (the advice's previews) gives every check of the
+    simulated run, the same bits, but ``tracking_error``; the verdict refuses a mixed feed."""
+    from mirrorkit import pipeline
+    from mirrorkit.core.stream import Selection
+    from mirrorkit.verification.verdict import Verdict
+
+    inspection = pipeline.inspect(_excursion_log(tmp_path / "once.csv", seconds=40.0, at_s=20.0), Selection())
+    robot = load_robot("panda")
+    for config in (_default_config(scale=0.3), _default_config()):
+        whole = pipeline.verify_inspection_streamed(inspection, robot, config)
+        bare = pipeline.verify_inspection_streamed(inspection, robot, config, simulated=False)
+        assert "tracking_error" in {c.id for c in whole.checks}
+        assert "tracking_error" not in {c.id for c in bare.checks}
+        kept = [c for c in whole.checks if c.id != "tracking_error"]
+        if whole.passed:
+            assert kept == list(bare.checks)
+        else:  # the failing intervals' causes may name the motion's torques instead of the arm's
+            assert [(c.id, c.passed, c.value, c.t_ns) for c in kept] == [
+                (c.id, c.passed, c.value, c.t_ns) for c in bare.checks
+            ]
+    with pytest.raises(ValueError, match="simulated"):
+        Verdict(robot, _default_config(), simulated=False).add(
+            SimpleNamespace(t_ns=np.zeros(0)), None, np.zeros((0, 7)), SimpleNamespace()  # type: ignore[arg-type]
+        )
 
 
 @pytest.mark.slow
@@ -448,8 +483,9 @@ def test_the_advice_on_a_long_log_previews_the_failing_stretch_and_its_commands_
 @pytest.mark.slow
 def test_where_a_full_rate_run_fails_outside_the_stretches_the_previews_learn_it(tmp_path: Path) -> None:
     """The reach fails at 11-14 s only; the turn at 40 s passes at scale 1 but not at the scale
-    the previews of the reach's stretch choose: the full-rate run fails there, that stretch joins
-    the previews, and the scale finally printed passes in full (so does every printed command)."""
+    the previews of the reach's stretch choose: the check of that scale fails there (on its
+    preview of the whole log), that stretch joins the previews, and the scale finally printed
+    passes in full (so does every printed command)."""
     log = _excursion_log(tmp_path / "two.csv", at_s=10.0, turn_at_s=40.0)
     code, err = _verify(str(log), "--report", str(tmp_path / "r.json"))
     assert code == 1
@@ -460,7 +496,55 @@ def test_where_a_full_rate_run_fails_outside_the_stretches_the_previews_learn_it
     advice = report["advice"]
     reach, turn = advice["preview_stretches"]
     assert reach[1] < 11.0 < 14.0 < reach[2] < 20.0
-    assert 30.0 < turn[0] < turn[1] < turn[2]  # learnt from a full-rate run
+    assert 30.0 < turn[0] < turn[1] < turn[2]  # learnt from the check of a value
     passing = _assert_suggestions_pass(report, err)
-    assert "--scale" in {s["option"] for s in passing}
-    assert advice["full_runs"] >= 3  # the scale's first value failed at full rate
+    scale = next(s for s in passing if s["option"] == "--scale")
+    # A minute at 1 kHz is more than FULL_CHECK_MAX_SAMPLES: checked on the whole log at the
+    # preview's rate and at the full rate where it comes nearest a limit (the turn among them).
+    assert scale["checked"].startswith("checked on the whole log at 100 Hz and at 1000 Hz on the ")
+
+
+def _random_log(path: Path, seed: int, seconds: float = 90.0) -> Path:
+    """A 100 Hz VICON Tracker log of random reaches (1 to 3, 0.2-0.9 m in a random direction, at
+    random times) and turns (0 to 2, 40-170 deg about one random axis) on a slow wander."""
+    rng = np.random.default_rng(seed)
+    n = int(seconds * 100)
+    t = np.arange(n) / 100.0
+    p = np.column_stack(
+        [
+            0.3 + 0.03 * np.sin(rng.uniform(0.2, 0.8) * t),
+            0.03 * np.sin(rng.uniform(0.2, 0.8) * t + 1.0),
+            1.0 + 0.02 * np.sin(0.4 * t),
+        ]
+    )
+    for _ in range(rng.integers(1, 4)):
+        d = rng.normal(size=3)
+        d[2] *= 0.4
+        d /= np.linalg.norm(d)
+        at, half = rng.uniform(5.0, seconds - 10.0), rng.uniform(0.8, 3.0)
+        p += rng.uniform(0.2, 0.9) * d * _there_and_back(t, at, half)[:, None]
+    angle = np.zeros(n)
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    for _ in range(rng.integers(0, 3)):
+        at, half = rng.uniform(5.0, seconds - 10.0), rng.uniform(1.0, 3.0)
+        angle += np.radians(rng.uniform(40.0, 170.0)) * _there_and_back(t, at, half)
+    q = np.column_stack([np.cos(angle / 2), np.sin(angle / 2)[:, None] * axis])
+    return writers_vicon.write_tracker_csv(path, None, p, q, np.ones(n, dtype=bool), rate_hz=100)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 9, 10, 11])
+def test_a_value_checked_on_the_stretches_nearest_a_limit_passes_in_full(tmp_path: Path, seed: int) -> None:
+    """On a log whose command is longer than FULL_CHECK_MAX_SAMPLES, a value is checked on the
+    whole log at the preview's rate and at the full rate on the stretches nearest a limit, not on
+    the whole log at the full rate; every command printed so still passes when run in full
+    (random reaches and turns; 99 of 99 such suggestions on seeds 0-89, docs/performance.md)."""
+    log = _random_log(tmp_path / f"random{seed}.csv", seed)
+    code, err = _verify(str(log), "--report", str(tmp_path / "r.json"))
+    assert code == 1, err
+    report = json.loads((tmp_path / "r.json").read_text())
+    passing = _assert_suggestions_pass(report, err)
+    for s in passing:
+        assert s["checked"].startswith("checked on the whole log at 100 Hz and at 1000 Hz on the "), s
+        assert s["checked"] in err

@@ -206,13 +206,19 @@ def verify_to_files(
 
                     foxglove = stack.enter_context(open_foxglove(out["foxglove"], outs))
                 run = pipeline.verify_streamed(
-                    log, selection, config, joints_out=joints, recording=foxglove, progress=progress
+                    log,
+                    selection,
+                    config,
+                    joints_out=joints,
+                    recording=foxglove,
+                    keep_poses=advice_argv is not None,  # the advice runs the log again
+                    progress=progress,
                 )
         advice = None
         if not run.passed and advice_argv is not None:
             from mirrorkit.advice import advise
 
-            if not run.inspection.poses:  # the streamed run let them go
+            if not run.inspection.poses:  # (a run given no advice_argv let them go)
                 run = pipeline.with_poses(run, log, selection)
             advice = advise(run, config, advice_argv, progress=progress)
         report = build_report(run, advice)

@@ -447,7 +447,8 @@ def advice_markdown(advice: dict[str, Any] | None) -> list[str]:
         return []
     lines = ["", "## Advice", ""]
     for s in advice["suggestions"]:
-        lines.append(f"- `{s['option']}`: {s['message']}.")
+        checked = f" ({s['checked']})" if s.get("checked") else ""
+        lines.append(f"- `{s['option']}`: {s['message']}{checked}.")
         if s["command"]:
             lines += ["", "  ```sh", f"  {s['command']}", "  ```"]
         if s.get("config") and s["passed"]:  # paste-ready only for a setting that passes
@@ -456,7 +457,8 @@ def advice_markdown(advice: dict[str, Any] | None) -> list[str]:
         lines += [
             "",
             f"Searched with {advice['previews']} preview runs at {advice['preview_rate_hz']} Hz and "
-            f"{advice['full_runs']} full-rate runs; each command above passed at full rate.",
+            f"{advice['full_runs']} full-rate runs; each command above passed where it says it was "
+            "checked.",
         ]
     return lines
 
@@ -470,6 +472,7 @@ def advice_summary(advice: dict[str, Any] | None) -> list[str]:
     passing = [s for s in advice["suggestions"] if s["passed"]]
     lines = [f"advice: {len(passing)} of {len(advice['suggestions'])} searched settings pass"]
     for s in passing:
-        lines += [f"  {s['message']}:", f"    {s['command']}"]
+        checked = f" ({s['checked']})" if s.get("checked") else ""
+        lines += [f"  {s['message']}{checked}:", f"    {s['command']}"]
     lines += [f"  {s['option']}: {s['message']}" for s in advice["suggestions"] if not s["passed"]]
     return lines

@@ -445,11 +445,7 @@ def upsample(
         InputError: the stream has no valid sample.
     """
     par = params if params is not None else UpsampleParams()
-    if not np.any(stream.valid):
-        raise no_valid_sample(stream)
-    stream, cut = first_part(stream, par)
-    refuse_long_gaps(stream, par)
-    check_size(stream, par)
+    stream, cut = _checked(stream, par)
     ups = Upsampler(par, keep_stage1=keep_stage1)
     if progress is None:
         pieces = [ups.feed(stream)]
@@ -467,6 +463,25 @@ def upsample(
     return UpsampleResult(
         trajectory=traj, findings=run_findings(ups, stats, par, cut), stats=stats, rejected_t_ns=rejected(ups)
     )
+
+
+def upsampled_command(stream: PoseStream, params: UpsampleParams) -> Trajectory:
+    """:func:`upsample`'s trajectory alone, without its statistics and delay search (the same
+    bits): the command of a stretch of a log that the advice runs (``pipeline.verify_stretches``)."""
+    stream, _ = _checked(stream, params)
+    ups = Upsampler(params)
+    return Trajectory.concatenate([ups.feed(stream), ups.finish()])
+
+
+def _checked(stream: PoseStream, par: UpsampleParams) -> tuple[PoseStream, Finding | None]:
+    """The stream to up-sample (its first ``max_duration_s``, and the finding that says so) once
+    refused when it has no valid sample, a long gap or too much output."""
+    if not np.any(stream.valid):
+        raise no_valid_sample(stream)
+    stream, cut = first_part(stream, par)
+    refuse_long_gaps(stream, par)
+    check_size(stream, par)
+    return stream, cut
 
 
 def rejected(ups: Upsampler) -> IntArray:

@@ -47,10 +47,13 @@ class Verdict:
     Args:
         robot: The arm (its limits and joint names).
         config: The parameters in force (the up-sampler's limits and the check thresholds).
+        simulated: The pieces come with the simulated arm; without (the advice's previews), there
+            is no ``tracking_error`` check, and a torque at its limit is the motion's.
     """
 
-    def __init__(self, robot: Robot, config: VerifyConfig) -> None:
+    def __init__(self, robot: Robot, config: VerifyConfig, *, simulated: bool = True) -> None:
         self.robot = robot
+        self.simulated = simulated
         lim = robot.limits
         names = robot.joint_names
         up = config.upsample
@@ -88,9 +91,13 @@ class Verdict:
         self.held = held
         self.at_limit = {code: checks.AtLimit(names) for code in held.values()}
 
-    def add(self, traj: TrajectoryLike, joints: JointTrajectory, tau: FloatArray, sim: Rollout) -> None:
-        """The next piece: the command, its joint motion, the motion's torques and the simulated arm,
-        all on the same samples."""
+    def add(
+        self, traj: TrajectoryLike, joints: JointTrajectory, tau: FloatArray, sim: Rollout | None
+    ) -> None:
+        """The next piece: the command, its joint motion, the motion's torques and the simulated arm
+        (None when not ``simulated``), all on the same samples."""
+        if (sim is None) == self.simulated:
+            raise ValueError("Verdict.add: a simulated verdict takes the simulated arm, only that one")
         t = traj.t_ns
         if t.size == 0:
             return
@@ -112,23 +119,24 @@ class Verdict:
             at_limit.add(t, joints.bound_by == code)
         self.residual.add(t, joints.residual_mm, joints.residual_deg)
         self.singular.add(t, joints.condition_number)
-        self.tracking.add(t, sim.tracking_error_mm, sim.tracking_error_deg)
         singular = joints.condition_number > c.singularity_fail
         evidence = attribution.Evidence(
             t_ns=t,
             bound_by=joints.bound_by,
             beyond_reach=np.linalg.norm(traj.p - self.shoulder, axis=1) > self.radius,
             singular=singular,
-            torque_saturated=np.abs(sim.tau) >= lim.tau_max * (1.0 - 1e-9),
+            torque_saturated=np.abs(tau if sim is None else sim.tau) >= lim.tau_max * (1.0 - 1e-9),
         )
         self.residual_intervals.add(
             self.residual.beyond(joints.residual_mm, joints.residual_deg), joints.residual_mm, evidence
         )
-        self.tracking_intervals.add(
-            self.tracking.beyond(sim.tracking_error_mm, sim.tracking_error_deg),
-            sim.tracking_error_mm,
-            evidence,
-        )
+        if sim is not None:
+            self.tracking.add(t, sim.tracking_error_mm, sim.tracking_error_deg)
+            self.tracking_intervals.add(
+                self.tracking.beyond(sim.tracking_error_mm, sim.tracking_error_deg),
+                sim.tracking_error_mm,
+                evidence,
+            )
         self.demand.add(t, joints.dq_demand, joints.ddq_demand, ~singular & ~evidence.beyond_reach)
 
     def failed(self, ignore: Collection[str] = ()) -> tuple[str, ...]:
@@ -148,9 +156,10 @@ class Verdict:
             self.torque_rate,
             self.residual,
             self.singular,
-            self.tracking,
         )
-        results = (c.result() for c in every)
+        results = [c.result() for c in every]
+        if self.simulated:
+            results.append(self.tracking.result())
         return tuple(r.id for r in results if r.id not in ignore and not r.passed)
 
     def checks(self, lag_s: float) -> tuple[Check, ...]:
@@ -188,5 +197,9 @@ class Verdict:
             held(self.torque_rate.result()),
             with_intervals(self.residual.result(), self.residual_intervals),
             checks.singularity_result(self.singular),
-            with_intervals(self.tracking.result(lag_s=lag_s), self.tracking_intervals),
+            *(
+                (with_intervals(self.tracking.result(lag_s=lag_s), self.tracking_intervals),)
+                if self.simulated
+                else ()
+            ),
         )

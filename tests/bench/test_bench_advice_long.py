@@ -3,11 +3,11 @@ the advice (the default) against ``--no-advice``, each measured by ``/usr/bin/ti
 
 The search streams every run (``pipeline.verify_inspection_streamed``), so its memory stays that of
 one streamed run whatever the log's length; its previews run only the stretches where runs failed
-(``pipeline.verify_stretches``) and every run stops at its first failure, so its time is about one
-plain run per setting that passes (the full-rate verification of its value over the whole log).
-The issue's target, 1.5x, is reported here, not asserted (the bench log fails throughout, so the
-one passing setting's verification alone costs about one plain run). ``BENCH_ADVICE_MINUTES``
-(default ``20,60``) names the lengths; ``make bench`` runs them.
+(``pipeline.verify_stretches``), every run stops at its first failure, and a value of a long log is
+checked on the whole log at 100 Hz and at 1 kHz on the stretches nearest a limit, so the search
+costs about half a plain run. The issue's target, 1.5x, is reported here, not asserted (timing is
+the machine's); every suggestion is run in full and must pass. ``BENCH_ADVICE_MINUTES`` (default
+``20,60``) names the lengths; ``make bench`` runs them.
 """
 
 from __future__ import annotations
@@ -64,8 +64,9 @@ def test_advice_on_a_long_failing_log(tmp_path: Path, minutes: float) -> None:
         preview_stretches=float(len(advice["preview_stretches"])),
     )
     assert advice_mib <= MAX_RSS_MIB
-    # What it suggests passes when run in full.
-    passing = [s for s in advice["suggestions"] if s["passed"]]
-    if passing:
-        argv = shlex.split(passing[0]["command"])
-        assert subprocess.run([MIRRORKIT, *argv[1:], "--no-advice", "--quiet"], check=False).returncode == 0
+    # Everything it suggests passes when run in full (checked on stretches at 1 kHz, a long log's).
+    for s in advice["suggestions"]:
+        if s["passed"]:
+            argv = shlex.split(s["command"])
+            done = subprocess.run([MIRRORKIT, *argv[1:], "--no-advice", "--quiet"], check=False)
+            assert done.returncode == 0, s
