@@ -8,6 +8,7 @@ import shlex
 import sys
 from pathlib import Path
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -452,10 +453,9 @@ def test_without_the_simulated_arm_the_checks_are_the_same_but_the_tracking(tmp_
             assert [(c.id, c.passed, c.value, c.t_ns) for c in kept] == [
                 (c.id, c.passed, c.value, c.t_ns) for c in bare.checks
             ]
+    piece: Any = SimpleNamespace(t_ns=np.zeros(0))
     with pytest.raises(ValueError, match="simulated"):
-        Verdict(robot, _default_config(), simulated=False).add(
-            SimpleNamespace(t_ns=np.zeros(0)), None, np.zeros((0, 7)), SimpleNamespace()  # type: ignore[arg-type]
-        )
+        Verdict(robot, _default_config(), simulated=False).add(piece, piece, np.zeros((0, 7)), piece)
 
 
 @pytest.mark.slow
