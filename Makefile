@@ -94,18 +94,20 @@ bench: $(STAMP) $(WARM)
 
 # The soaks at full size (tests/bench/test_soak_*.py; `make bench` runs them small): 10^6 random
 # logs through the up-sampler, 30,000 through the joint motion and 30,000 seeds (the Panda's
-# 10,000) through the motion with its torques recomputed, in 2 worker processes (~1 h).
+# 10,000) through the motion with its torques recomputed, in 2 worker processes, and 90 failing
+# logs through the advice, each printed command run in full (~1 h 10 min).
 SOAK_UPSAMPLE_LOGS ?= 1000000
 SOAK_JOINT_LOGS ?= 30000
 SOAK_TORQUE_LOGS ?= 30000
+SOAK_ADVICE_LOGS ?= 90
 soak: SHELL := /bin/bash
 soak: .SHELLFLAGS := -o pipefail -c
 soak: $(STAMP)
 	mkdir -p out
 	MIRRORKIT_SOAK_UPSAMPLE_LOGS=$(SOAK_UPSAMPLE_LOGS) MIRRORKIT_SOAK_JOINT_LOGS=$(SOAK_JOINT_LOGS) \
-	    MIRRORKIT_SOAK_TORQUE_LOGS=$(SOAK_TORQUE_LOGS) \
-	    $(BIN)/python -m pytest -q -s tests/bench/test_soak_upsample.py tests/bench/test_soak_joints.py 2>&1 \
-	    | tee out/soak.txt
+	    MIRRORKIT_SOAK_TORQUE_LOGS=$(SOAK_TORQUE_LOGS) MIRRORKIT_SOAK_ADVICE_LOGS=$(SOAK_ADVICE_LOGS) \
+	    $(BIN)/python -m pytest -q -s tests/bench/test_soak_upsample.py tests/bench/test_soak_joints.py \
+	    tests/bench/test_soak_advice.py 2>&1 | tee out/soak.txt
 
 # 10,000 mutated inputs through the command line (tests/test_fuzz.py); counts in out/fuzz.json,
 # recorded in docs/reliability.md. `make test` runs 40 of them.

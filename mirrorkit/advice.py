@@ -50,9 +50,10 @@ Values are rounded to two significant digits (the rotation scale to 0.05) before
 so the printed value is the tested one.
 
 The check of a long log is not the whole run at 1 kHz: a value could pass it and fail elsewhere
-at 1 kHz where the preview was comfortably within the limits. On 99 suggestions of 90 random
-failing logs, none did (docs/performance.md, ``tests/test_advice.py`` re-runs every printed
-command in full); run the printed command to have the whole log checked at 1 kHz.
+at 1 kHz where the preview was comfortably within the limits. Of 110 such suggestions on 70
+random failing logs, none did (``tests/bench/test_soak_advice.py``, docs/performance.md;
+``tests/test_advice.py`` re-runs every printed command in full); run the printed command to have
+the whole log checked at 1 kHz.
 
 The search assumes that a smaller scale, a smaller rotation scale and a slower replay are no harder
 for the arm; a suggestion is only made once its value has passed its check, so a wrong assumption

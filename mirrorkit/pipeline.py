@@ -293,8 +293,8 @@ def verify_streamed(
     up-sampled, followed, simulated and checked a piece at a time, and its joint motion handed to
     ``joints_out`` (and every piece to ``recording``) as it comes. The checks (and so the report)
     are the same bits as :func:`verify`'s. Once the log is fitted to the arm, the poses as read are
-    let go (the summary's inspection is :meth:`Inspection.without_poses`; :func:`with_poses` reads
-    them again, for the advice).
+    let go (the summary's inspection is :meth:`Inspection.without_poses`), unless ``keep_poses``
+    (for the advice; :func:`with_poses` reads them again for a run that let them go).
 
     Args:
         joints_out: Takes each piece's joint motion: ``write(t_ns, q, dq, tau)``.

@@ -539,7 +539,7 @@ def test_a_value_checked_on_the_stretches_nearest_a_limit_passes_in_full(tmp_pat
     """On a log whose command is longer than FULL_CHECK_MAX_SAMPLES, a value is checked on the
     whole log at the preview's rate and at the full rate on the stretches nearest a limit, not on
     the whole log at the full rate; every command printed so still passes when run in full
-    (random reaches and turns; 99 of 99 such suggestions on seeds 0-89, docs/performance.md)."""
+    (random reaches and turns; the soak, tests/bench/test_soak_advice.py, runs 90 such logs)."""
     log = _random_log(tmp_path / f"random{seed}.csv", seed)
     code, err = _verify(str(log), "--report", str(tmp_path / "r.json"))
     assert code == 1, err
