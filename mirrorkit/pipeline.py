@@ -246,6 +246,7 @@ def verify_inspection(
     report("ik", 0.2)
     motion = JointMotion(robot, config, fitted.step_s)
     verdict = Verdict(robot, config)
+    verdict.keep_figures(int(trajectory.t_ns.size))
     # Followed and checked a piece at a time (a stop signal waits for one piece at most), the
     # pieces gathered whole for the report's figures and the recording.
     whole = WholeMotion(int(trajectory.t_ns.size))
@@ -274,6 +275,7 @@ def verify_inspection(
         config,
         fitted.findings,
         lag,
+        verdict.figures.result() if verdict.figures is not None else None,
     )
 
 
@@ -287,6 +289,7 @@ def verify_streamed(
     keep_stage1: bool = False,
     chunk_samples: int | None = None,
     keep_poses: bool = False,
+    figures: bool = False,
     progress: Progress | None = None,
 ) -> VerifySummary:
     """:func:`verify`, piece by piece, in memory bounded whatever the log's length: the command is
@@ -305,6 +308,7 @@ def verify_streamed(
             depends on it.
         keep_poses: Keep the poses as read in the summary's inspection (for the advice, which
             runs the log again: 56 bytes a sample, 40 MB for 2 hours at 100 Hz).
+        figures: Keep what the figures draw (:attr:`VerifySummary.figured`; about 1 MB).
     """
     report = progress or _no_progress
     report("read", 0.0)
@@ -319,6 +323,7 @@ def verify_streamed(
         keep_stage1=keep_stage1,
         chunk_samples=chunk_samples,
         keep_poses=keep_poses,
+        figures=figures,
         progress=progress,
     )
 
@@ -336,6 +341,7 @@ def verify_inspection_streamed(
     not_judged: Collection[str] = (),
     simulated: bool = True,
     keep_poses: bool = False,
+    figures: bool = False,
     progress: Progress | None = None,
 ) -> VerifySummary:
     """:func:`verify_streamed` of a log already read and cleaned, on a loaded arm (the advice
@@ -350,13 +356,15 @@ def verify_inspection_streamed(
         simulated: Simulate the arm; without (the advice's previews), the checks have no
             ``tracking_error`` (:class:`~mirrorkit.verification.verdict.Verdict`).
         keep_poses: As :func:`verify_streamed`'s.
+        figures: Keep what the figures draw (:attr:`VerifySummary.figured`), decimated as it
+            goes: memory bounded whatever the log's length, the same figures as :func:`verify`'s.
     """
     from mirrorkit.upsampling.streamed import STREAM_MAX_TICKS, StreamedUpsample
     from mirrorkit.upsampling.trajectory import Trajectory
     from mirrorkit.verification.verdict import Verdict
 
-    if stop_at_failure and (joints_out is not None or recording is not None):
-        raise ValueError("a run that stops at its first failure writes no joints file nor recording")
+    if stop_at_failure and (joints_out is not None or recording is not None or figures):
+        raise ValueError("a run that stops at its first failure writes no joints file, recording or figures")
     report = progress or _no_progress
     fitted = fit(inspection, robot, config)
     config = fitted.config
@@ -431,6 +439,8 @@ def verify_inspection_streamed(
     upsampled: UpsampleSummary | None = None
     if fitted.trajectory is not None:
         tr = fitted.trajectory
+        if figures:
+            verdict.keep_figures(int(tr.t_ns.size))
         try:
             for a in range(0, int(tr.t_ns.size), STREAM_MAX_TICKS):
                 sl = slice(a, a + STREAM_MAX_TICKS)
@@ -445,7 +455,9 @@ def verify_inspection_streamed(
             fitted.targets, fitted.upsample, chunk_samples=chunk_samples, keep_stage1=keep_stage1
         )
         keep = 0 if keep_stage1 else VERIFY_KEEP_BYTES
-        streamed.measure(progress=lambda f: report("upsample", 0.05 * f), keep_bytes=keep)
+        count = streamed.measure(progress=lambda f: report("upsample", 0.05 * f), keep_bytes=keep)
+        if figures:
+            verdict.keep_figures(count)
         try:
             upsampled = streamed.run(take, progress=lambda f: report("verify", 0.05 + 0.9 * f))
         except _Stopped:
@@ -470,6 +482,7 @@ def verify_inspection_streamed(
         lag,
         motion.saturated,
         stopped,
+        verdict.figures.result() if verdict.figures is not None else None,
     )
 
 

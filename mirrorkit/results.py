@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from mirrorkit.robot.model import Robot
     from mirrorkit.upsampling.params import UpsampleParams
     from mirrorkit.upsampling.trajectory import UpsampleResult, UpsampleSummary
+    from mirrorkit.verification.series import Figured
 
 
 @dataclass(frozen=True)
@@ -134,6 +135,7 @@ class VerifyRun:
         config: The parameters in force (with ``place = "auto"``: the placement it chose).
         fit_findings: What fitting the log to the arm noticed (``vertical_axis``, ``placement``).
         lag_s: The simulated arm's lag behind the joint motion [s].
+        figured: What the figures draw (:class:`~mirrorkit.verification.series.Figured`).
     """
 
     inspection: Inspection
@@ -148,6 +150,7 @@ class VerifyRun:
     config: VerifyConfig
     fit_findings: tuple[Finding, ...] = ()
     lag_s: float = 0.0
+    figured: Figured | None = None
 
     @property
     def passed(self) -> bool:
@@ -186,7 +189,8 @@ class VerifySummary:
     ``lag_s`` the simulated arm's lag [s], ``torque_saturated_samples`` the samples where one of
     its torques was clipped, ``ik_findings`` what the IK noticed, ``stopped_ns`` the command time
     where a run asked to stop at its first failure did (the end of the piece where a check first
-    failed; the checks are those of the command up to there), None when it ran through.
+    failed; the checks are those of the command up to there), None when it ran through,
+    ``figured`` what the figures draw when it was asked to keep it.
     """
 
     inspection: Inspection
@@ -200,6 +204,7 @@ class VerifySummary:
     lag_s: float
     torque_saturated_samples: int
     stopped_ns: int | None = None
+    figured: Figured | None = None
 
     @property
     def passed(self) -> bool:

@@ -155,9 +155,9 @@ def verify_to_files(
     the report (``report`` JSON, ``markdown``, ``html``), the figures (``figures``, a folder) and
     the joint motion (``joints``), all placed together at the end or none.
 
-    Without figures the run streams (:func:`mirrorkit.pipeline.verify_streamed`: memory bounded
-    whatever the log's length, the joint motion written as it comes); the figures draw the whole
-    run's arrays (:func:`mirrorkit.pipeline.verify`, the log's 1 kHz arrays in memory).
+    The run streams (:func:`mirrorkit.pipeline.verify_streamed`: memory bounded whatever the
+    log's length, the joint motion written as it comes); the figures draw what it kept of the
+    signals, decimated as it went (the same figures as the run's arrays in memory would give).
 
     Args:
         outputs: Role (:data:`VERIFY_OUTPUTS`) → path, None or absent for none.
@@ -190,30 +190,28 @@ def verify_to_files(
             outs.add_folder(figures_dir, options["figures"])
             for name, _ in plots.FIGURES:
                 outs.add(figures_dir / name, options["figures"])
-        if drawn:
-            run: Any = pipeline.verify(log, selection, config, progress=progress)
-        else:
-            with contextlib.ExitStack() as stack:
-                joints = None
-                if "joints" in out:
-                    from mirrorkit.io.joints_out import open_joints
+        with contextlib.ExitStack() as stack:
+            joints = None
+            if "joints" in out:
+                from mirrorkit.io.joints_out import open_joints
 
-                    names = pipeline.load_arm(config).joint_names
-                    joints = stack.enter_context(open_joints(out["joints"], names, outputs=outs))
-                foxglove = None
-                if "foxglove" in out:
-                    from mirrorkit.reporting.foxglove import open_foxglove
+                names = pipeline.load_arm(config).joint_names
+                joints = stack.enter_context(open_joints(out["joints"], names, outputs=outs))
+            foxglove = None
+            if "foxglove" in out:
+                from mirrorkit.reporting.foxglove import open_foxglove
 
-                    foxglove = stack.enter_context(open_foxglove(out["foxglove"], outs))
-                run = pipeline.verify_streamed(
-                    log,
-                    selection,
-                    config,
-                    joints_out=joints,
-                    recording=foxglove,
-                    keep_poses=advice_argv is not None,  # the advice runs the log again
-                    progress=progress,
-                )
+                foxglove = stack.enter_context(open_foxglove(out["foxglove"], outs))
+            run = pipeline.verify_streamed(
+                log,
+                selection,
+                config,
+                joints_out=joints,
+                recording=foxglove,
+                keep_poses=advice_argv is not None,  # the advice runs the log again
+                figures=drawn,
+                progress=progress,
+            )
         advice = None
         if not run.passed and advice_argv is not None:
             from mirrorkit.advice import advise
@@ -235,17 +233,6 @@ def verify_to_files(
             outs.write_text(markdown, report_markdown(report, links))
         if html is not None:
             outs.write_text(html, report_html(report, figures))
-        if "joints" in out and drawn:
-            from mirrorkit.io.joints_out import open_joints
-
-            with open_joints(out["joints"], run.robot.joint_names, outputs=outs) as sink:
-                sink.write(run.joints.t_ns, run.joints.q, run.joints.dq, run.tau)
-        if "foxglove" in out and drawn:
-            from mirrorkit.reporting.foxglove import open_foxglove
-
-            with open_foxglove(out["foxglove"], outs) as foxglove:
-                foxglove.open(run.robot, run.targets)
-                foxglove.add(run.trajectory, run.joints, run.tau)
     return report, bool(run.passed)
 
 

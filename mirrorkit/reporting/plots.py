@@ -28,19 +28,23 @@ import numpy.typing as npt
 
 from mirrorkit.core.errors import UsageError
 from mirrorkit.reporting.spans import Span, failing_spans
+from mirrorkit.verification import series
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure as MplFigure
 
-    from mirrorkit.results import VerifyRun
+    from mirrorkit.config import CheckParams
+    from mirrorkit.results import VerifyRun, VerifySummary
+    from mirrorkit.robot.model import Robot
+    from mirrorkit.verification.series import Figured
 
 FloatArray = npt.NDArray[np.float64]
 
 #: How to install what the figures need.
 PIP_COMMAND = "pip install 'mirrorkit[plots]'"
 #: Columns of the min/max envelope over a figure's width (about two per point of the time axis).
-ENVELOPE_COLUMNS = 1200
+ENVELOPE_COLUMNS = series.ENVELOPE_COLUMNS
 #: The figures of a run: file name (in the ``--plots`` folder) and caption, in the report's order.
 FIGURES = (
     ("cartesian.svg", "Cartesian speeds of the command against their limits"),
@@ -174,7 +178,7 @@ class _Canvas:
         strip_in = STRIP_ROW_IN * len(strip_checks) + TITLE_IN if spans else 0.0
         self.height = height = TOP_IN + BOTTOM_IN + strip_in + sum(h + TITLE_IN for h in heights)
         self.fig = fig = Figure(figsize=(WIDTH_IN, height))
-        duration = float(sig.t[-1]) if sig.t.size else 1.0
+        duration = sig.figured.duration_s if sig.figured.samples else 1.0
         self.xlim = xlim = (0.0, duration or 1.0)
         width = 1.0 - (LEFT_IN + RIGHT_IN) / WIDTH_IN
         top = height - TOP_IN
@@ -338,11 +342,6 @@ class _Envelope:
     t: FloatArray
     y: FloatArray
 
-    @classmethod
-    def of(cls, t: FloatArray, y: FloatArray) -> _Envelope:
-        et, ey = envelope(t, y.reshape(t.shape[0], -1))
-        return cls(et, ey)
-
     def plot(self, ax: Axes, j: int = 0, **style: Any) -> None:
         ax.plot(self.t[:, j], self.y[:, j], **style)
 
@@ -361,14 +360,13 @@ def _hlines(ax: Axes, levels: Sequence[float], label: str, color: str = LIMIT_CO
 
 
 def _cartesian(sig: _Signals) -> str:
-    traj = sig.run.trajectory
     rows = []
-    for cid, vec, unit, sym in (
-        ("cartesian_angular_velocity", traj.w, "rad/s", "|ω|"),
-        ("cartesian_linear_velocity", traj.v, "m/s", "|v|"),
+    for cid, signal, unit, sym in (
+        ("cartesian_angular_velocity", "angular_speed", "rad/s", "|ω|"),
+        ("cartesian_linear_velocity", "linear_speed", "m/s", "|v|"),
     ):
         c = sig.check(cid)
-        speed = _Envelope.of(sig.t, np.linalg.norm(vec, axis=1))
+        speed = sig.envelope(signal)
 
         def draw(ax: Axes, speed: _Envelope = speed, c: dict[str, Any] = c, sym: str = sym) -> None:
             speed.plot(ax, color=EXECUTED_COLOR, label=sym)
@@ -383,7 +381,7 @@ def _cartesian(sig: _Signals) -> str:
 
 
 def _joint_rows(sig: _Signals, draw_joint: Any, unit: str, title: Any) -> list[_Row]:
-    names = sig.run.robot.joint_names
+    names = sig.robot.joint_names
     return [
         _Row(
             f"{name}",
@@ -398,11 +396,11 @@ def _joint_rows(sig: _Signals, draw_joint: Any, unit: str, title: Any) -> list[_
 
 
 def _joint_position(sig: _Signals) -> str:
-    lim = sig.run.robot.limits
-    q = _Envelope.of(sig.t, sig.run.joints.q)
+    lim = sig.robot.limits
+    q = sig.envelope("q")
     margin = sig.check("joint_position")["limit"] or 0.0
 
-    continuous = [name in sig.run.robot.continuous_joints for name in sig.run.robot.joint_names]
+    continuous = [name in sig.robot.continuous_joints for name in sig.robot.joint_names]
 
     def draw(ax: Axes, j: int) -> None:
         if continuous[j]:  # no limit a hand reaches (±100 turns): the axis is the motion's
@@ -432,18 +430,17 @@ def _joint_position(sig: _Signals) -> str:
 
 
 def _joint_motion(sig: _Signals, which: str) -> str:
-    j_traj = sig.run.joints
-    lim = sig.run.robot.limits
+    lim = sig.robot.limits
     limits: FloatArray | None
     if which == "velocity":
-        done, wanted, limits, unit = j_traj.dq, j_traj.dq_demand, lim.dq_max, "rad/s"
+        done, wanted, limits, unit = "dq", "dq_demand", lim.dq_max, "rad/s"
         name, caption = "joint_velocity", FIGURES[2][1]
     else:
-        done, wanted, limits, unit = j_traj.ddq, j_traj.ddq_demand, lim.ddq_max, "rad/s²"
+        done, wanted, limits, unit = "ddq", "ddq_demand", lim.ddq_max, "rad/s²"
         name, caption = "joint_acceleration", FIGURES[3][1]
     # The demand counts where the target is within reach and not singular (as in the report).
-    demanded = _Envelope.of(sig.t, np.where(sig.reachable[:, None], wanted, np.nan))
-    executed = _Envelope.of(sig.t, done)
+    demanded = sig.envelope(wanted)
+    executed = sig.envelope(done)
     demand = {d["joint"]: d for d in (sig.check(name).get("details") or {}).get("demand") or []}
 
     def draw(ax: Axes, j: int) -> None:
@@ -487,8 +484,8 @@ def _joint_motion(sig: _Signals, which: str) -> str:
 
 
 def _joint_torque(sig: _Signals) -> str:
-    tau = _Envelope.of(sig.t, sig.run.tau)
-    tau_max = sig.run.robot.limits.tau_max
+    tau = sig.envelope("tau")
+    tau_max = sig.robot.limits.tau_max
 
     def draw(ax: Axes, j: int) -> None:
         tau.plot(ax, j, color=EXECUTED_COLOR)
@@ -505,16 +502,15 @@ def _joint_torque(sig: _Signals) -> str:
 def _pose_error(sig: _Signals) -> str:
     from matplotlib.ticker import FuncFormatter
 
-    j, sim = sig.run.joints, sig.run.rollout
-    c = sig.run.config.checks
+    c = sig.thresholds
     rows = []
     for gid, label, unit, ik, tr, ik_lim, tr_lim in (
         (
             "position_error",
             "position error",
             "mm",
-            j.residual_mm,
-            sim.tracking_error_mm,
+            "residual_mm",
+            "tracking_mm",
             c.ik_residual_mm,
             c.tracking_error_mm,
         ),
@@ -522,13 +518,13 @@ def _pose_error(sig: _Signals) -> str:
             "orientation_error",
             "orientation error",
             "deg",
-            j.residual_deg,
-            sim.tracking_error_deg,
+            "residual_deg",
+            "tracking_deg",
             c.ik_residual_deg,
             c.tracking_error_deg,
         ),
     ):
-        ik_env, tr_env = _Envelope.of(sig.t, ik), _Envelope.of(sig.t, tr)
+        ik_env, tr_env = sig.envelope(ik), sig.envelope(tr)
 
         def draw(
             ax: Axes,
@@ -555,20 +551,19 @@ def _pose_error(sig: _Signals) -> str:
     return _time_figure(sig, "pose_error", FIGURES[5][1], rows, None)
 
 
-def verify_figures(run: VerifyRun, report: dict[str, Any]) -> list[tuple[str, str, str]]:
+def verify_figures(run: VerifyRun | VerifySummary, report: dict[str, Any]) -> list[tuple[str, str, str]]:
     """The figures of a run, as (file name, caption, SVG text), in :data:`FIGURES` order.
 
     Args:
-        run: What ``pipeline.verify`` computed (the arrays).
+        run: A run that kept its figures' signals (``pipeline.verify``, or
+            ``pipeline.verify_streamed(figures=True)``: the same bytes).
         report: ``report.build_report(run)`` (limits, verdicts, failing intervals and their causes).
     """
-    t_ns = run.joints.t_ns
-    t = (t_ns - t_ns[0]).astype(np.float64) * 1e-9 if t_ns.size else np.zeros(0)
-    shoulder, radius = run.robot.reach_sphere()
-    reachable = (np.linalg.norm(run.trajectory.p - shoulder, axis=1) <= radius) & (
-        run.joints.condition_number <= run.config.checks.singularity_fail
+    if run.figured is None:
+        raise ValueError("verify_figures: the run kept no figures (verify_streamed(..., figures=True))")
+    sig = _Signals(
+        run.robot, run.config.checks, run.figured, report, failing_spans(run.figured, run.robot, report)
     )
-    sig = _Signals(t, run, report, reachable, failing_spans(run, report))
     svgs = (
         _cartesian(sig),
         _joint_position(sig),
@@ -586,15 +581,18 @@ def verify_figures(run: VerifyRun, report: dict[str, Any]) -> list[tuple[str, st
 
 @dataclass(frozen=True)
 class _Signals:
-    """What the figures draw, from a run: times [s] from the first command sample, per-sample
-    signals, the limits in force and the failing spans."""
+    """What the figures draw, from a run: the arm, the check thresholds, the signals kept
+    (:class:`~mirrorkit.verification.series.Figured`), the report and the failing spans."""
 
-    t: FloatArray
-    run: VerifyRun
+    robot: Robot
+    thresholds: CheckParams
+    figured: Figured
     report: dict[str, Any]
-    reachable: npt.NDArray[np.bool_]
     spans: tuple[Span, ...]
     canvases: dict[tuple[float, ...], _Canvas] = field(default_factory=dict)
+
+    def envelope(self, name: str) -> _Envelope:
+        return _Envelope(*self.figured.envelopes[name])
 
     def check(self, check_id: str) -> dict[str, Any]:
         return next(c for c in self.report["checks"] if c["id"] == check_id)

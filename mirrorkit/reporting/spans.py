@@ -9,10 +9,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from mirrorkit.verification import attribution, checks
+from mirrorkit.verification import attribution
 
 if TYPE_CHECKING:
-    from mirrorkit.results import VerifyRun
+    from mirrorkit.robot.model import Robot
+    from mirrorkit.verification.series import Figured
 
 
 FloatArray = npt.NDArray[np.float64]
@@ -50,41 +51,6 @@ class Span:
         return None
 
 
-# The signal and limit of each check that has no intervals of its own in the report, as a function
-# of the run: (M, n) values compared with (n,) limits the way the check compares them.
-def _beyond(run: VerifyRun, check: dict[str, Any]) -> npt.NDArray[np.bool_] | None:
-    lim = run.robot.limits
-    j, traj = run.joints, run.trajectory
-    by_joint: dict[str, tuple[Any, Any]] = {
-        "joint_velocity": (j.dq, lim.dq_max),
-        "joint_acceleration": (j.ddq, lim.ddq_max),
-        "joint_jerk": (j.dddq, lim.dddq_max),
-        "joint_torque": (run.tau, lim.tau_max),
-        "torque_rate": (checks.derivative(j.t_ns, run.tau), lim.dtau_max),
-    }
-    cid = check["id"]
-    if cid in by_joint:
-        values, limit = by_joint[cid]
-        if limit is None:
-            return None
-        return np.abs(values) / limit > 1.0 + checks.REL_TOL
-    if cid == "joint_position":
-        dist = np.minimum(j.q - lim.q_min, lim.q_max - j.q)
-        return dist < check["limit"] - checks.REL_TOL
-    scalar = {
-        "cartesian_angular_velocity": lambda: np.linalg.norm(traj.w, axis=1),
-        "cartesian_linear_velocity": lambda: np.linalg.norm(traj.v, axis=1),
-        "cartesian_angular_acceleration": lambda: np.linalg.norm(
-            checks.derivative(traj.t_ns, traj.w), axis=1
-        ),
-        "cartesian_linear_acceleration": lambda: np.linalg.norm(checks.derivative(traj.t_ns, traj.v), axis=1),
-        "singularity": lambda: j.condition_number,
-    }
-    if cid in scalar and check["limit"]:
-        return (scalar[cid]() / check["limit"] > 1.0 + checks.REL_TOL)[:, None]
-    return None
-
-
 _LIMIT_WORDS = {
     "joint_position": "position",
     "joint_velocity": "velocity",
@@ -104,15 +70,16 @@ _NOTES = {
 }
 
 
-def failing_spans(run: VerifyRun, report: dict[str, Any]) -> tuple[Span, ...]:
+def failing_spans(figured: Figured, robot: Robot, report: dict[str, Any]) -> tuple[Span, ...]:
     """Every interval in which a check of the report fails, in the report's order of checks.
 
     ``ik_residual`` and ``tracking_error`` carry their intervals and causes in the report; for the
-    other checks the intervals are found on the run's signals (the longest
-    ``attribution.MAX_INTERVALS``), and a joint check's cause is the joint beyond its limit there.
-    ``input_coverage`` is about the input, not a time of the command, and has no span.
+    other checks the intervals are those the run kept (:class:`~mirrorkit.verification.series.
+    BeyondStream`: the longest ``attribution.MAX_INTERVALS`` and the worst sample's), and a joint
+    check's cause is the joint beyond its limit there. ``input_coverage`` is about the input, not a
+    time of the command, and has no span.
     """
-    t0 = int(run.joints.t_ns[0]) if len(run.joints) else 0
+    t0 = figured.t0_ns
     spans: list[Span] = []
     for c in report["checks"]:
         if c["passed"]:
@@ -124,29 +91,19 @@ def failing_spans(run: VerifyRun, report: dict[str, Any]) -> tuple[Span, ...]:
                 for k, iv in enumerate(listed)
             ]
             continue
-        beyond = _beyond(run, c)
-        if beyond is None:
+        kept = figured.beyond.get(c["id"])
+        if not kept:
             continue
-        t_ns = run.joints.t_ns
-        found = attribution.intervals(np.asarray(beyond.any(axis=1), dtype=bool), t_ns)
-        found.sort(key=lambda iv: -(iv.stop - iv.start))
-        kept = found[: attribution.MAX_INTERVALS]
-        # The interval of the worst sample is always drawn, however short (a spike of the torque
-        # rate): the report names its time, and the figure must show a bar there.
-        worst = int(np.searchsorted(t_ns, c["t_ns"])) if c["t_ns"] is not None else -1
-        at_worst = [iv for iv in found if iv.start <= worst < iv.stop]
-        if at_worst and at_worst[0] not in kept:
-            kept = [*kept[:-1], at_worst[0]]
-        for k, iv in enumerate(sorted(kept, key=lambda iv: iv.start)):
+        for k, iv in enumerate(kept):
             causes: tuple[dict[str, Any], ...] = ()
             if c["id"] in _LIMIT_WORDS:
-                per_joint = beyond[iv.start : iv.stop].sum(axis=0)
+                per_joint = iv.counts
                 causes = tuple(
                     {
                         "cause": "joint_limit",
-                        "joint": run.robot.joint_names[jj],
+                        "joint": robot.joint_names[jj],
                         "limit": _LIMIT_WORDS[c["id"]],
-                        "share": round(float(per_joint[jj]) / (iv.stop - iv.start), 3),
+                        "share": round(float(per_joint[jj]) / iv.length, 3),
                     }
                     for jj in np.argsort(-per_joint, kind="stable")
                     if per_joint[jj] > 0
@@ -155,8 +112,8 @@ def failing_spans(run: VerifyRun, report: dict[str, Any]) -> tuple[Span, ...]:
                 Span(
                     c["id"],
                     k,
-                    round((int(t_ns[iv.start]) - t0) * 1e-9, 3),
-                    round((int(t_ns[iv.stop - 1]) - t0) * 1e-9, 3),
+                    round((iv.t0_ns - t0) * 1e-9, 3),
+                    round((iv.t1_ns - t0) * 1e-9, 3),
                     causes,
                     _NOTES.get(c["id"], "").format(limit=c["limit"]),
                 )

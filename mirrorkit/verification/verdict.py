@@ -17,7 +17,7 @@ import numpy as np
 
 from mirrorkit.core.limit_profiles import FRANKA_CARTESIAN_LIMITS
 from mirrorkit.kernels import joint_limits as _jl
-from mirrorkit.verification import attribution, checks
+from mirrorkit.verification import attribution, checks, series
 from mirrorkit.verification.checks import Check
 
 if TYPE_CHECKING:
@@ -90,6 +90,12 @@ class Verdict:
                 held["torque_rate"] = HELD_WITH_TORQUES["torque_rate"]
         self.held = held
         self.at_limit = {code: checks.AtLimit(names) for code in held.values()}
+        #: Keeps what the figures draw, when set before the first piece (:meth:`keep_figures`).
+        self.figures: series.FigureSeries | None = None
+
+    def keep_figures(self, samples: int) -> None:
+        """Keep the figures' signals of the ``samples`` samples to come (:attr:`figures`)."""
+        self.figures = series.FigureSeries(samples)
 
     def add(
         self, traj: TrajectoryLike, joints: JointTrajectory, tau: FloatArray, sim: Rollout | None
@@ -105,16 +111,20 @@ class Verdict:
             self.t0_ns = int(t[0])
         lim = self.robot.limits
         c = self.thresholds
-        self.omega.add(t, np.linalg.norm(traj.w, axis=1))
-        self.speed.add(t, np.linalg.norm(traj.v, axis=1))
-        self.alpha.add(t, np.linalg.norm(self._d_w(t, traj.w), axis=1))
-        self.accel.add(t, np.linalg.norm(self._d_v(t, traj.v), axis=1))
+        omega, speed = np.linalg.norm(traj.w, axis=1), np.linalg.norm(traj.v, axis=1)
+        alpha = np.linalg.norm(self._d_w(t, traj.w), axis=1)
+        accel = np.linalg.norm(self._d_v(t, traj.v), axis=1)
+        tau_rate = self._d_tau(t, tau)
+        self.omega.add(t, omega)
+        self.speed.add(t, speed)
+        self.alpha.add(t, alpha)
+        self.accel.add(t, accel)
         self.position.add(t, joints.q)
         self.velocity.add(t, joints.dq)
         self.acceleration.add(t, joints.ddq)
         self.jerk.add(t, joints.dddq)
         self.torque.add(t, tau)
-        self.torque_rate.add(t, self._d_tau(t, tau))
+        self.torque_rate.add(t, tau_rate)
         for code, at_limit in self.at_limit.items():
             at_limit.add(t, joints.bound_by == code)
         self.residual.add(t, joints.residual_mm, joints.residual_deg)
@@ -138,6 +148,63 @@ class Verdict:
                 evidence,
             )
         self.demand.add(t, joints.dq_demand, joints.ddq_demand, ~singular & ~evidence.beyond_reach)
+        if self.figures is not None:
+            self._figures(traj, joints, tau, sim, (omega, speed, alpha, accel, tau_rate))
+
+    def _figures(
+        self,
+        traj: TrajectoryLike,
+        joints: JointTrajectory,
+        tau: FloatArray,
+        sim: Rollout | None,
+        derived: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
+    ) -> None:
+        """The piece's signals for :attr:`figures`, and where each check that has no failing
+        intervals of its own is beyond its limit (``mirrorkit.reporting.spans``)."""
+        assert self.figures is not None
+        omega, speed, alpha, accel, tau_rate = derived
+        singular_at = self.thresholds.singularity_fail
+        reachable = (np.linalg.norm(traj.p - self.shoulder, axis=1) <= self.radius) & (
+            joints.condition_number <= singular_at
+        )
+        zero = np.zeros(traj.t_ns.shape[0])
+        signals = {
+            "angular_speed": omega,
+            "linear_speed": speed,
+            "q": joints.q,
+            "dq": joints.dq,
+            "ddq": joints.ddq,
+            "dq_demand": np.where(reachable[:, None], joints.dq_demand, np.nan),
+            "ddq_demand": np.where(reachable[:, None], joints.ddq_demand, np.nan),
+            "tau": tau,
+            "residual_mm": joints.residual_mm,
+            "residual_deg": joints.residual_deg,
+            "tracking_mm": zero if sim is None else sim.tracking_error_mm,
+            "tracking_deg": zero if sim is None else sim.tracking_error_deg,
+        }
+        beyond = {}
+        for cid, values, bound in (
+            ("joint_velocity", joints.dq, self.velocity),
+            ("joint_acceleration", joints.ddq, self.acceleration),
+            ("joint_jerk", joints.dddq, self.jerk),
+            ("joint_torque", tau, self.torque),
+            ("torque_rate", tau_rate, self.torque_rate),
+            ("cartesian_angular_velocity", omega, self.omega),
+            ("cartesian_linear_velocity", speed, self.speed),
+            ("cartesian_angular_acceleration", alpha, self.alpha),
+            ("cartesian_linear_acceleration", accel, self.accel),
+            ("singularity", joints.condition_number, self.singular),
+        ):
+            rows = series.beyond_rows(values, bound.limit)
+            if rows is not None:
+                beyond[cid] = rows
+        lim = self.robot.limits
+        dist = np.minimum(joints.q - lim.q_min, lim.q_max - joints.q)
+        beyond["joint_position"] = (
+            dist < self.thresholds.joint_margin_rad - checks.REL_TOL,
+            np.max(-dist, axis=1) if dist.shape[0] else zero,
+        )
+        self.figures.add(signals, traj.t_ns, beyond)
 
     def failed(self, ignore: Collection[str] = ()) -> tuple[str, ...]:
         """The checks (but those in ``ignore``) that failed on what was added so far: a check

@@ -513,7 +513,7 @@ def test_strip_labels_cover_neither_each_other_nor_another_bar(seed: int) -> Non
 def test_the_strip_has_a_bar_at_the_worst_violation_however_short() -> None:
     """A torque rate beyond its limit in twelve long stretches and, worst of all, one sample of
     1 ms: only the longest ten stretches are drawn, and the one of the worst sample as well."""
-    from mirrorkit.verification import checks
+    from mirrorkit.verification import checks, series
 
     robot = load_robot("panda")
     lim = robot.limits
@@ -529,20 +529,16 @@ def test_the_strip_has_a_bar_at_the_worst_violation_however_short() -> None:
     derivative = checks.derivative(t_ns, tau)
     worst = int(np.argmax(np.abs(derivative[:, 0]) / lim.dtau_max[0]))
     assert worst == spike
-    zeros = np.zeros((t_ns.size, n))
-
-    class Joints(SimpleNamespace):
-        def __len__(self) -> int:
-            return int(self.t_ns.size)
-
-    run = SimpleNamespace(
-        robot=robot,
-        joints=Joints(t_ns=t_ns, q=np.tile(robot.q_home, (t_ns.size, 1)), dq=zeros, ddq=zeros, dddq=zeros),
-        trajectory=SimpleNamespace(t_ns=t_ns),
-        tau=tau,
-    )
     check = {"id": "torque_rate", "passed": False, "t_ns": int(t_ns[spike]), "limit": float(lim.dtau_max[0])}
-    spans = spans_module.failing_spans(run, {"checks": [check]})  # type: ignore[arg-type]
+    rows = series.beyond_rows(derivative, lim.dtau_max)
+    assert rows is not None
+    beyond, score = rows
+    # Kept as a streamed run keeps it: in pieces that split the stretches.
+    kept = series.BeyondStream()
+    for a in range(0, t_ns.size, 777):
+        kept.add(t_ns[a : a + 777], beyond[a : a + 777], score[a : a + 777])
+    figured = series.Figured(int(t_ns.size), 0, 19.999, {}, {"torque_rate": kept.result()})
+    spans = spans_module.failing_spans(figured, robot, {"checks": [check]})
     assert len(spans) == 10
     assert any(s.start_s <= 19.5 <= s.end_s for s in spans), [(s.start_s, s.end_s) for s in spans]
     assert spans[-1].causes[0]["joint"] == robot.joint_names[0]
@@ -578,3 +574,44 @@ def test_the_demanded_curve_stays_on_its_axis(failing: dict[str, Path], tmp_path
             assert said == (demand[joint]["ratio"] > 3.3 * 1.0001), (name, joint, demand[joint]["ratio"])
             beyond += said
     assert beyond > 0  # the fixture demands more than the axis shows somewhere
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("log", "subject", "torque_limits"),
+    [("hand_nexus.csv", "Hand", True), ("hand_foxglove.mcap", None, False)],
+)
+def test_a_streamed_run_draws_the_figures_of_the_run_in_memory(
+    tmp_path: Path, log: str, subject: str | None, torque_limits: bool
+) -> None:
+    """The figures drawn from what a streamed run kept (decimated as it went) are the bytes of
+    those drawn from the whole run's arrays, whatever the pieces; so are the ones ``verify-limits
+    --plots`` writes. The logs fail: singularity spans (no intervals in the report), and with
+    ``ik.torque_limits`` off the torque rate's."""
+    import dataclasses
+
+    import mirrorkit
+    from mirrorkit import pipeline
+    from mirrorkit.core.stream import Selection
+    from mirrorkit.reporting.report import build_report
+
+    config = mirrorkit.load_config(None)
+    config = dataclasses.replace(config, ik=dataclasses.replace(config.ik, torque_limits=torque_limits))
+    selection = Selection(subject=subject)
+    whole = pipeline.verify(FIXTURES / log, selection, config)
+    assert not whole.passed
+    want = plots.verify_figures(whole, build_report(whole))
+    for chunk in (None, 37, 500):
+        streamed = pipeline.verify_streamed(
+            FIXTURES / log, selection, config, figures=True, chunk_samples=chunk
+        )
+        report = build_report(streamed)
+        assert report == build_report(whole)
+        assert plots.verify_figures(streamed, report) == want, chunk
+    args = ["verify-limits", str(FIXTURES / log), "--plots", str(tmp_path / "figs"), "--no-advice"]
+    args += ["--subject", subject] if subject else []
+    args += [] if torque_limits else ["--set", "ik.torque_limits=false"]
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 1, result.stderr
+    for name, _, svg in want:
+        assert (tmp_path / "figs" / name).read_text() == svg, name
