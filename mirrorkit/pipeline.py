@@ -179,7 +179,10 @@ def verify(
     keep_stage1: bool = False,
     progress: Progress | None = None,
 ) -> VerifyRun:
-    """Read, retarget, up-sample, solve IK, compute dynamics and check every limit.
+    """Read, retarget, up-sample, solve IK, compute dynamics and check every limit, keeping the
+    whole run's arrays (for the Python API, ``mirrorkit.verify``: a notebook uses them). The
+    command line runs :func:`verify_streamed` instead, in bounded memory: its checks, report and
+    figures are the same bytes.
 
     A CSV or NPZ written by ``mirrorkit upsample`` is not up-sampled again: it is retargeted (like a
     raw log, relative to its first sample) and taken as the command.
