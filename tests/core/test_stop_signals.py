@@ -146,10 +146,11 @@ def test_sigterm_inside_the_kernels_of_a_long_log_stops_the_run_within_a_second(
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=term.slave, stdin=subprocess.DEVNULL)
     os.close(term.slave)
     try:
-        # The bar shows the IK's stage once the run is in its compiled work (its first redraw
-        # there comes after the up-sampling, 20 %).
+        # The bar shows the stream's stage once the run is in its compiled work (the IK, the
+        # dynamics and the checks of each piece; its first redraw comes after the up-sampler's
+        # counting run, 5 %). With --html too, the run streams (issue 20).
         deadline = time.monotonic() + 300
-        while "%  ik" not in term.text:
+        while "%  verify" not in term.text:
             assert proc.poll() is None, term.text[-2000:]
             assert time.monotonic() < deadline, "the run did not reach its IK within 300 s"
             term.read(0.05)
@@ -169,7 +170,7 @@ def test_sigterm_inside_the_kernels_of_a_long_log_stops_the_run_within_a_second(
         os.close(term.master)
     assert proc.returncode == 143, term.text[-3000:]
     stage = [line for line in term.text.replace("\r", "\n").split("\n") if "%" in line][-1]
-    assert stage.split()[-1] == "ik", stage  # stopped inside the kernels, not after them
+    assert stage.split()[-1] == "verify", stage  # stopped inside the kernels, not after them
     # One piece of compiled work is tens of milliseconds; the whole log's would be seconds.
     assert said < 1.5, said
     assert term.lines() == ["mirrorkit: error: interrupted by SIGTERM; no partial output is left"]
