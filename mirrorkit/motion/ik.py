@@ -457,7 +457,8 @@ BRAKES_TOGETHER_SHARE = 0.8
 #: motion: a step may still take the whole limit, so a brake that the effort limit (gravity, the
 #: other joints, the velocity terms of a fast arm) holds short of full deceleration still stops
 #: in time. Measured on the soak (docs/performance.md): 1.0 leaves 17 of 1,000 hard Panda logs
-#: beyond the effort or torque-rate limits, 0.6 (with the brakes' joint share) 3 of 3,000.
+#: beyond the effort or torque-rate limits, 0.6 (with BRAKES_TOGETHER_SHARE) 6 of 10,000, 0.5 none
+#: of 10,000.
 BRAKE_ACCELERATION_SHARE = 0.5
 
 
