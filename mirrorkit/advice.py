@@ -38,8 +38,9 @@ judge the tracking). So a preview costs a few seconds of the log whatever its le
 - when longer, first on the whole log at the preview rate (every check but the tracking), then at
   the run's own rate, every check, on the stretches where runs failed and, :data:`NEAR_HALF_S`
   either side, where that preview came within :data:`NEAR_MARGIN` of a limit it does not hold
-  by construction (the worst sample of each such check); where these would cover more than
-  :data:`STRETCHES_MAX_SHARE` of the log, on the whole log at its own rate.
+  by construction (the worst sample of each such check) or went beyond one it does not judge;
+  where these would cover more than :data:`STRETCHES_MAX_SHARE` of the log, where the runs
+  failed all over, or where the run's own rate is the preview's, on the whole log at its own rate.
 
 The suggestion says which (``checked``). If the check fails, where it failed joins the stretches,
 and at most :data:`FULL_RATE_RETRIES` safer values (each first previewed there) are checked. A
@@ -119,7 +120,8 @@ STRETCHES_MAX_SHARE = 0.5
 PREVIEW_RETRIES = 3
 #: A value is checked over the whole log at the full rate when its command holds at most this
 #: many samples (30 s at 1 kHz: about a third of the plain run, start-up included); a longer one
-#: on the whole log at the preview rate and at the full rate on the stretches nearest a limit.
+#: on the whole log at the preview rate and at the full rate on the stretches nearest a limit
+#: (:meth:`_Search.check`).
 FULL_CHECK_MAX_SAMPLES = 30_000
 #: The check at the full rate runs, besides the stretches where runs failed, NEAR_HALF_S either
 #: side of the worst sample of each check that came within NEAR_MARGIN of its limit (a margin of
@@ -335,8 +337,8 @@ class _Search:
 
     def _log_times(self, found: Sequence[Check], time_scale: float, *, nearest: bool) -> set[int]:
         """The log's own times [ns] of the first and worst failing samples of ``found`` (a run's
-        checks at ``time_scale``); with ``nearest``, the worst sample of every check that can
-        fail (not held by the motion) and passed within NEAR_MARGIN of its limit instead."""
+        checks at ``time_scale``); with ``nearest``, also the worst sample of every check that
+        can fail (not held by the motion) and passed within NEAR_MARGIN of its limit."""
         t = self.inspection.stream.t_ns
         if t.size == 0:
             return set()
@@ -346,9 +348,11 @@ class _Search:
             if c.id == "input_coverage":
                 continue
             whens: tuple[int | None, ...]
-            if nearest:
+            if nearest and not c.passed:  # beyond on a check the preview does not judge
+                whens = (c.first_violation_t_ns, c.t_ns)
+            elif nearest:
                 close = c.margin is not None and c.margin < NEAR_MARGIN
-                whens = (c.t_ns,) if c.passed and close and not c.held_by_motion else ()
+                whens = (c.t_ns,) if close and not c.held_by_motion else ()
             else:
                 whens = () if c.passed else (c.first_violation_t_ns, c.t_ns)
             out |= {t0 + round((when - t0) / time_scale) for when in whens if when is not None}
@@ -422,7 +426,12 @@ class _Search:
         t = self.inspection.stream.t_ns
         span_s = float(t[-1] - t[0]) * 1e-9 * time_scale if t.size > 1 else 0.0
         full = self.config.upsample.rate_hz
-        if span_s * full <= FULL_CHECK_MAX_SAMPLES or self.inspection.contents.format in UPSAMPLED_FORMATS:
+        if (
+            span_s * full <= FULL_CHECK_MAX_SAMPLES
+            or self.inspection.contents.format in UPSAMPLED_FORMATS
+            or self.preview_upsample.rate_hz == full  # the run is at the preview's rate already
+            or (self.failures and self._around(self.failures) is None)  # failing all over
+        ):
             return dataclasses.replace(self.run(False, arm, **changes), checked=_whole_log(full))
         whole = self.run(True, arm, whole=True, **changes)
         if not whole.passed:
@@ -434,7 +443,7 @@ class _Search:
         n = len(stretches)
         where = (
             f"checked on the whole log at {whole.run.config.upsample.rate_hz:g} Hz and at {full:g} Hz "
-            f"on the {n} stretch{'es' if n > 1 else ''} nearest a limit"
+            f"on the {n} stretch{'es' if n > 1 else ''} where runs failed or came nearest a limit"
         )
         return dataclasses.replace(run, checked=where)
 
@@ -487,13 +496,20 @@ class _Search:
         return _Outcome(value if run.passed else None, previewed, run, safe_end_fails=False)
 
     def _not_at_full_rate(self, option: str, what: str, outcome: _Outcome) -> Suggestion:
+        """A value that passed the previews of where runs failed but not its check: on the whole
+        log at the preview's rate (a long log's first step) or at the full rate."""
+        where = (
+            f"the {PREVIEW_RATE_HZ} Hz run of the whole log"
+            if outcome.run.preview and not outcome.run.stretches
+            else "the full-rate run"
+        )
         return Suggestion(
             option,
             False,
             (),
             None,
-            f"{what} passes the {PREVIEW_RATE_HZ} Hz preview but not the full-rate run, where "
-            f"{_failing(outcome.run)}",
+            f"{what} passes the {PREVIEW_RATE_HZ} Hz preview of where runs failed but not {where}, "
+            f"where {_failing(outcome.run)}",
         )
 
     def scale(self, argv: Sequence[str]) -> Suggestion:

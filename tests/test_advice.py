@@ -548,3 +548,25 @@ def test_a_value_checked_on_the_stretches_nearest_a_limit_passes_in_full(tmp_pat
     for s in passing:
         assert s["checked"].startswith("checked on the whole log at 100 Hz and at 1000 Hz on the "), s
         assert s["checked"] in err
+
+
+def test_the_check_of_a_long_log_runs_where_the_preview_came_near_a_limit_or_went_beyond_one() -> None:
+    """_Search._log_times(nearest=True): the worst sample of a check within half of its limit,
+    not of one far from it, nor of one the motion holds; a check the preview does not judge that
+    went beyond (torque_rate without the torques in the motion) gives its first and worst."""
+    from mirrorkit.advice import _Search
+    from mirrorkit.verification.checks import Check
+
+    search: Any = SimpleNamespace(
+        inspection=SimpleNamespace(stream=SimpleNamespace(t_ns=np.array([0, 10**9])))
+    )
+    found = (
+        Check("singularity", True, 25.0, 30.0, "", 1_000),  # margin 0.17: near
+        Check("ik_residual", True, 0.1, 1.0, "mm", 2_000),  # margin 0.9: far
+        Check("joint_velocity", True, 2.17, 2.175, "rad/s", 3_000, held_by_motion=True),
+        Check("torque_rate", False, 1500.0, 1000.0, "N*m/s", 5_000, violations=3, first_violation_t_ns=4_000),
+        Check("input_coverage", True, 100.0, 90.0, "%", 0),
+    )
+    assert _Search._log_times(search, found, 1.0, nearest=True) == {1_000, 4_000, 5_000}
+    assert _Search._log_times(search, found, 1.0, nearest=False) == {4_000, 5_000}
+    assert _Search._log_times(search, found, 2.0, nearest=False) == {2_000, 2_500}  # the log's own time

@@ -457,8 +457,8 @@ def advice_markdown(advice: dict[str, Any] | None) -> list[str]:
         lines += [
             "",
             f"Searched with {advice['previews']} preview runs at {advice['preview_rate_hz']} Hz and "
-            f"{advice['full_runs']} full-rate runs; each command above passed where it says it was "
-            "checked.",
+            f"{advice['full_runs']} runs at the full rate (of the whole log or of its stretches); each "
+            "command above passed where it says it was checked.",
         ]
     return lines
 

@@ -85,10 +85,7 @@ class EnvelopeStream:
         if not self._t:
             return np.zeros((0, 1)), np.zeros((0, 1))
         t, y = np.concatenate(self._t), np.concatenate(self._y)
-        if self.k == 0:
-            t = np.repeat(t[:, None], y.shape[1], axis=1)
-        self._t, self._y = [t], [y]
-        return t, y
+        return (np.repeat(t[:, None], y.shape[1], axis=1), y) if self.k == 0 else (t, y)
 
 
 @dataclass(eq=False)
