@@ -88,10 +88,10 @@ from mirrorkit.pipeline import (
     verify_stretches,
 )
 from mirrorkit.results import Advice, Inspection, Suggestion, VerifyRun, VerifySummary
+from mirrorkit.robot.model import Robot, condition_number, with_conditioned_home
 from mirrorkit.verification.attribution import describe
 
 if TYPE_CHECKING:
-    from mirrorkit.robot.model import Robot
     from mirrorkit.verification.checks import Check
 
 #: Output rate of the preview runs [Hz].
@@ -638,8 +638,6 @@ class _Search:
     def home(self, argv: Sequence[str]) -> tuple[Suggestion, ...]:
         """The best conditioned home, when the home in force is near a singularity (above the
         singularity check's warning level) and was not chosen that way already."""
-        from mirrorkit.robot.model import condition_number, with_conditioned_home
-
         warn = self.config.checks.singularity_warn
         if (
             self.robot.home_from.startswith("chosen")

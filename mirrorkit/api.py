@@ -11,6 +11,9 @@ in a few calls, for a notebook or a script, over the same pipeline the command l
 Files are written as the command line writes them: atomically, and an existing file only with
 ``force=True``. Errors are :class:`mirrorkit.MirrorkitError` subclasses whose ``one_line()`` is the
 command line's message.
+
+The report, its figures and the advice are imported when first used: they load numba (the report,
+~0.2 s) and pinocchio (the advice, ~0.3 s), which :func:`inspect` does without.
 """
 
 from __future__ import annotations
@@ -19,13 +22,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from mirrorkit import pipeline
+from mirrorkit.config import KEYS, VERIFY_TABLES, VerifyConfig, load_verify
 from mirrorkit.core.stream import Selection
+from mirrorkit.io.outputs import Outputs
+from mirrorkit.reporting.recording import RecordingInfo, render_recording
+from mirrorkit.results import Inspection, VerifyRun
+from mirrorkit.upsampling import upsampler
 
 if TYPE_CHECKING:
-    from mirrorkit.config import VerifyConfig
     from mirrorkit.core.stream import Finding
-    from mirrorkit.reporting.recording import RecordingInfo
-    from mirrorkit.results import Inspection, VerifyRun
     from mirrorkit.upsampling.trajectory import UpsampleResult
     from mirrorkit.verification.checks import Check
 
@@ -42,8 +48,6 @@ def load_config(path: str | Path | None = None, **overrides: Any) -> VerifyConfi
         ConfigError: the file or a value is invalid (the message names the key and its range).
         TypeError: a keyword is not a config key.
     """
-    from mirrorkit.config import KEYS, VERIFY_TABLES, load_verify
-
     tables: dict[str, dict[str, Any]] = {}
     for key, value in overrides.items():
         table = next((t for t in VERIFY_TABLES if key in KEYS.get(t, {})), None)
@@ -65,14 +69,10 @@ def inspect(path: str | Path, selection: Selection | None = None) -> Inspection:
         InputError: the file cannot be read, or the selection is ambiguous (the message lists the
             candidates).
     """
-    from mirrorkit import pipeline
-
     return pipeline.inspect(path, selection)
 
 
 def _inspection(log: Inspection | str | Path, selection: Selection | None) -> Inspection:
-    from mirrorkit.results import Inspection
-
     if isinstance(log, Inspection):
         if selection is not None:
             raise TypeError("a selection goes with a path; an Inspection has its stream selected already")
@@ -93,10 +93,8 @@ def upsample(
         log: What :func:`inspect` returned, or a log's path (then ``selection`` picks its stream).
         config: Its ``upsample`` parameters are used (rate, limits, method); None: the defaults.
     """
-    from mirrorkit.upsampling.upsampler import upsample as run
-
     inspection = _inspection(log, selection)
-    return run(inspection.stream, None if config is None else config.upsample)
+    return upsampler.upsample(inspection.stream, None if config is None else config.upsample)
 
 
 def verify(
@@ -118,9 +116,6 @@ def verify(
     Raises:
         InputError, ConfigError, ModelError: as the command line (exit 3).
     """
-    from mirrorkit import pipeline
-    from mirrorkit.config import load_verify
-
     config = config if config is not None else load_verify(None)
     if isinstance(log, str | Path):
         inspection = pipeline.inspect(log, selection, orientation=config.calibration.uses_orientation)
@@ -129,7 +124,7 @@ def verify(
     run = pipeline.verify_inspection(inspection, pipeline.load_arm(config), config, keep_stage1=True)
     found = None
     if advice and not run.passed:
-        from mirrorkit.advice import advise
+        from mirrorkit.advice import advise  # pinocchio and numba: see the module's docstring
 
         found = advise(run, config, ["mirrorkit", "verify-limits", str(inspection.stream.source.path)])
     return Result(run, found)
@@ -171,7 +166,7 @@ class Result:
     def to_json(self) -> dict[str, Any]:
         """The report (``mirrorkit.report/1``, docs/report.md) as a JSON-ready dict."""
         if "report" not in self._cache:
-            from mirrorkit.reporting.report import build_report
+            from mirrorkit.reporting.report import build_report  # numba: see the module's docstring
 
             self._cache["report"] = build_report(self.run, self.advice)
         report: dict[str, Any] = self._cache["report"]
@@ -179,20 +174,20 @@ class Result:
 
     def to_markdown(self) -> str:
         """The Markdown report (``--markdown``), without figures."""
-        from mirrorkit.reporting.report import report_markdown
+        from mirrorkit.reporting.report import report_markdown  # numba: see the module's docstring
 
         return report_markdown(self.to_json())
 
     def figures(self) -> list[tuple[str, str, str]]:
         """The figures (``--plots``) as (file name, caption, SVG text); needs matplotlib."""
-        from mirrorkit.reporting import plots
+        from mirrorkit.reporting import plots  # numba and matplotlib: see the module's docstring
 
         plots.require("figures")
         return plots.verify_figures(self.run, self.to_json())
 
     def write_json(self, path: str | Path, *, force: bool = False) -> Path:
         """Write the JSON report (``--report``); returns the path."""
-        from mirrorkit.reporting.report import report_json
+        from mirrorkit.reporting.report import report_json  # numba: see the module's docstring
 
         return self._write(path, "report", lambda: report_json(self.to_json()), force)
 
@@ -202,13 +197,11 @@ class Result:
 
     def write_html(self, path: str | Path, *, force: bool = False) -> Path:
         """Write the report as one self-contained HTML page with its figures (``--html``)."""
-        from mirrorkit.reporting.report import report_html
+        from mirrorkit.reporting.report import report_html  # numba: see the module's docstring
 
         return self._write(path, "html", lambda: report_html(self.to_json(), self.figures()), force)
 
     def _write(self, path: str | Path, what: str, text: Any, force: bool) -> Path:
-        from mirrorkit.io.outputs import Outputs
-
         target = Path(path)
         with Outputs(inputs=(self.run.inspection.stream.source.path,), force=force) as outs:
             outs.add(target, f"write_{what}()")
@@ -231,6 +224,4 @@ def render(
     Returns:
         What was written: size, entities.
     """
-    from mirrorkit.reporting.recording import render_recording
-
     return render_recording(result.run, path, force=force, rate_3d_hz=rate_3d_hz)

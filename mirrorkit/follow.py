@@ -1,7 +1,10 @@
 """Following the command: :class:`JointMotion`, the IK and the simulated arm over the command piece
 by piece with their state carried across, :class:`WholeMotion`, the pieces gathered into arrays of
 the whole run, and how much of the input the command covers (:func:`input_coverage`). The pipeline
-(:mod:`mirrorkit.pipeline`) runs them; the stages they call are below."""
+(:mod:`mirrorkit.pipeline`) runs them; the stages they call are below.
+
+The IK and the dynamics are imported when a motion is first followed: they load pinocchio and numba
+(~0.45 s), and this module is imported with the pipeline, by ``upsample`` and ``info`` too."""
 
 from __future__ import annotations
 
@@ -16,6 +19,7 @@ from mirrorkit.results import (
     Fitted,
     Inspection,
 )
+from mirrorkit.upsampling.trajectory import Trajectory
 from mirrorkit.verification import checks
 from mirrorkit.verification.checks import Check
 
@@ -41,7 +45,7 @@ class JointMotion:
     """
 
     def __init__(self, robot: Robot, config: VerifyConfig, step_s: float, *, simulated: bool = True) -> None:
-        from mirrorkit.motion.ik import IKFindings
+        from mirrorkit.motion.ik import IKFindings  # pinocchio and numba: see the module's docstring
         from mirrorkit.robot.dynamics import VelocityLag
 
         self.robot, self.config, self.simulated = robot, config, simulated
@@ -63,7 +67,7 @@ class JointMotion:
 
     def solve(self, traj: TrajectoryLike) -> JointTrajectory:
         """The joint motion of the next piece of the command (the IK)."""
-        from mirrorkit.motion.ik import solve_ik
+        from mirrorkit.motion.ik import solve_ik  # pinocchio and numba: see the module's docstring
 
         joints = solve_ik(
             self.robot,
@@ -82,7 +86,7 @@ class JointMotion:
     def simulate(self, joints: JointTrajectory) -> tuple[FloatArray, Rollout | None]:
         """The torques of the next piece of the joint motion (RNEA) and the simulated arm following
         it (pieces in order, as :meth:`solve` gave them; None when not ``simulated``)."""
-        from mirrorkit.robot.dynamics import inverse_dynamics, rollout
+        from mirrorkit.robot.dynamics import inverse_dynamics, rollout  # pinocchio: as above
 
         tau = inverse_dynamics(self.robot, joints.q, joints.dq, joints.ddq)
         if not self.simulated:
@@ -111,8 +115,6 @@ class JointMotion:
 
 def piece_of(traj: TrajectoryLike, sl: slice) -> TrajectoryLike:
     """The samples ``sl`` of a command, as the IK and the checks take them (views, no copy)."""
-    from mirrorkit.upsampling.trajectory import Trajectory
-
     return Trajectory(traj.t_ns[sl], traj.p[sl], traj.q[sl], traj.v[sl], traj.w[sl])
 
 

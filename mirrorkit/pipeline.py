@@ -1,5 +1,11 @@
 """The journey of a log, top to bottom: read, clean, estimate the rate, (retarget, upsample, IK,
 dynamics, check), write. The only module that knows the order of the stages.
+
+Three stages are imported by the functions that need them, for the commands that do without: the
+arm (:mod:`mirrorkit.robot.model`, the placement: pinocchio and numba, ~0.3 s) and the verdict
+(numba, ~0.2 s), which ``upsample`` and ``info`` never load (``upsample`` loads numba with the
+up-sampler's kernel only), and the recording's writer (:mod:`mirrorkit.reporting.recording`, some
+10 ms), which only ``render`` needs.
 """
 
 from __future__ import annotations
@@ -20,6 +26,8 @@ from mirrorkit.core.errors import ConfigError
 from mirrorkit.core.stream import Finding, FloatArray, IntArray, Selection, collapse
 from mirrorkit.follow import JointMotion, WholeMotion, input_coverage, piece_of
 from mirrorkit.io import read_log
+from mirrorkit.io.outputs import check_trajectory_output, open_trajectory
+from mirrorkit.motion.retarget import retarget, velocities, vertical_axis_finding
 from mirrorkit.prepare.clean import clean
 from mirrorkit.prepare.rate import estimate_rate, require_capture_times, timing_findings
 from mirrorkit.results import (
@@ -31,14 +39,18 @@ from mirrorkit.results import (
     VerifySummary,
     stream_without_poses,
 )
+from mirrorkit.upsampling.outliers import gate_outliers
+from mirrorkit.upsampling.params import UpsampleParams
+from mirrorkit.upsampling.streamed import STREAM_KEEP_BYTES, STREAM_MAX_TICKS, StreamedUpsample
+from mirrorkit.upsampling.trajectory import Trajectory
+from mirrorkit.upsampling.upsampler import first_part, upsample, upsampled_command
 
 if TYPE_CHECKING:
     from mirrorkit.io.outputs import TrajectoryLike
     from mirrorkit.motion.ik import JointTrajectory
     from mirrorkit.reporting.recording import RecordingInfo
     from mirrorkit.robot.model import Robot
-    from mirrorkit.upsampling.params import UpsampleParams
-    from mirrorkit.upsampling.trajectory import Trajectory, UpsampleResult, UpsampleSummary
+    from mirrorkit.upsampling.trajectory import UpsampleResult, UpsampleSummary
 
 
 #: :func:`verify_streamed` follows the command this many samples at a time (two pieces in flight:
@@ -88,9 +100,6 @@ def inspect(
     rate = estimate_rate(stream)
     timing = timing_findings(rate, stream.source, int(np.count_nonzero(stream.valid)))
     if outliers:
-        from mirrorkit.upsampling.outliers import gate_outliers
-        from mirrorkit.upsampling.params import UpsampleParams
-
         timing += collapse(gate_outliers(stream, UpsampleParams()))
     return Inspection(contents, stream, rate, contents.findings + cleaning + timing, samples_read)
 
@@ -111,8 +120,6 @@ def upsample_log(
     Args:
         progress: Told the stage and the fraction of this job done.
     """
-    from mirrorkit.upsampling.upsampler import upsample
-
     report = progress or _no_progress
     report("read", 0.0)
     inspection = inspect(path, selection)
@@ -147,9 +154,6 @@ def upsample_to_file(
     Raises:
         InputError: as :func:`inspect`. OutputError: as :func:`mirrorkit.io.outputs.open_trajectory`.
     """
-    from mirrorkit.io.outputs import check_trajectory_output, open_trajectory
-    from mirrorkit.upsampling.streamed import STREAM_KEEP_BYTES, StreamedUpsample
-
     check_trajectory_output(output, force=force, inputs=(path,))
     report = progress or _no_progress
     report("read", 0.0)
@@ -201,7 +205,7 @@ def load_arm(config: VerifyConfig) -> Robot:
         ModelError: as :func:`mirrorkit.robot.model.load_robot` and
             :func:`mirrorkit.robot.model.require_pose_arm`.
     """
-    from mirrorkit.robot.model import load_robot, require_pose_arm
+    from mirrorkit.robot.model import load_robot, require_pose_arm  # see the module's docstring
 
     robot = load_robot(
         config.robot.name,
@@ -226,8 +230,7 @@ def verify_inspection(
 ) -> VerifyRun:
     """:func:`verify` of a log already read and cleaned, on a loaded arm (the advice search runs
     it again and again with other settings)."""
-    from mirrorkit.upsampling.upsampler import upsample
-    from mirrorkit.verification.verdict import Verdict
+    from mirrorkit.verification.verdict import Verdict  # see the module's docstring
 
     report = progress or _no_progress
     fitted = fit(inspection, robot, config)
@@ -362,9 +365,7 @@ def verify_inspection_streamed(
         figures: Keep what the figures draw (:attr:`VerifySummary.figured`), decimated as it
             goes: memory bounded whatever the log's length, the same figures as :func:`verify`'s.
     """
-    from mirrorkit.upsampling.streamed import STREAM_MAX_TICKS, StreamedUpsample
-    from mirrorkit.upsampling.trajectory import Trajectory
-    from mirrorkit.verification.verdict import Verdict
+    from mirrorkit.verification.verdict import Verdict  # see the module's docstring
 
     if stop_at_failure and (joints_out is not None or recording is not None or figures):
         raise ValueError("a run that stops at its first failure writes no joints file, recording or figures")
@@ -527,8 +528,7 @@ def verify_stretches(
     (:func:`verify_inspection_streamed`, stopping at its first failure). Not for a log that is
     already a command (``UPSAMPLED_FORMATS``).
     """
-    from mirrorkit.upsampling.upsampler import upsampled_command
-    from mirrorkit.verification.verdict import Verdict
+    from mirrorkit.verification.verdict import Verdict  # see the module's docstring
 
     given = config
     fitted = fit(inspection, robot, config)
@@ -624,8 +624,6 @@ class _Stopped(Exception):
 
 def _slice(piece: TrajectoryLike, sl: slice) -> Trajectory:
     """The samples ``sl`` of a piece of the command (with its SLERP stage, if it has one)."""
-    from mirrorkit.upsampling.trajectory import Trajectory
-
     p_slerp, q_slerp = getattr(piece, "p_slerp", None), getattr(piece, "q_slerp", None)
     return Trajectory(
         piece.t_ns[sl],
@@ -685,7 +683,7 @@ def render_streamed(
         ConfigError: ``rate_3d_hz`` out of range (before any work). ModelError, InputError,
         OSError: as :func:`verify_streamed` and :func:`mirrorkit.reporting.recording.write_recording`.
     """
-    from mirrorkit.reporting.recording import RecordingWriter
+    from mirrorkit.reporting.recording import RecordingWriter  # see the module's docstring
 
     with RecordingWriter(output, rate_3d_hz=rate_3d_hz) as recording:
         summary = verify_streamed(
@@ -702,10 +700,7 @@ def render_streamed(
 
 def fit(inspection: Inspection, robot: Robot, config: VerifyConfig) -> Fitted:
     """Retarget a log to the arm (placing it first with ``place = "auto"``)."""
-    from mirrorkit.motion.placement import place
-    from mirrorkit.motion.retarget import retarget, velocities, vertical_axis_finding
-    from mirrorkit.upsampling.trajectory import Trajectory
-    from mirrorkit.upsampling.upsampler import first_part
+    from mirrorkit.motion.placement import place  # see the module's docstring
 
     calibration = config.calibration
     hint = vertical_axis_finding(inspection.stream, calibration)

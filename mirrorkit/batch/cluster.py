@@ -1,11 +1,17 @@
 """A batch on a Dask distributed cluster (``--scheduler``): the scheduler checked first, each job
-watched for the batch's stop, its temporary files removed on the worker that made them."""
+watched for the batch's stop, its temporary files removed on the worker that made them.
+
+dask.distributed (the ``cluster`` extra) is imported inside the functions that talk to the cluster
+or run on it: a batch without ``--scheduler`` needs neither the package nor its import."""
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
+import socket
 import struct
+import threading
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -14,6 +20,7 @@ from mirrorkit.batch.job import bug_row, run_job
 from mirrorkit.batch.jobs import Job, Row
 from mirrorkit.batch.pool import STOP_TIMEOUT_S, lost_row, remove_orphans
 from mirrorkit.core.errors import ConfigError
+from mirrorkit.core.signals import held
 
 #: How long to wait for a Dask scheduler to answer [s].
 SCHEDULER_TIMEOUT_S = 10.0
@@ -87,8 +94,6 @@ def check_scheduler(address: str, timeout_s: float = 10.0) -> None:
     Raises:
         ConfigError: naming the address and what answered (exit 3).
     """
-    import socket
-
     scheme, _, rest = address.rpartition("://")
     if scheme not in ("", "tcp"):
         return
@@ -138,9 +143,6 @@ def _dask_job(job: Job, stop: str) -> Row | None:
     event and raises :class:`_BatchStopped` in the task's thread
     (``PyThreadState_SetAsyncExc``, taken at the next Python instruction: between the pieces of
     a log, after a compiled kernel returns)."""
-    import ctypes
-    import threading
-
     from distributed import Event
 
     event = Event(stop)
@@ -177,8 +179,6 @@ def _stop_dask(client: Any, futures: Sequence[Any], stop: str) -> None:
     files; a task not yet begun returns at once), wait up to :data:`STOP_TIMEOUT_S` for them, cancel
     what is left. A second signal does not cut this short."""
     from distributed import Event, wait
-
-    from mirrorkit.core.signals import held
 
     with held():
         with contextlib.suppress(OSError, TimeoutError):

@@ -9,13 +9,17 @@ import hashlib
 import json
 import os
 import stat
+import sys
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import numpy as np
+
 from mirrorkit.batch.jobs import ROW_SUFFIX, Job, Row
 from mirrorkit.core.errors import InputError
+from mirrorkit.io import detect_format
 
 #: The longest key [bytes, UTF-8]: with the longest name a job adds (``.summary.json``) and the
 #: ``-N`` of a repeated key, every output's name stays well within NAME_MAX (255 bytes on Linux's
@@ -118,8 +122,6 @@ def _real(path: Path) -> str | None:
 def _search(root: Path, exclude: str | None, passed_over: list[tuple[str, str]]) -> list[Path]:
     """The logs in ``root`` and its sub-folders, in name order, depth first (an explicit stack, so
     that no depth of folders reaches Python's recursion limit); see :func:`find_logs`."""
-    from mirrorkit.io import detect_format
-
     logs: list[Path] = []
     seen: set[tuple[int, int]] = set()  # (device, inode) of the folders searched and logs found
     st = os.stat(root)
@@ -307,8 +309,6 @@ def log_identity(log: str | Path) -> str:
     :data:`IDENTITY_BYTES`, as 16 hex digits. Reading 2 MiB of a file of any size costs ~10 ms
     (a full hash of a 1 GB bag would take 2 s; docs/cluster.md); a replaced or rewritten log
     changes its size, time or ends. A log that cannot be read gets a fresh value (it runs again)."""
-    import hashlib
-
     h = hashlib.sha256()
     p = Path(log)
     try:
@@ -330,11 +330,6 @@ def options_digest(job: Job) -> str:
     """What a job's results depend on besides the log: the command, the selection, every parameter
     (the config's values, not its file name), the further options and which outputs it writes,
     as 16 hex digits of SHA-256 of their exact text (floats as Python prints them, arrays in full)."""
-    import hashlib
-    import sys
-
-    import numpy as np
-
     with np.printoptions(precision=17, floatmode="unique", threshold=sys.maxsize):
         text = repr(
             (job.command, job.selection, job.params, sorted(job.options.items()), sorted(job.outputs))

@@ -1,6 +1,9 @@
 """One job, run in whatever process it lands in: :func:`run_job` always returns a :class:`Row`
 (a log that cannot be read gives a row with its error line). :func:`verify_to_files` is verify-limits
-of one log and its outputs, the single command's and a batch job's."""
+of one log and its outputs, the single command's and a batch job's.
+
+The report and its figures (numba, ~0.2 s) and the advice (pinocchio and numba, ~0.3 s) are
+imported by the jobs that use them: a batch of ``info`` or ``upsample`` starts without them."""
 
 from __future__ import annotations
 
@@ -14,10 +17,18 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from mirrorkit import pipeline
 from mirrorkit.batch.discovery import log_identity, options_digest
 from mirrorkit.batch.jobs import EXIT_INTERNAL, Job, Row, limit_text, row_from_report
 from mirrorkit.core.errors import MirrorkitError
+from mirrorkit.core.memory import map_large_blocks
 from mirrorkit.core.stream import Selection
+from mirrorkit.io import outputs as io_outputs
+from mirrorkit.io import selection_for
+from mirrorkit.io.joints_out import open_joints
+from mirrorkit.io.outputs import Outputs, atomic_output, check_output
+from mirrorkit.reporting.foxglove import open_foxglove
+from mirrorkit.reporting.recording import check_rate_3d
 
 
 def run_job(job: Job) -> Row:
@@ -26,10 +37,7 @@ def run_job(job: Job) -> Row:
 
     Runs anywhere: here, in a worker process, or on a Dask worker (it needs only the paths).
     """
-    from mirrorkit.core.memory import map_large_blocks
-
     map_large_blocks()  # in whatever process the job lands (docs/performance.md)
-    from mirrorkit.io import selection_for
 
     began = time.perf_counter()
     digest, identity = options_digest(job), log_identity(job.log)
@@ -52,12 +60,10 @@ def run_job(job: Job) -> Row:
         seconds=round(time.perf_counter() - began, 3),
     )
     if "row" in job.outputs and row.exit_code in (0, 1):
-        from mirrorkit.io.outputs import write_text
-
         # --skip-existing reuses it for these options and this content of the log only
         saved = {**row.to_json(), "options": digest, "log_identity": identity}
         try:
-            write_text(job.outputs["row"], json.dumps(saved, sort_keys=True) + "\n", force=True)
+            io_outputs.write_text(job.outputs["row"], json.dumps(saved, sort_keys=True) + "\n", force=True)
         except MirrorkitError as exc:  # a full disk, say: this log's error, not the batch's end
             row = replace(row, verdict="error", exit_code=exc.exit_code, error=exc.one_line())
     return row
@@ -79,19 +85,16 @@ def selection_options(selection: Selection) -> tuple[str, ...]:
 
 
 def _check_output(path: str, job: Job) -> None:
-    from mirrorkit.io.outputs import check_output
-
     check_output(path, force=job.force, inputs=(job.log,))
 
 
 def _info(job: Job) -> Row:
-    from mirrorkit import pipeline
-    from mirrorkit.io.outputs import write_text
-
     inspection = pipeline.inspect(job.log, job.selection, outliers=True)
     info = inspection.to_json()
     if "info" in job.outputs:
-        write_text(job.outputs["info"], json.dumps(info, indent=2, sort_keys=True) + "\n", force=job.force)
+        io_outputs.write_text(
+            job.outputs["info"], json.dumps(info, indent=2, sort_keys=True) + "\n", force=job.force
+        )
     return Row(
         job.log,
         job.key,
@@ -104,8 +107,6 @@ def _info(job: Job) -> Row:
 
 
 def _upsample(job: Job) -> Row:
-    from mirrorkit import pipeline
-
     run = pipeline.upsample_to_file(
         job.log, job.selection, job.params, job.outputs["output"], force=job.force
     )
@@ -173,8 +174,7 @@ def verify_to_files(
     Raises:
         MirrorkitError: as the pipeline and :class:`mirrorkit.io.outputs.Outputs`.
     """
-    from mirrorkit import pipeline
-    from mirrorkit.io.outputs import Outputs
+    # numba: see the module's docstring
     from mirrorkit.reporting import plots
     from mirrorkit.reporting.report import build_report, report_html, report_json, report_markdown
 
@@ -193,14 +193,10 @@ def verify_to_files(
         with contextlib.ExitStack() as stack:
             joints = None
             if "joints" in out:
-                from mirrorkit.io.joints_out import open_joints
-
                 names = pipeline.load_arm(config).joint_names
                 joints = stack.enter_context(open_joints(out["joints"], names, outputs=outs))
             foxglove = None
             if "foxglove" in out:
-                from mirrorkit.reporting.foxglove import open_foxglove
-
                 foxglove = stack.enter_context(open_foxglove(out["foxglove"], outs))
             run = pipeline.verify_streamed(
                 log,
@@ -214,7 +210,7 @@ def verify_to_files(
             )
         advice = None
         if not run.passed and advice_argv is not None:
-            from mirrorkit.advice import advise
+            from mirrorkit.advice import advise  # pinocchio and numba: see the module's docstring
 
             if not run.inspection.poses:  # (a run given no advice_argv let them go)
                 run = pipeline.with_poses(run, log, selection)
@@ -252,10 +248,7 @@ def _verify(job: Job) -> Row:
 
 
 def _render(job: Job) -> Row:
-    from mirrorkit import pipeline
-    from mirrorkit.io.outputs import atomic_output
-    from mirrorkit.reporting.recording import check_rate_3d
-    from mirrorkit.reporting.report import build_report
+    from mirrorkit.reporting.report import build_report  # numba: see the module's docstring
 
     rate = check_rate_3d(job.options.get("rate_3d_hz"))
     with atomic_output(job.outputs["output"], force=job.force, inputs=(job.log,)) as tmp:

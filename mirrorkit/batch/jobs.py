@@ -164,6 +164,7 @@ def _margin_text(check: dict[str, Any]) -> str:
     share of the limit left, how many times the limit beyond it, or how far above or below a
     minimum), with its limit and joint: ``joint_velocity margin 3.0 % (limit 2.61 rad/s,
     panda_joint4)``, ``torque_rate 4.75× the limit 1000 N·m/s (panda_joint2)``."""
+    # numba (~0.2 s): a verify-limits row only; a batch of info or upsample starts without it
     from mirrorkit.reporting.report import margin_text
 
     joint = f", {check['joint']}" if check.get("joint") else ""

@@ -14,12 +14,15 @@ from __future__ import annotations
 import csv
 import math
 import os
+import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from mirrorkit.config import KEYS, check_value, load_config
 from mirrorkit.core.errors import ConfigError, UsageError
+from mirrorkit.robot.files import BUILTIN_ROBOTS
 
 #: The selection columns, as :class:`mirrorkit.core.stream.Selection`'s fields.
 SELECT_COLUMNS = ("topic", "frame", "parent", "subject", "markers", "time")
@@ -168,8 +171,6 @@ def _csv_rows(path: Path) -> list[tuple[int, dict[str, str]]]:
 def _toml_rows(path: Path) -> list[tuple[int, dict[str, str]]]:
     """``(n, {key: value as text})`` of each ``[[logs]]`` table of a TOML manifest (from 1); a
     list of markers becomes ``A,B,C``, a boolean ``true``/``false``."""
-    import tomllib
-
     manifest = Manifest(path, (), toml=True)
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -276,8 +277,6 @@ def _select_value(manifest: Manifest, row: int, column: str, text: str) -> Any:
 
 
 def _setting_value(manifest: Manifest, row: int, column: str, text: str, root: Path) -> Any:
-    from mirrorkit.config import KEYS, check_value, load_config
-
     if column == "config":
         path = _under(root, text)
         if not path.is_file():
@@ -312,8 +311,6 @@ def _setting_value(manifest: Manifest, row: int, column: str, text: str, root: P
 
 def _robot(manifest: Manifest, row: int, text: str, root: Path) -> str:
     """A built-in robot's name as it is, a URDF file relative to the manifest's folder."""
-    from mirrorkit.robot.files import BUILTIN_ROBOTS
-
     if text in BUILTIN_ROBOTS:
         return text
     path = _under(root, text)

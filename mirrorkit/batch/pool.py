@@ -1,18 +1,27 @@
 """A batch in local worker processes (``--jobs``): each loads the robot model and the kernels once;
-a stop signal stops every worker and leaves no temporary file; a lost worker costs only its log."""
+a stop signal stops every worker and leaves no temporary file; a lost worker costs only its log.
+
+multiprocessing and its process pool (~10 ms) are imported when a pool starts: a batch run here (and
+``verify-limits`` of one log, which imports this package) does without them."""
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import glob
 import os
+import signal
 import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+import mirrorkit.io.csv_format  # noqa: F401  (a worker loads it once, with the pool module)
 from mirrorkit.batch.job import bug_row, run_job
 from mirrorkit.batch.jobs import EXIT_INTERNAL, Job, Row
+from mirrorkit.core.errors import Interrupted
+from mirrorkit.core.signals import _on_signal, held
+from mirrorkit.upsampling.upsampler import _kernel
 
 
 def _init_worker() -> None:
@@ -21,16 +30,12 @@ def _init_worker() -> None:
     a terminal's Ctrl-C reaches the whole process group, but only the batch decides (it stops its
     workers with SIGTERM); SIGTERM and SIGHUP stop the job as they stop a single command, its
     temporary files removed (:func:`_worker_job`)."""
-    import signal
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # Blocked since its spawn (_spawned_deaf_to_ctrl_c): a Ctrl-C meanwhile is dropped now.
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     for signum in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(signum, _worker_signal)
-    import mirrorkit.io.csv_format
-    import mirrorkit.robot.model  # noqa: F401
-    from mirrorkit.upsampling.upsampler import _kernel
+    import mirrorkit.robot.model  # noqa: F401  (pinocchio, numba: ~0.3 s in each worker, not in the batch)
 
     _kernel()
 
@@ -46,7 +51,6 @@ def _worker_signal(signum: int, frame: object) -> None:
     wait for the end of a commit), once: a second signal (a hang-up reaches the whole process group,
     then the batch's SIGTERM follows) must not cut the clean-up short; between jobs, exit at once."""
     global _stopping
-    from mirrorkit.core.signals import _on_signal
 
     if not _in_job:
         os._exit(128 + signum)
@@ -58,8 +62,6 @@ def _worker_signal(signum: int, frame: object) -> None:
 def _worker_job(job: Job) -> Row:
     """:func:`run_job` in a worker process: a stop signal ends the job (every ``finally`` on the
     way out runs, so no temporary output is left) and then the worker, quietly."""
-    from mirrorkit.core.errors import Interrupted
-
     global _in_job
     _in_job = True
     try:
@@ -97,9 +99,7 @@ def remove_orphans(job: Job) -> None:
     """Remove the temporary files that a killed worker left beside the job's outputs: the hidden
     ``.<name>.<pid>.<n>.<tag>`` of :class:`mirrorkit.io.outputs.Outputs`, where no process ``pid``
     lives any more (a file of a live process, another batch's, is left alone)."""
-    import glob
-
-    from mirrorkit.reporting.plots import FIGURES
+    from mirrorkit.reporting.plots import FIGURES  # numba (~0.2 s): only once a worker was lost
 
     figures = job.outputs.get("figures")
     inside = [str(Path(figures) / name) for name, _ in FIGURES] if figures else []
@@ -168,10 +168,6 @@ def _spawned_deaf_to_ctrl_c() -> Iterator[None]:
     signals are held meanwhile (another thread may take the signal for the process), and raised
     when the block ends: a worker half spawned would otherwise wait for its start-up data and
     print an EOFError traceback."""
-    import signal
-
-    from mirrorkit.core.signals import held
-
     blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         with held():
@@ -184,8 +180,6 @@ def _stop(pool: Any) -> None:
     """Cancel what has not started and stop the workers: SIGTERM (each job removes its temporary
     files and its worker exits), then, after :data:`STOP_TIMEOUT_S`, SIGKILL. A second signal does
     not cut this short (it is raised once the workers are gone)."""
-    from mirrorkit.core.signals import held
-
     with held():
         processes = list((getattr(pool, "_processes", None) or {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
@@ -205,7 +199,6 @@ def _resource_tracker_ignoring_hangups() -> None:
     """Start multiprocessing's resource tracker (one process for the whole batch) with SIGHUP
     ignored: it ignores SIGINT and SIGTERM itself, but a hang-up of the terminal would kill it, and
     the batch would then print its tracebacks on the way out."""
-    import signal
     from multiprocessing import resource_tracker
 
     if not hasattr(signal, "SIGHUP"):

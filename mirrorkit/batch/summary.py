@@ -10,10 +10,13 @@ import json
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 from mirrorkit.batch.discovery import PASSED_OVER_SHOWN
 from mirrorkit.batch.jobs import COLUMNS, Row
 from mirrorkit.core.errors import OutputError
+from mirrorkit.io.outputs import Outputs, check_not_input, check_output
+from mirrorkit.reporting.markdown_html import markdown_html
 
 SUMMARY_FILES = ("summary.csv", "summary.md", "summary.json", "summary.html", "summary.svg")
 
@@ -97,8 +100,6 @@ def summary_markdown(
         reports: The suffix of the logs' reports beside the summary (``.report.md``): a column links
             each log's; None: no such column.
     """
-    from urllib.parse import quote
-
     counts: dict[str, int] = {}
     for r in rows:
         counts[r.verdict] = counts.get(r.verdict, 0) + 1
@@ -161,8 +162,6 @@ def prepare_out_dir(out_dir: Path, logs: Iterable[str], *, force: bool) -> None:
         OutputError: as above, or the folder cannot be created (a file in the path, a name too
             long, no permission, a filesystem that holds no folders such as /proc).
     """
-    from mirrorkit.io.outputs import check_not_input
-
     try:
         check_not_input(out_dir, logs)
     except OutputError as exc:
@@ -189,8 +188,6 @@ def check_summary(out_dir: Path, *, force: bool) -> None:
     Raises:
         OutputError: no such folder, or a summary file exists and ``force`` is False.
     """
-    from mirrorkit.io.outputs import check_output
-
     if not out_dir.is_dir():
         raise OutputError("output folder does not exist", path=out_dir, hint="create it first")
     for name in SUMMARY_FILES:
@@ -216,7 +213,7 @@ def summary_reports(out_dir: Path, rows: Sequence[Row]) -> list[dict[str, Any] |
 def figure_markdown(drawn: bool) -> str:
     """The figure's section of ``summary.md``: the link to :data:`SUMMARY_FIGURE` (a path relative
     to summary.md, beside it), or, when matplotlib is missing, what drawing it needs."""
-    from mirrorkit.reporting.plots import PIP_COMMAND
+    from mirrorkit.reporting.plots import PIP_COMMAND  # numba (~0.2 s): not in a batch's start-up
 
     body = (
         f"![{FIGURE_CAPTION}]({SUMMARY_FIGURE})"
@@ -251,9 +248,8 @@ def write_summary(
     Returns:
         The files written.
     """
-    from mirrorkit.io.outputs import Outputs
+    # numba (~0.2 s): imported when the summary is written, not with the batch
     from mirrorkit.reporting import plots
-    from mirrorkit.reporting.markdown_html import markdown_html
     from mirrorkit.reporting.summary_figure import summary_figure
 
     markdown = summary_markdown(rows, passed_over, reports=".report.md" if figure else None)

@@ -20,6 +20,10 @@ field's, :func:`default`), from which the check, the options' help and the table
 (:mod:`mirrorkit.config.text`) are made; a value outside it is an error naming the key, whichever
 command reads the file and whether the value comes from the file, ``--set``, an option or
 :func:`mirrorkit.load_config`.
+
+The IK's and the dynamics' parameters (:class:`mirrorkit.motion.ik.IKParams`,
+:class:`mirrorkit.robot.dynamics.ImpedanceParams`) are imported where the verify tables are read:
+their modules load pinocchio and numba (~0.45 s), which ``upsample`` and ``info`` do without.
 """
 
 from __future__ import annotations
@@ -44,13 +48,12 @@ from mirrorkit.core.limit_profiles import (
 )
 from mirrorkit.motion import retarget
 from mirrorkit.robot.payload import Payload
-from mirrorkit.upsampling.params import METHODS
+from mirrorkit.upsampling.params import METHODS, UpsampleParams
 
 if TYPE_CHECKING:
     from mirrorkit.motion.ik import IKParams
     from mirrorkit.motion.retarget import Calibration
     from mirrorkit.robot.dynamics import ImpedanceParams
-    from mirrorkit.upsampling.params import UpsampleParams
 
 T = TypeVar("T")
 
@@ -324,15 +327,13 @@ KEYS: dict[str, dict[str, Key]] = {
 #: robot's (its URDF, or libfranka's for the Panda).
 def _table_class(table: str) -> type | None:
     if table == "upsample":
-        from mirrorkit.upsampling.params import UpsampleParams
-
         return UpsampleParams
     if table == "ik":
-        from mirrorkit.motion.ik import IKParams
+        from mirrorkit.motion.ik import IKParams  # pinocchio and numba: see the module's docstring
 
         return IKParams
     if table == "dynamics":
-        from mirrorkit.robot.dynamics import ImpedanceParams
+        from mirrorkit.robot.dynamics import ImpedanceParams  # pinocchio: see the module's docstring
 
         return ImpedanceParams
     return {"retarget": retarget.Calibration, "robot": RobotSpec, "checks": CheckParams}.get(table)
@@ -639,8 +640,6 @@ def load_upsample(
 def _upsample_params(
     config: dict[str, dict[str, Any]], path: str | Path | None, overrides: Overrides, profile: str | None
 ) -> UpsampleParams:
-    from mirrorkit.upsampling.params import UpsampleParams
-
     if profile is not None and profile not in CARTESIAN_PROFILES:
         raise ConfigError(
             f"unknown profile {profile!r}", hint="known profiles: " + ", ".join(CARTESIAN_PROFILES)
@@ -672,6 +671,7 @@ def load_verify(
         ConfigError: as :func:`load_upsample`, for every table.
         ValueError: ``overrides`` names a table that is not in :data:`VERIFY_TABLES`.
     """
+    # pinocchio and numba: see the module's docstring
     from mirrorkit.motion.ik import IKParams
     from mirrorkit.robot.dynamics import ImpedanceParams
 

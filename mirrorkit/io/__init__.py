@@ -1,4 +1,9 @@
-"""Readers and writers. :func:`read_log` picks the reader by content, never by file name."""
+"""Readers and writers. :func:`read_log` picks the reader by content, never by file name.
+
+:func:`read_log` imports the reader of the format it found, and only that one: this package is
+imported with each of its modules, by every command. The bag and MCAP readers load ``rosbags``,
+``mcap``, ``zstandard`` and ``lz4`` (~0.1 s); the OptiTrack reader and the trajectory CSV's (with
+the writers: ~10 ms together) are more than a VICON log's ``info`` needs."""
 
 from __future__ import annotations
 

@@ -128,7 +128,7 @@ def decompress(compression: str, data: bytes, limit: int) -> bytes | None:
     if compression in _STORED:
         return data if len(data) <= limit else None
     if compression == "zstd":
-        import zstandard
+        import zstandard  # as lz4 below: only a compressed chunk needs it
 
         try:
             # Allocates at most ``limit`` (the frame's own content size is checked against it first).
@@ -169,7 +169,7 @@ def decompress(compression: str, data: bytes, limit: int) -> bytes | None:
 def _zstd_bounded(data: bytes, limit: int) -> bytes:
     """A zstd frame without a content size (and any frames after it), decompressed in pieces up to
     ``limit`` + 1 bytes."""
-    import zstandard
+    import zstandard  # only a compressed chunk needs it
 
     reader = zstandard.ZstdDecompressor().stream_reader(data, read_across_frames=True)
     parts, total = [], 0

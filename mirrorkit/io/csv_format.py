@@ -54,7 +54,7 @@ _POW_HI, _POW_LO = _pow10_table()
 @cache
 def _kernel() -> Any:
     """The compiled steps' numba module, imported on first use."""
-    from mirrorkit.kernels import csv_rows as _csv_kernel
+    from mirrorkit.kernels import csv_rows as _csv_kernel  # numba (~0.2 s): not with io's import (info)
 
     return _csv_kernel
 

@@ -20,7 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mirrorkit.core.errors import OutputError
-from mirrorkit.io.mcap_write import HEADER_DEFINITIONS
+from mirrorkit.io.mcap_write import HEADER_DEFINITIONS, FixedSizeMcapWriter, check_ros_time
 from mirrorkit.io.outputs import atomic_output
 
 TOPIC = "/joint_states"
@@ -98,8 +98,6 @@ class JointStatesWriter:
     """
 
     def __init__(self, f: BinaryIO, names: Sequence[str]) -> None:
-        from mirrorkit.io.mcap_write import FixedSizeMcapWriter
-
         self.names = tuple(names)
         n = len(self.names)
         size = joint_state_cdr(np.zeros(1, np.int64), self.names, *(np.zeros((1, n)),) * 3).shape[1]
@@ -122,8 +120,6 @@ class JointStatesWriter:
     ) -> None:
         """The next samples (as :func:`joint_state_cdr`)."""
         if t_ns.shape[0]:
-            from mirrorkit.io.mcap_write import check_ros_time
-
             check_ros_time(t_ns)
             self._mcap.add(t_ns, joint_state_cdr(t_ns, self.names, q, dq, tau))
 

@@ -19,6 +19,8 @@ import numpy as np
 import numpy.typing as npt
 
 from mirrorkit.core.errors import OutputError
+from mirrorkit.io.csv_format import CsvTable
+from mirrorkit.io.joint_states import JointStatesWriter
 from mirrorkit.io.outputs import Outputs, atomic_output
 
 SUFFIXES = (".csv", ".mcap")
@@ -64,9 +66,6 @@ def open_joints(
     Raises:
         OutputError: an unknown suffix, or as :class:`mirrorkit.io.outputs.Outputs`.
     """
-    from mirrorkit.io.csv_format import CsvTable
-    from mirrorkit.io.joint_states import JointStatesWriter
-
     suffix = Path(path).suffix.lower()
     if suffix not in SUFFIXES:
         raise OutputError(

@@ -39,6 +39,8 @@ from mcap_ros2._vendor.rosidl_adapter.parser import InvalidSpecification
 from mirrorkit.core.errors import InputError
 from mirrorkit.core.stream import T_NS_LIMIT, IntArray, LogContents, Selection
 from mirrorkit.io import bounds, damage, rosmsg, rostopics
+from mirrorkit.io.trajectory_csv import declared_rate
+from mirrorkit.io.trajectory_writers import MCAP_TOPIC
 
 FOXGLOVE_KINDS = {
     "foxglove.PoseInFrame": "pose",
@@ -139,9 +141,6 @@ def _as_command(contents: LogContents, reader: SeekingReader, summary: Summary |
     """``contents`` as a command already up-sampled when the file is ``mirrorkit upsample``'s (its
     ``mirrorkit`` metadata, the pose on its topic, selected), declaring the rate it was written at;
     else as it is."""
-    from mirrorkit.io.trajectory_csv import declared_rate
-    from mirrorkit.io.trajectory_writers import MCAP_TOPIC
-
     names = {m.name for m in summary.metadata_indexes} if summary is not None else set()
     if "mirrorkit" not in names or contents.stream.source.name != MCAP_TOPIC:
         return contents
@@ -493,7 +492,7 @@ class _Log:
         return deserialize
 
     def _decoder(self, group: _Group, fail: Callable[[str, str, BaseException, str], InputError]) -> Any:
-        from mcap_ros2.decoder import DecoderFactory
+        from mcap_ros2.decoder import DecoderFactory  # mcap_ros2: the fallback, for other layouts only
 
         try:
             with contextlib.redirect_stderr(io.StringIO()):  # the schema parser prints its complaints

@@ -11,6 +11,9 @@ Writer (``tests/bench/test_bench_copies.py``, docs/performance.md).
 
 The bytes depend only on the messages and their order, not on how they were split into blocks, so
 a log written in chunks gives the same file as in one piece.
+
+``mcap`` and ``zstandard`` (~10 ms) are imported when a file is written: every ``upsample``
+imports this module, through the trajectory writers, and most write no MCAP.
 """
 
 from __future__ import annotations
@@ -20,6 +23,8 @@ from typing import BinaryIO
 
 import numpy as np
 import numpy.typing as npt
+
+from mirrorkit.core.errors import OutputError
 
 #: ``std_msgs/Header`` and ``builtin_interfaces/Time`` as a ``ros2msg`` schema appends them to a
 #: message with a header (``geometry_msgs/msg/PoseStamped``, ``sensor_msgs/msg/JointState``).
@@ -46,8 +51,6 @@ def check_ros_time(t_ns: npt.NDArray[np.int64]) -> None:
     """
     bad = np.flatnonzero((t_ns < 0) | (t_ns >= ROS_TIME_LIMIT_NS))
     if bad.size:
-        from mirrorkit.core.errors import OutputError
-
         raise OutputError(
             f"an MCAP file of ROS 2 messages holds times from 0 to 2^31 s, and sample {int(bad[0])} is at "
             f"{int(t_ns[bad[0]]) * 1e-9:.10g} s",

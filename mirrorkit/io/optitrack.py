@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mirrorkit.core import quat
 from mirrorkit.core.errors import InputError, Place, SelectionError
 from mirrorkit.core.stream import (
     BoolArray,
@@ -452,8 +453,6 @@ def _pose(f: _File, asset: _Asset, table: FloatArray) -> tuple[FloatArray, Float
 def _euler_to_quat(angles: FloatArray, order: str) -> FloatArray:
     """Intrinsic rotations about the axes of ``order`` (angles from the X, Y, Z columns [rad]) to
     quaternions (w, x, y, z): q = q_a ⊗ q_b ⊗ q_c for order ``abc``."""
-    from mirrorkit.core import quat
-
     axes = {"X": 0, "Y": 1, "Z": 2}
     q = np.tile([1.0, 0.0, 0.0, 0.0], (angles.shape[0], 1))
     for axis in order:

@@ -30,6 +30,7 @@ from mirrorkit.io.trajectory_writers import (
     MCAP_TOPIC,
     TrajectoryLike,
     TrajectoryWriter,
+    open_writer,
     pose_stamped_cdr,
 )
 
@@ -427,8 +428,6 @@ class Outputs:
     def trajectory(self, path: str | Path, samples: int) -> Iterator[TrajectoryWriter]:
         """Write an added output as a trajectory of ``samples`` samples, piece by piece: ``write``
         each piece in order, then ``finish(meta)`` inside the block."""
-        from mirrorkit.io.trajectory_writers import open_writer
-
         suffix = _trajectory_suffix(path)
         with self.writing(path) as tmp, tmp.open("wb") as f:
             writer = _Finished(open_writer(suffix, f, samples))

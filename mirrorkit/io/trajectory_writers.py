@@ -26,7 +26,8 @@ from typing import Any, BinaryIO, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from mirrorkit.io.mcap_write import HEADER_DEFINITIONS
+from mirrorkit.io.csv_format import CsvTable
+from mirrorkit.io.mcap_write import HEADER_DEFINITIONS, FixedSizeMcapWriter, check_ros_time
 
 CSV_HEADER = "t_ns,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz"
 MCAP_TOPIC = "/mirrorkit/pose"
@@ -119,8 +120,6 @@ class CsvWriter(_Counted):
     """The trajectory CSV (:class:`mirrorkit.io.csv_format.CsvTable`)."""
 
     def __init__(self, f: BinaryIO, samples: int) -> None:
-        from mirrorkit.io.csv_format import CsvTable
-
         super().__init__(samples)
         self._table = CsvTable(f, CSV_HEADER)
 
@@ -298,8 +297,6 @@ class McapWriter(_Counted):
     """The MCAP file of PoseStamped messages, one per sample."""
 
     def __init__(self, f: BinaryIO, samples: int) -> None:
-        from mirrorkit.io.mcap_write import FixedSizeMcapWriter
-
         super().__init__(samples)
         size = pose_stamped_cdr(np.zeros(1, np.int64), np.zeros((1, 3)), np.zeros((1, 4))).shape[1]
         self._mcap = FixedSizeMcapWriter(
@@ -314,8 +311,6 @@ class McapWriter(_Counted):
 
     def write(self, piece: TrajectoryLike) -> None:
         if self._take(piece):
-            from mirrorkit.io.mcap_write import check_ros_time
-
             check_ros_time(piece.t_ns)
             self._mcap.add(piece.t_ns, pose_stamped_cdr(piece.t_ns, piece.p, piece.q))
 

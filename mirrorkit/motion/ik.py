@@ -470,7 +470,7 @@ def brake_jerk(robot: Robot, dtau_max: tuple[float, ...]) -> FloatArray:
     the limits), and all joints' ramps together within ``BRAKES_TOGETHER_SHARE``·τ̇_max,i
     (Σ_j |M_ij|·J_j, the same configurations), so that brakes at position or velocity limits do
     not ask for more torque rate than the arm has (brake earlier and softer)."""
-    import pinocchio as pin
+    import pinocchio as pin  # lazy, as it was: the robot model loaded it already
 
     lim = robot.limits
     rng = np.random.default_rng(0)

@@ -82,7 +82,8 @@ def matrix_to_quat(rot: npt.ArrayLike) -> FloatArray:
     Returns:
         Shape (..., 4).
     """
-    from mirrorkit.kernels import kinematics as _kinematics_kernel  # numba, loaded on first use
+    # numba (~0.2 s), loaded on first use: a log without markers (info, upsample) does without it
+    from mirrorkit.kernels import kinematics as _kinematics_kernel
 
     r = np.ascontiguousarray(rot, dtype=np.float64)
     flat = r.reshape(-1, 3, 3)

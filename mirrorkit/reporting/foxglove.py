@@ -35,6 +35,7 @@ from mirrorkit.io.joint_states import SCHEMA as JOINT_STATE_SCHEMA
 from mirrorkit.io.joint_states import joint_state_cdr
 from mirrorkit.io.mcap_write import check_ros_time
 from mirrorkit.io.trajectory_writers import _POSE_STAMPED_SCHEMA, MCAP_TOPIC, pose_stamped_cdr
+from mirrorkit.robot.urdf import read_robot_xml
 
 if TYPE_CHECKING:
     from mirrorkit.core.stream import PoseStream
@@ -62,7 +63,7 @@ TOPICS = {
 def tf_schema() -> str:
     """The ``ros2msg`` definition of ``tf2_msgs/msg/TFMessage`` with its dependencies, as rosbags'
     typestore (ROS 2 Humble) generates it."""
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import Stores, get_typestore  # rosbags (~15 ms): only a --foxglove file
 
     text, _ = get_typestore(Stores.ROS2_HUMBLE).generate_msgdef("tf2_msgs/msg/TFMessage", ros_version=2)
     return str(text)
@@ -166,7 +167,7 @@ class FoxgloveWriter:
     """
 
     def __init__(self, f: BinaryIO) -> None:
-        from mcap.writer import CompressionType, Writer
+        from mcap.writer import CompressionType, Writer  # mcap: only a --foxglove file
 
         self._mcap = Writer(f, compression=CompressionType.ZSTD)
         self._channels: dict[str, int] = {}
@@ -202,8 +203,7 @@ class FoxgloveWriter:
         Raises:
             OutputError: an input time outside 0 .. 2^31 s.
         """
-        from mirrorkit.robot.frames import link_frames
-        from mirrorkit.robot.urdf import read_robot_xml
+        from mirrorkit.robot.frames import link_frames  # pinocchio (~0.3 s): not with the batch's import
 
         self._frames = link_frames(robot)
         self._root = self._frames.root

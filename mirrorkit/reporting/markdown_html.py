@@ -48,7 +48,7 @@ def _image(self: Any, tokens: Sequence[Any], idx: int, options: Any, env: dict[s
 def markdown_html(text: str, title: str, inline: dict[str, str] | None = None) -> str:
     """A complete HTML page of ``text``; an image whose path is a key of ``inline`` becomes that
     SVG (the text of an SVG file), inline."""
-    from markdown_it import MarkdownIt
+    from markdown_it import MarkdownIt  # markdown-it-py: imported when a page is written
 
     md = MarkdownIt("commonmark", {"xhtmlOut": True, "html": False}).enable("table")
     md.core.ruler.push("mirrorkit_figures", _figures)

@@ -4,11 +4,13 @@ header that matches it, within size bounds (docs/reliability.md); the URDF with 
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from mirrorkit.core.errors import ConfigError, ModelError
+from mirrorkit.robot.urdf import read_robot_xml
 
 if TYPE_CHECKING:
     from mirrorkit.robot.model import Robot
@@ -32,9 +34,7 @@ def resolved_urdf(robot: Robot, mesh_dirs: Sequence[str | Path] = ()) -> str:
         ModelError: A mesh file does not exist, or the URDF does not read (:func:`read_robot_xml`).
         ConfigError: A folder of ``mesh_dirs`` is not one.
     """
-    import xml.etree.ElementTree as ET
-
-    from mirrorkit.robot.urdf import read_robot_xml
+    import xml.etree.ElementTree as ET  # only render: this module is imported with the pipeline
 
     named = tuple(Path(d) for d in mesh_dirs)
     for folder in named:
@@ -76,8 +76,6 @@ MESH_SUFFIXES = (".stl", ".dae", ".obj", ".glb")
 
 
 def _warn(message: str) -> None:
-    import sys
-
     print(f"mirrorkit: warning: {message}", file=sys.stderr, flush=True)
 
 

@@ -27,6 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mirrorkit.core.errors import UsageError
+from mirrorkit.kernels.envelope import envelope_indices
 from mirrorkit.reporting.spans import Span, failing_spans
 from mirrorkit.verification import series
 
@@ -120,7 +121,6 @@ def envelope(t: FloatArray, y: FloatArray, columns: int = ENVELOPE_COLUMNS) -> t
     m = t.shape[0]
     if m <= 2 * columns:
         return (t, y) if y.ndim == 1 else (np.repeat(t[:, None], y.shape[1], axis=1), y)
-    from mirrorkit.kernels.envelope import envelope_indices
 
     y2 = np.ascontiguousarray(y.reshape(m, -1), dtype=np.float64)
     at = envelope_indices(y2, -(-m // columns))  # (2B, n) sample indices, in time order per column

@@ -10,6 +10,7 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+from urllib.parse import quote
 
 import numpy as np
 
@@ -323,8 +324,6 @@ def report_markdown(report: dict[str, Any], figures: Sequence[tuple[str, str]] =
 def _figures_markdown(figures: Sequence[tuple[str, str]]) -> list[str]:
     """The figures, each under its caption (docs/report.md explains them); a path as a URL (a log
     named ``my log.csv`` has its figures in ``my%20log.figures/``)."""
-    from urllib.parse import quote
-
     if not figures:
         return []
     lines = ["", "## Figures", "", "Shaded: the intervals in which a check fails (docs/report.md)."]

@@ -112,6 +112,7 @@ def summary_figure(reports: Sequence[dict[str, Any] | None], names: Sequence[str
     pt = SUMMARY_FONT_PT
     char_in = 0.58 * pt / 72  # the width of a character of the labels [in]
     with figure_style("summary"):
+        # the plots extra: imported when the figure is drawn
         from matplotlib.colors import LinearSegmentedColormap, Normalize
         from matplotlib.figure import Figure
 

@@ -3,6 +3,7 @@ names its links, for ``/tf`` and ``/tf_static``."""
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from typing import Any
 
@@ -10,6 +11,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from mirrorkit.core import quat
 from mirrorkit.core.errors import ModelError
 from mirrorkit.robot.model import Robot
 from mirrorkit.robot.urdf import read_robot_xml
@@ -51,8 +53,6 @@ class LinkFrames:
         Returns:
             Translations (M, n, 3) [m] and rotations (M, n, 4) (w, x, y, z), parent → child link.
         """
-        from mirrorkit.core import quat
-
         Q = np.asarray(q, dtype=np.float64)
         if Q.ndim != 2 or Q.shape[1] != self.axis.shape[0]:
             raise ValueError(f"q has shape {Q.shape}, expected (M, {self.axis.shape[0]})")
@@ -70,8 +70,6 @@ def link_frames(robot: Robot) -> LinkFrames:
     Raises:
         ModelError: the URDF names a link that is not in the model.
     """
-    import xml.etree.ElementTree as ET
-
     model = robot.model
     root = ET.fromstring(read_robot_xml(robot.urdf_path, "URDF").text)
     joints = [(j.get("name", ""), _link_of(j, "parent"), _link_of(j, "child")) for j in root.findall("joint")]

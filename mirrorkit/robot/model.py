@@ -9,6 +9,7 @@ from the base to the tool. The base frame is the URDF's root link.
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -346,8 +347,6 @@ def _revolute_text(text: str) -> str:
     (``cos``, ``sin`` of θ + 2πk are those of θ), nq = nv = n, and a home, an SRDF state or
     ``--home`` give it one value, as they do a continuous joint.
     """
-    import xml.etree.ElementTree as ET
-
     root = ET.fromstring(text)
     for joint in root.findall("joint"):
         if joint.get("type") == "continuous":

@@ -136,7 +136,7 @@ def _check_inertia(values: FloatArray) -> None:
 def attach(model: Any, frame_id: int, payload: Payload) -> None:
     """Add the payload's inertia to the body of the joint that carries frame ``frame_id`` of a
     Pinocchio ``model`` (in place), placed where the frame is."""
-    import pinocchio as pin
+    import pinocchio as pin  # not with the config's import (upsample, info), which takes a Payload
 
     frame = model.frames[frame_id]
     body = pin.Inertia(payload.mass_kg, np.asarray(payload.com_m, dtype=np.float64), payload.inertia_matrix)

@@ -44,7 +44,7 @@ from mirrorkit.upsampling.trajectory import Trajectory, UpsampleResult, Upsample
 def _kernel() -> Any:
     """The kernel's numba module, imported on first use (its functions are compiled, or loaded from
     numba's cache, on their first call)."""
-    from mirrorkit.kernels import upsample as kernel
+    from mirrorkit.kernels import upsample as kernel  # numba (~0.2 s): not with the pipeline's import (info)
 
     return kernel
 
