@@ -190,7 +190,11 @@ def _finding_the_entry_point(err: str) -> bool:
     import system, pip's finder of an editable install and their few lines), never in what they
     import after (click, the command line)."""
     frames = re.findall(r'^  File "([^"]+)", line (\d+)', err, flags=re.M)
-    first = {str(ROOT / "mirrorkit" / "__init__.py"), str(ROOT / "cli" / "__init__.py")}
+    package = ROOT / "mirrorkit"  # and the two light modules mirrorkit's __init__ imports
+    first = {
+        str(package / name)
+        for name in ("__init__.py", "cli/__init__.py", "core/__init__.py", "core/version.py")
+    }
     return (
         err.rstrip().endswith("KeyboardInterrupt")
         and bool(frames)
