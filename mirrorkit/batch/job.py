@@ -212,8 +212,6 @@ def verify_to_files(
         if not run.passed and advice_argv is not None:
             from mirrorkit.advice import advise  # pinocchio and numba: see the module's docstring
 
-            if not run.inspection.poses:  # (a run given no advice_argv let them go)
-                run = pipeline.with_poses(run, log, selection)
             advice = advise(run, config, advice_argv, progress=progress)
         report = build_report(run, advice)
         figures = plots.verify_figures(run, report) if drawn else []

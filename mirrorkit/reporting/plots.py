@@ -27,7 +27,6 @@ import numpy as np
 import numpy.typing as npt
 
 from mirrorkit.core.errors import UsageError
-from mirrorkit.kernels.envelope import envelope_indices
 from mirrorkit.reporting.spans import Span, failing_spans
 from mirrorkit.verification import series
 
@@ -121,11 +120,9 @@ def envelope(t: FloatArray, y: FloatArray, columns: int = ENVELOPE_COLUMNS) -> t
     m = t.shape[0]
     if m <= 2 * columns:
         return (t, y) if y.ndim == 1 else (np.repeat(t[:, None], y.shape[1], axis=1), y)
-
-    y2 = np.ascontiguousarray(y.reshape(m, -1), dtype=np.float64)
-    at = envelope_indices(y2, -(-m // columns))  # (2B, n) sample indices, in time order per column
-    values = np.take_along_axis(y2, at, axis=0)
-    times = t[at]
+    whole = series.EnvelopeStream(m, columns)  # the streamed run's envelope, in one piece
+    whole.add(t, y.reshape(m, -1))
+    times, values = whole.result()
     return (times[:, 0], values[:, 0]) if y.ndim == 1 else (times, values)
 
 

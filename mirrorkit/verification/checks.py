@@ -173,17 +173,19 @@ class Bound:
         self._bad = _Violations()
         self._joint = False
 
-    def add(self, t_ns: npt.NDArray[np.int64], values: npt.ArrayLike) -> None:
-        """The next (K,) or (K, n) samples at times ``t_ns`` (K,) [ns]."""
+    def add(self, t_ns: npt.NDArray[np.int64], values: npt.ArrayLike) -> FloatArray | None:
+        """The next (K,) or (K, n) samples at times ``t_ns`` (K,) [ns]; returns their (K, n) ratios
+        to the limit (a sample is beyond where one exceeds 1 + REL_TOL), None without a limit."""
         a = np.abs(np.asarray(values, dtype=np.float64))
         self._joint = a.ndim >= 2
         a2 = a.reshape(a.shape[0], -1)
         if self.limit is None:
             self._worst.add(t_ns, a2, a2)
-            return
-        ratio = a2 / np.broadcast_to(self.limit, a2.shape[1:])
+            return None
+        ratio: FloatArray = a2 / np.broadcast_to(self.limit, a2.shape[1:])
         self._worst.add(t_ns, ratio, a2)
         self._bad.add(t_ns, np.any(ratio > 1.0 + REL_TOL, axis=1))
+        return ratio
 
     def result(self, details: dict[str, Any] | None = None) -> Check:
         """The check over everything added (``details`` added to the constructor's)."""
@@ -251,10 +253,12 @@ class JointRange:
         self._worst = _Worst()
         self._bad = _Violations()
 
-    def add(self, t_ns: npt.NDArray[np.int64], q: FloatArray) -> None:
-        dist = np.minimum(q - self.q_min[None, :], self.q_max[None, :] - q)
+    def add(self, t_ns: npt.NDArray[np.int64], q: FloatArray) -> FloatArray:
+        """The next (K, n) joint positions; returns their distances to the limits (K, n) [rad]."""
+        dist: FloatArray = np.minimum(q - self.q_min[None, :], self.q_max[None, :] - q)
         self._worst.add(t_ns, -dist, q)
         self._bad.add(t_ns, np.any(dist < self.margin_rad - REL_TOL, axis=1))
+        return dist
 
     def result(self) -> Check:
         w = self._worst

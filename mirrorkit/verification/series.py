@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mirrorkit.kernels.envelope import envelope_indices
-from mirrorkit.verification import attribution, checks
+from mirrorkit.verification import attribution
 
 if TYPE_CHECKING:
     from mirrorkit.core.stream import BoolArray, FloatArray, IntArray
@@ -245,14 +245,3 @@ class FigureSeries:
             {name: s.result() for name, s in self.envelopes.items()},
             {cid: s.result() for cid, s in self.beyond.items()},
         )
-
-
-def beyond_rows(values: FloatArray, limit: FloatArray | float | None) -> tuple[BoolArray, FloatArray] | None:
-    """A :class:`~mirrorkit.verification.checks.Bound` check's samples beyond ``limit`` (K, n) and
-    its worst-sample score per row (K,), or None without a limit."""
-    if limit is None:
-        return None
-    a = np.abs(np.asarray(values, dtype=np.float64))
-    a2 = a.reshape(a.shape[0], -1)
-    ratio = a2 / np.broadcast_to(np.asarray(limit, dtype=np.float64), a2.shape[1:])
-    return ratio > 1.0 + checks.REL_TOL, np.max(ratio, axis=1) if ratio.shape[0] else np.zeros(0)

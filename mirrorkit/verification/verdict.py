@@ -22,7 +22,7 @@ from mirrorkit.verification.checks import Check
 
 if TYPE_CHECKING:
     from mirrorkit.config import VerifyConfig
-    from mirrorkit.core.stream import FloatArray
+    from mirrorkit.core.stream import BoolArray, FloatArray, IntArray
     from mirrorkit.io.outputs import TrajectoryLike
     from mirrorkit.motion.ik import JointTrajectory
     from mirrorkit.robot.dynamics import Rollout
@@ -112,28 +112,29 @@ class Verdict:
         lim = self.robot.limits
         c = self.thresholds
         omega, speed = np.linalg.norm(traj.w, axis=1), np.linalg.norm(traj.v, axis=1)
-        alpha = np.linalg.norm(self._d_w(t, traj.w), axis=1)
-        accel = np.linalg.norm(self._d_v(t, traj.v), axis=1)
-        tau_rate = self._d_tau(t, tau)
-        self.omega.add(t, omega)
-        self.speed.add(t, speed)
-        self.alpha.add(t, alpha)
-        self.accel.add(t, accel)
-        self.position.add(t, joints.q)
-        self.velocity.add(t, joints.dq)
-        self.acceleration.add(t, joints.ddq)
-        self.jerk.add(t, joints.dddq)
-        self.torque.add(t, tau)
-        self.torque_rate.add(t, tau_rate)
+        # Each check's ratios to its limit, for the figures' failing intervals.
+        ratios = {
+            "cartesian_angular_velocity": self.omega.add(t, omega),
+            "cartesian_linear_velocity": self.speed.add(t, speed),
+            "cartesian_angular_acceleration": self.alpha.add(t, np.linalg.norm(self._d_w(t, traj.w), axis=1)),
+            "cartesian_linear_acceleration": self.accel.add(t, np.linalg.norm(self._d_v(t, traj.v), axis=1)),
+            "joint_velocity": self.velocity.add(t, joints.dq),
+            "joint_acceleration": self.acceleration.add(t, joints.ddq),
+            "joint_jerk": self.jerk.add(t, joints.dddq),
+            "joint_torque": self.torque.add(t, tau),
+            "torque_rate": self.torque_rate.add(t, self._d_tau(t, tau)),
+            "singularity": self.singular.add(t, joints.condition_number),
+        }
+        distance = self.position.add(t, joints.q)
         for code, at_limit in self.at_limit.items():
             at_limit.add(t, joints.bound_by == code)
         self.residual.add(t, joints.residual_mm, joints.residual_deg)
-        self.singular.add(t, joints.condition_number)
         singular = joints.condition_number > c.singularity_fail
+        from_shoulder = np.linalg.norm(traj.p - self.shoulder, axis=1)
         evidence = attribution.Evidence(
             t_ns=t,
             bound_by=joints.bound_by,
-            beyond_reach=np.linalg.norm(traj.p - self.shoulder, axis=1) > self.radius,
+            beyond_reach=from_shoulder > self.radius,
             singular=singular,
             torque_saturated=np.abs(tau if sim is None else sim.tau) >= lim.tau_max * (1.0 - 1e-9),
         )
@@ -149,25 +150,25 @@ class Verdict:
             )
         self.demand.add(t, joints.dq_demand, joints.ddq_demand, ~singular & ~evidence.beyond_reach)
         if self.figures is not None:
-            self._figures(traj, joints, tau, sim, (omega, speed, alpha, accel, tau_rate))
+            reachable = (from_shoulder <= self.radius) & (joints.condition_number <= c.singularity_fail)
+            self._figures(t, joints, tau, sim, (omega, speed, reachable), ratios, distance)
 
     def _figures(
         self,
-        traj: TrajectoryLike,
+        t: IntArray,
         joints: JointTrajectory,
         tau: FloatArray,
         sim: Rollout | None,
-        derived: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
+        command: tuple[FloatArray, FloatArray, BoolArray],
+        ratios: dict[str, FloatArray | None],
+        distance: FloatArray,
     ) -> None:
-        """The piece's signals for :attr:`figures`, and where each check that has no failing
-        intervals of its own is beyond its limit (``mirrorkit.reporting.spans``)."""
+        """The piece's signals for :attr:`figures` (the tool's speeds and where the target is
+        reachable among them), and where each check that has no failing intervals of its own is
+        beyond its limit (``mirrorkit.reporting.spans``), from the checks' own ratios."""
         assert self.figures is not None
-        omega, speed, alpha, accel, tau_rate = derived
-        singular_at = self.thresholds.singularity_fail
-        reachable = (np.linalg.norm(traj.p - self.shoulder, axis=1) <= self.radius) & (
-            joints.condition_number <= singular_at
-        )
-        zero = np.zeros(traj.t_ns.shape[0])
+        omega, speed, reachable = command
+        zero = np.zeros(t.shape[0])
         signals = {
             "angular_speed": omega,
             "linear_speed": speed,
@@ -182,29 +183,16 @@ class Verdict:
             "tracking_mm": zero if sim is None else sim.tracking_error_mm,
             "tracking_deg": zero if sim is None else sim.tracking_error_deg,
         }
-        beyond = {}
-        for cid, values, bound in (
-            ("joint_velocity", joints.dq, self.velocity),
-            ("joint_acceleration", joints.ddq, self.acceleration),
-            ("joint_jerk", joints.dddq, self.jerk),
-            ("joint_torque", tau, self.torque),
-            ("torque_rate", tau_rate, self.torque_rate),
-            ("cartesian_angular_velocity", omega, self.omega),
-            ("cartesian_linear_velocity", speed, self.speed),
-            ("cartesian_angular_acceleration", alpha, self.alpha),
-            ("cartesian_linear_acceleration", accel, self.accel),
-            ("singularity", joints.condition_number, self.singular),
-        ):
-            rows = series.beyond_rows(values, bound.limit)
-            if rows is not None:
-                beyond[cid] = rows
-        lim = self.robot.limits
-        dist = np.minimum(joints.q - lim.q_min, lim.q_max - joints.q)
+        beyond = {
+            cid: (ratio > 1.0 + checks.REL_TOL, np.max(ratio, axis=1) if ratio.shape[0] else zero)
+            for cid, ratio in ratios.items()
+            if ratio is not None
+        }
         beyond["joint_position"] = (
-            dist < self.thresholds.joint_margin_rad - checks.REL_TOL,
-            np.max(-dist, axis=1) if dist.shape[0] else zero,
+            distance < self.thresholds.joint_margin_rad - checks.REL_TOL,
+            np.max(-distance, axis=1) if distance.shape[0] else zero,
         )
-        self.figures.add(signals, traj.t_ns, beyond)
+        self.figures.add(signals, t, beyond)
 
     def failed(self, ignore: Collection[str] = ()) -> tuple[str, ...]:
         """The checks (but those in ``ignore``) that failed on what was added so far: a check

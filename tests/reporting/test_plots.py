@@ -530,9 +530,10 @@ def test_the_strip_has_a_bar_at_the_worst_violation_however_short() -> None:
     worst = int(np.argmax(np.abs(derivative[:, 0]) / lim.dtau_max[0]))
     assert worst == spike
     check = {"id": "torque_rate", "passed": False, "t_ns": int(t_ns[spike]), "limit": float(lim.dtau_max[0])}
-    rows = series.beyond_rows(derivative, lim.dtau_max)
-    assert rows is not None
-    beyond, score = rows
+    # The samples beyond and the worst-sample score as the verdict takes them from its check.
+    ratio = checks.Bound("torque_rate", "N*m/s", lim.dtau_max).add(t_ns, derivative)
+    assert ratio is not None
+    beyond, score = ratio > 1.0 + checks.REL_TOL, ratio.max(axis=1)
     # Kept as a streamed run keeps it: in pieces that split the stretches.
     kept = series.BeyondStream()
     for a in range(0, t_ns.size, 777):
